@@ -45,46 +45,123 @@ def _area(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return 2.0 * (e[..., 0] * e[..., 1] + e[..., 1] * e[..., 2] + e[..., 2] * e[..., 0])
 
 
-# Most (node, axis, bin) cells handled at once when searching splits, to bound the temporary arrays.
-_CHUNK_CELLS = 1 << 20
-
-
-def _bin_costs(lt: np.ndarray, ht: np.ndarray, key: np.ndarray, n: np.ndarray) -> np.ndarray:
-    """SAH cost [N_BINS - 1, m * 3] of splitting (node, axis) after each bin, for m nodes at once.
-
-    lt, ht [3, n_tri] are the triangles' bounds (component-major), key [n_tri, 3] their cell
-    (bin * m * 3 + node * 3 + axis), n [m] the nodes' triangle counts. Invalid splits cost inf.
-    """
-    lanes = n.shape[0] * 3
-    cells = N_BINS * lanes
-    counts = np.zeros(cells, np.int64)
-    blo = np.full((3, cells), np.inf)
-    bhi = np.full((3, cells), -np.inf)
-    for axis in range(3):
-        k = key[:, axis]
-        counts += np.bincount(k, minlength=cells)
-        for c in range(3):
-            np.minimum.at(blo[c], k, lt[c])
-            np.maximum.at(bhi[c], k, ht[c])
-    # [component, bin, lane]: scans over bins run along axis 1 with the lanes contiguous
-    counts = counts.reshape(N_BINS, lanes)
-    blo = blo.reshape(3, N_BINS, lanes)
-    bhi = bhi.reshape(3, N_BINS, lanes)
-    # prefix (left of split s = bins <= s) and suffix bounds
-    llo = np.minimum.accumulate(blo[:, :-1], 1)
-    lhi = np.maximum.accumulate(bhi[:, :-1], 1)
-    rlo = np.minimum.accumulate(blo[:, :0:-1], 1)[:, ::-1]
-    rhi = np.maximum.accumulate(bhi[:, :0:-1], 1)[:, ::-1]
-    lc = np.cumsum(counts[:-1], 0)
-    rc = np.repeat(n, 3)[None] - lc
-    cost = _area_cm(llo, lhi) * lc + _area_cm(rlo, rhi) * rc
-    return np.where((lc > 0) & (rc > 0), cost, np.inf)
+# Nodes with at most this many triangles find their binned split by sorting their own bins instead of
+# scanning all N_BINS: the same candidates and costs, less work for the many small nodes deep in the tree.
+_SWEEP_MAX = 16
+# Most (node, axis, bin) cells scanned at once, to bound the temporary arrays.
+_CHUNK_CELLS = 1 << 18
 
 
 def _area_cm(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     """`_area` for component-major bounds [3, ...]."""
     e0, e1, e2 = np.maximum(hi - lo, 0.0)
     return 2.0 * (e0 * e1 + e1 * e2 + e2 * e0)
+
+
+def _scan(x: np.ndarray, op, axis: int, reverse: bool = False) -> np.ndarray:
+    """Inclusive scan of `op` along a short axis, one slice at a time (faster than ufunc.accumulate here)."""
+    x = np.moveaxis(x, axis, 0)
+    out = np.empty_like(x)
+    idx = range(x.shape[0] - 1, -1, -1) if reverse else range(x.shape[0])
+    prev = None
+    for i in idx:
+        if prev is None:
+            out[i] = x[i]
+        else:
+            op(out[prev], x[i], out=out[i])
+        prev = i
+    return np.moveaxis(out, 0, axis)
+
+
+def _ranges(start: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Concatenation of arange(start[j], start[j] + n[j]) over j."""
+    base = np.cumsum(n) - n
+    return np.repeat(start - base, n) + np.arange(int(n.sum()))
+
+
+def _binned(lt, ht, b, start, n):
+    """Binned SAH for nodes scanned over all bins. Returns per node the best cost (inf: none), axis and bin.
+
+    lt, ht [3, n_tri] are the level's triangle bounds (component-major), b [n_tri, 3] their bins; node j
+    owns rows [start[j], start[j] + n[j]).
+    """
+    m = n.shape[0]
+    best = np.empty(m)
+    arg = np.empty(m, np.int64)
+    per_chunk = max(1, _CHUNK_CELLS // (3 * N_BINS))
+    for a in range(0, m, per_chunk):
+        z = min(a + per_chunk, m)
+        k = z - a
+        rows = _ranges(start[a:z], n[a:z])
+        lab = np.repeat(np.arange(k), n[a:z])
+        lanes = 3 * k
+        cells = N_BINS * lanes
+        # cell = bin * lanes + node * 3 + axis: scans over bins then run with the lanes contiguous
+        key = b[rows] * lanes + (lab[:, None] * 3 + np.arange(3))
+        counts = np.zeros(cells, np.int64)
+        blo = np.full((3, cells), np.inf)
+        bhi = np.full((3, cells), -np.inf)
+        tl, th = lt[:, rows], ht[:, rows]
+        for axis in range(3):
+            ka = key[:, axis]
+            counts += np.bincount(ka, minlength=cells)
+            for c in range(3):
+                np.minimum.at(blo[c], ka, tl[c])
+                np.maximum.at(bhi[c], ka, th[c])
+        counts = counts.reshape(N_BINS, lanes)
+        blo = blo.reshape(3, N_BINS, lanes)
+        bhi = bhi.reshape(3, N_BINS, lanes)
+        # split after bin s: left = bins <= s (prefix), right = bins > s (suffix)
+        llo = _scan(blo[:, :-1], np.minimum, 1)
+        lhi = _scan(bhi[:, :-1], np.maximum, 1)
+        rlo = _scan(blo[:, 1:], np.minimum, 1, reverse=True)
+        rhi = _scan(bhi[:, 1:], np.maximum, 1, reverse=True)
+        lc = np.cumsum(counts[:-1], 0)
+        rc = np.repeat(n[a:z], 3)[None] - lc
+        cost = _area_cm(llo, lhi) * lc + _area_cm(rlo, rhi) * rc
+        cost = np.where((lc > 0) & (rc > 0), cost, np.inf)
+        # [bin, node, axis] -> [node, axis * bin]; argmin takes the lowest axis, then the lowest bin, on ties
+        cost = cost.reshape(N_BINS - 1, k, 3).transpose(1, 2, 0).reshape(k, -1)
+        arg[a:z] = np.argmin(cost, 1)
+        best[a:z] = cost[np.arange(k), arg[a:z]]
+    axis, s = np.divmod(arg, N_BINS - 1)
+    return best, axis, s
+
+
+def _sorted_bins(lt, ht, b, start, n, width):
+    """Same result as `_binned` for nodes of at most `width` triangles, found by sorting each node's bins.
+
+    Splitting after any bin between two occupied ones gives the same partition and cost, and the first
+    of them is the occupied one, so the candidates are the boundaries between distinct bins in sorted order.
+    """
+    m = n.shape[0]
+    j = np.arange(width)
+    valid = j < n[:, None]
+    rows = start[:, None] + np.where(valid, j, 0)  # [m, width]
+    n_left = j[:-1] + 1
+    n_right = n[:, None] - n_left
+    cost = np.empty((m, 3, width - 1))
+    split_bin = np.empty((m, 3, width - 1), np.int64)
+    for axis in range(3):
+        key = np.where(valid, b[rows, axis], N_BINS)  # padding sorts last
+        perm = np.argsort(key, axis=1, kind="stable")
+        ks = np.take_along_axis(key, perm, 1)
+        r = np.take_along_axis(rows, perm, 1)
+        v = ks < N_BINS
+        tl = np.where(v, lt[:, r], np.inf)  # [3, m, width]
+        th = np.where(v, ht[:, r], -np.inf)
+        llo = _scan(tl[:, :, :-1], np.minimum, 2)
+        lhi = _scan(th[:, :, :-1], np.maximum, 2)
+        rlo = _scan(tl[:, :, 1:], np.minimum, 2, reverse=True)
+        rhi = _scan(th[:, :, 1:], np.maximum, 2, reverse=True)
+        c = _area_cm(llo, lhi) * n_left + _area_cm(rlo, rhi) * n_right
+        ok = v[:, 1:] & (ks[:, 1:] != ks[:, :-1])
+        cost[:, axis] = np.where(ok, c, np.inf)
+        split_bin[:, axis] = ks[:, :-1]
+    cost = cost.reshape(m, -1)
+    arg = np.argmin(cost, 1)
+    best = cost[np.arange(m), arg]
+    return best, arg // (width - 1), split_bin.reshape(m, -1)[np.arange(m), arg]
 
 
 def _best_splits(lo, hi, cen, start, n, lab):
@@ -104,20 +181,23 @@ def _best_splits(lo, hi, cen, start, n, lab):
     np.clip(b, 0, N_BINS - 1, out=b)
     lt = np.ascontiguousarray(lo.T)
     ht = np.ascontiguousarray(hi.T)
-    per_chunk = max(1, _CHUNK_CELLS // (3 * N_BINS))
-    best = np.empty(m)
-    arg = np.empty(m, np.int64)
-    for a in range(0, m, per_chunk):
-        z = min(a + per_chunk, m)
-        r0 = start[a]
-        r1 = start[z] if z < m else lab.shape[0]
-        key = b[r0:r1] * (3 * (z - a)) + ((lab[r0:r1, None] - a) * 3 + np.arange(3))
-        cost = _bin_costs(lt[:, r0:r1], ht[:, r0:r1], key, n[a:z])  # [bin, node * 3 + axis]
-        cost = cost.reshape(N_BINS - 1, z - a, 3).transpose(1, 2, 0).reshape(z - a, -1)
-        # flattened argmin takes the first minimum: lowest axis, then lowest bin, on ties
-        arg[a:z] = np.argmin(cost, 1)
-        best[a:z] = cost[np.arange(z - a), arg[a:z]]
-    axis, s = np.divmod(arg, N_BINS - 1)
+    best = np.full(m, np.inf)
+    axis = np.zeros(m, np.int64)
+    s = np.zeros(m, np.int64)
+    groups = [(n > _SWEEP_MAX, None)]
+    width = 2
+    while width <= _SWEEP_MAX:
+        groups.append(((n > width // 2) & (n <= width), width))
+        width *= 2
+    for sel, width in groups:
+        ids = np.flatnonzero(sel)
+        if ids.size == 0:
+            continue
+        if width is None:
+            res = _binned(lt, ht, b, start[ids], n[ids])
+        else:
+            res = _sorted_bins(lt, ht, b, start[ids], n[ids], width)
+        best[ids], axis[ids], s[ids] = res
     go_left = b[np.arange(lab.shape[0]), axis[lab]] <= s[lab]
     return best, go_left
 

@@ -180,8 +180,9 @@ class _Lane(NamedTuple):
     steps: jax.Array
 
 
-def _lane_start(geom: Geometry, pre: ix.RayPre, t_max, config: TraceConfig) -> _Lane:
+def _lane_start(geom: Geometry, pre: ix.RayPre, t_max, config: TraceConfig, active=True) -> _Lane:
     root_hit, _ = ix.slab(pre, geom.root_lo, geom.root_hi, t_max)
+    root_hit = root_hit & active
     dt = geom.tris.dtype
     return _Lane(
         node=jnp.where(root_hit, 0, -1).astype(jnp.int32),
@@ -261,13 +262,13 @@ def _lane_result(c: _Lane, config: TraceConfig):
     return t, c.best_slot, c.b1, c.b2, status, c.steps
 
 
-def _traverse_one(geom: Geometry, o, d, t_max, config: TraceConfig, any_hit: bool):
+def _traverse_one(geom: Geometry, o, d, t_max, active, config: TraceConfig, any_hit: bool):
     """One ray through the BVH with its own loop: the plain per-ray reference kernel (vmapped outward).
 
     Returns (t, slot, b1, b2, status, steps); slot = -1 on a miss.
     """
     pre = ix.precompute(o, d)
-    lane = _lane_start(geom, pre, t_max, config)
+    lane = _lane_start(geom, pre, t_max, config, active)
     lane = jax.lax.while_loop(
         lambda c: (c.node >= 0) & (c.steps < config.max_steps),
         lambda c: _lane_step(geom, pre, c, config, any_hit),
@@ -276,15 +277,22 @@ def _traverse_one(geom: Geometry, o, d, t_max, config: TraceConfig, any_hit: boo
     return _lane_result(lane, config)
 
 
-def _traverse_wavefront(geom: Geometry, o, d, t_max, config: TraceConfig, any_hit: bool):
+def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig, any_hit: bool):
     """All rays through the BVH with a fixed pool of lanes that are refilled as their rays finish.
 
     A vmapped per-ray loop runs every lane for as many iterations as the slowest ray of the whole batch;
     here each iteration steps `config.lanes` rays, finished lanes write their result and take the next
     waiting ray (prefix-sum compaction), so the work follows the total number of steps, not N times the
-    maximum. Same contract and same step function as `_traverse_one`.
+    maximum. Same contract and same step function as `_traverse_one`. Inactive rays are compacted away
+    first, so they cost no traversal iterations.
     """
     n = o.shape[0]
+    # Stable compaction: active rays first, in order; `perm[i]` is the ray at position i.
+    act = active.astype(jnp.int32)
+    n_act = jnp.sum(act)
+    pos = jnp.where(active, jnp.cumsum(act) - 1, n_act + jnp.cumsum(1 - act) - 1)
+    perm = jnp.zeros((n,), jnp.int32).at[pos].set(jnp.arange(n, dtype=jnp.int32))
+    o, d, t_max = o[perm], d[perm], t_max[perm]
     b = min(config.lanes, n)
     dt = o.dtype
     # One packed row per ray ([ray constants..., t_max]) so a refill is one gather, not thirteen.
@@ -301,6 +309,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, config: TraceConfig, any_hi
     ray0 = jnp.arange(b, dtype=jnp.int32)
     rows0 = packed[ray0]
     lanes0 = start(*unpack(rows0))
+    ray0 = jnp.where(ray0 < n_act, ray0, -1)
+    lanes0 = lanes0._replace(node=jnp.where(ray0 >= 0, lanes0.node, -1))
     # Results packed the same way: t, slot, b1, b2, status, steps (ints exact in float32 below 2**24).
     outs0 = jnp.zeros((n + 1, 6), dt).at[:, 0].set(jnp.inf).at[:, 1].set(-1)
 
@@ -317,16 +327,17 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, config: TraceConfig, any_hi
         free = done | (ray < 0)
         rank = jnp.cumsum(free.astype(jnp.int32)) - 1
         new_ray = nxt + rank
-        refill = free & (new_ray < n)
+        refill = free & (new_ray < n_act)
         ray = jnp.where(refill, new_ray, jnp.where(free, -1, ray))
-        nxt = jnp.minimum(nxt + jnp.sum(free.astype(jnp.int32)), n)
+        nxt = jnp.minimum(nxt + jnp.sum(free.astype(jnp.int32)), n_act)
         rows = jnp.where(refill[:, None], packed[jnp.maximum(ray, 0)], rows)
         fresh = start(*unpack(rows))
         lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh, lanes)
         return ray, nxt, rows, lanes, outs
 
-    carry = (ray0, jnp.int32(b), rows0, lanes0, outs0)
+    carry = (ray0, jnp.minimum(jnp.int32(b), n_act), rows0, lanes0, outs0)
     outs = jax.lax.while_loop(cond, body, carry)[-1][:n]
+    outs = jnp.zeros_like(outs).at[perm].set(outs)
     i32 = jnp.int32
     return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2], outs[:, 3], outs[:, 4].astype(i32), outs[:, 5].astype(i32)
 
@@ -335,11 +346,13 @@ def _bcast(mask, like):
     return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim))
 
 
-def _traverse(geom, o, d, t_max, config: TraceConfig, any_hit: bool):
+def _traverse(geom, o, d, t_max, active, config: TraceConfig, any_hit: bool):
+    if active is None:
+        active = jnp.ones(o.shape[:1], bool)
     if config.reference or o.shape[0] == 0:
-        run = jax.vmap(lambda oo, dd, mm: _traverse_one(geom, oo, dd, mm, config, any_hit))
-        return run(o, d, t_max)
-    return _traverse_wavefront(geom, o, d, t_max, config, any_hit)
+        run = jax.vmap(lambda oo, dd, mm, aa: _traverse_one(geom, oo, dd, mm, aa, config, any_hit))
+        return run(o, d, t_max, active)
+    return _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)
 
 
 def _hit_record(geom: Geometry, t, slot, b1, b2, status, steps) -> Hit:
@@ -371,14 +384,17 @@ def closest_hit(
     origins: Float[Array, "N 3"],
     directions: Float[Array, "N 3"],
     t_max: Float[Array, " N"] | float | None = None,
+    active: Bool[Array, " N"] | None = None,
     config: TraceConfig = TraceConfig(),
 ) -> Hit:
-    """Closest hit along each ray `o + t d`, t in (0, t_max], through the BVH (the reference kernel).
+    """Closest hit along each ray `o + t d`, t in (0, t_max], through the BVH.
 
-    Works for any ray batch (camera, shadow, secondary, incoherent). Miss: t = inf, ids -1.
+    Works for any ray batch (camera, shadow, secondary, incoherent). Miss: t = inf, ids -1. Rays with
+    `active` False are not traced (they report a miss and cost no traversal). `config.reference` selects the
+    plain per-ray loop that the wavefront scheduler is tested against.
     """
     tm = _t_max_array(t_max, origins.shape[0], origins.dtype)
-    return _hit_record(geom, *_traverse(geom, origins, directions, tm, config, any_hit=False))
+    return _hit_record(geom, *_traverse(geom, origins, directions, tm, active, config, any_hit=False))
 
 
 @partial(jax.jit, static_argnames=("config",))
@@ -387,6 +403,7 @@ def any_hit(
     origins: Float[Array, "N 3"],
     directions: Float[Array, "N 3"],
     t_max: Float[Array, " N"] | float | None = None,
+    active: Bool[Array, " N"] | None = None,
     config: TraceConfig = TraceConfig(),
 ) -> tuple[Bool[Array, " N"], Int[Array, " N"]]:
     """Whether each ray `o + t d` hits anything with t in (0, t_max) (shadow rays). Returns (occluded, status).
@@ -395,7 +412,7 @@ def any_hit(
     epsilon if the light sits on a surface. The traversal stops at the first hit found.
     """
     tm = _t_max_array(t_max, origins.shape[0], origins.dtype)
-    t, slot, _, _, status, _ = _traverse(geom, origins, directions, tm, config, any_hit=True)
+    t, slot, _, _, status, _ = _traverse(geom, origins, directions, tm, active, config, any_hit=True)
     return slot >= 0, status
 
 

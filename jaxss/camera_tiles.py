@@ -1,0 +1,265 @@
+"""Fast closest hit for camera rays: triangles binned into screen tiles, brute force inside each tile.
+
+Camera rays (pixel centres and every sub-pixel sample of supersampling) share one origin, so the image itself
+is the acceleration structure. On the host, triangles are projected and each is listed in the 8 x 8-pixel
+tiles its screen bounding box touches; each tile's list is cut into work items of `C` triangles. On the
+device, rays come in blocks of `R` rays that all lie in one tile; every (block, item) pair tests all C x R
+combinations at once and a segment max combines the items of a block.
+
+The shared origin removes the division from the test: with the vertices a, b, c relative to the camera, each
+triangle stores its three edge-plane normals b x c, c x a, a x b and 1 / V, V = a . (b x c). A unit direction d
+hits when the three products (d . n) / V are all >= 0; they are the unnormalised barycentrics and their sum is
+1 / t. Edge normals are computed once per edge direction in float64 and rounded, so an edge shared by two
+triangles has exactly negated normals in both and its sign tests agree: the test is watertight.
+
+Contract: the same `Hit` record as `jaxss.tracer.closest_hit`, with t along the unit direction. Ties: within a
+tile, the lowest triangle index among hits whose 1/t agree to within 2**-19 (relative); closest_hit breaks
+ties at exactly equal t. This module knows cameras and geometry, nothing of shading or sampling methods.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Float, Int
+
+from jaxss.camera import CameraFrame, project_points, ray_directions
+from jaxss.scene import Camera
+from jaxss.tracer import Geometry, Hit, bucket
+
+TILE = 8  # tile edge in pixels
+RAYS_PER_BLOCK = TILE * TILE
+ITEM = 32  # triangles per work item
+_SLOT_BITS = 5  # log2(ITEM): the slot index lives in the low bits of the packed key
+_MARGIN_PX = 1e-3
+
+STATUS_PAIR_OVERFLOW = 4
+
+
+class CameraTiles(NamedTuple):
+    """Per-camera tile lists (traced arrays). T triangles (+1 dummy row), I items, NT tiles."""
+
+    planes: Float[Array, "T1 10"]  # b x c, c x a, a x b (camera-relative), 1 / V; the last row never hits
+    item_tris: Int[Array, "I 32"]  # triangle index per slot; padding slots name the dummy row
+    tile_start: Int[Array, " NT1"]  # items of tile k are [tile_start[k], tile_start[k + 1])
+    origin: Float[Array, " 3"]
+
+
+class TileStats(NamedTuple):
+    """Host-side numbers about a binning (for reports and capacity planning)."""
+
+    n_tiles: int
+    n_items: int
+    n_pairs_listed: int  # (tile, triangle) entries
+    max_items_per_tile: int
+    seconds: float
+
+
+def build_camera_tiles(
+    vertices: np.ndarray, faces: np.ndarray, camera: Camera, width: int, height: int
+) -> tuple[CameraTiles, TileStats]:
+    """Bin the scene's triangles into the camera's screen tiles (host side, NumPy, float64)."""
+    import time
+
+    t0 = time.perf_counter()
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64).reshape(-1, 3)
+    n = f.shape[0]
+    ntx, nty = -(-width // TILE), -(-height // TILE)
+    nt = ntx * nty
+
+    # Edge-plane normals, camera relative. Each undirected edge is computed once (lower vertex first) and
+    # negated for the other direction, so twin edges carry bit-for-bit opposite normals.
+    rel = v - np.asarray(camera.position, np.float64)
+    ia, ib, ic = f[:, 0], f[:, 1], f[:, 2]
+
+    def edge(p, q):
+        lo_first = p < q
+        a = np.where(lo_first, p, q)
+        b = np.where(lo_first, q, p)
+        cr = np.cross(rel[a], rel[b])
+        return np.where(lo_first[:, None], cr, -cr)
+
+    n_bc, n_ca, n_ab = edge(ib, ic), edge(ic, ia), edge(ia, ib)
+    vol = np.einsum("ij,ij->i", rel[ia], n_bc)
+    planes = np.zeros((bucket(n) + 1, 10), np.float32)
+    ok = (vol != 0) & np.isfinite(vol)
+    inv_v = np.where(ok, 1.0 / np.where(ok, vol, 1.0), 0.0)
+    planes[:n, 0:3] = n_bc
+    planes[:n, 3:6] = n_ca
+    planes[:n, 6:9] = n_ab
+    planes[:n, 9] = inv_v
+    # A triangle whose float32 1/V under- or overflows cannot be tested reliably this way: it is dropped.
+    bad = ~np.isfinite(planes[:n, 9]) | (planes[:n, 9] == 0)
+    planes[:n][bad] = 0.0
+    dummy = planes.shape[0] - 1
+
+    # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
+    x, y, z = project_points(camera, width, height, v)
+    tx_, ty_, tz_ = x[f], y[f], z[f]
+    front = (tz_ > 0).all(1)
+    behind = (tz_ <= 0).all(1)
+    keep = ~behind & ~bad
+    xmin = np.where(front, tx_.min(1), -np.inf)
+    xmax = np.where(front, tx_.max(1), np.inf)
+    ymin = np.where(front, ty_.min(1), -np.inf)
+    ymax = np.where(front, ty_.max(1), np.inf)
+    keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
+    keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
+    # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
+    x0 = np.clip(np.floor((xmin - _MARGIN_PX) / TILE), 0, ntx - 1).astype(np.int64)
+    x1 = np.clip(np.floor((xmax + _MARGIN_PX) / TILE), 0, ntx - 1).astype(np.int64)
+    y0 = np.clip(np.floor((ymin - _MARGIN_PX) / TILE), 0, nty - 1).astype(np.int64)
+    y1 = np.clip(np.floor((ymax + _MARGIN_PX) / TILE), 0, nty - 1).astype(np.int64)
+    tri = np.nonzero(keep)[0]
+    wx = (x1 - x0 + 1)[tri]
+    cnt = wx * (y1 - y0 + 1)[tri]
+    m = int(cnt.sum())
+    starts = np.repeat(np.cumsum(cnt) - cnt, cnt)
+    k = np.arange(m) - starts
+    owner = np.repeat(tri, cnt)
+    wxr = np.repeat(wx, cnt)
+    tile = (y0[owner] + k // wxr) * ntx + (x0[owner] + k % wxr)
+    order = np.argsort(tile, kind="stable")  # stable: ascending triangle index within each tile
+    tile = tile[order]
+    owner = owner[order]
+
+    per_tile = np.bincount(tile, minlength=nt)
+    items_per_tile = -(-per_tile // ITEM)
+    tile_start = np.zeros(nt + 1, np.int64)
+    np.cumsum(items_per_tile, out=tile_start[1:])
+    n_items = int(tile_start[-1])
+    first_in_tile = np.zeros(nt + 1, np.int64)
+    np.cumsum(per_tile, out=first_in_tile[1:])
+    rank = np.arange(m) - first_in_tile[tile]
+    item_tris = np.full((bucket(max(n_items, 1)), ITEM), dummy, np.int32)
+    item_tris[tile_start[tile] + rank // ITEM, rank % ITEM] = owner
+
+    tiles = CameraTiles(
+        planes=jnp.asarray(planes),
+        item_tris=jnp.asarray(item_tris),
+        tile_start=jnp.asarray(tile_start.astype(np.int32)),
+        origin=jnp.asarray(np.asarray(camera.position, np.float32)),
+    )
+    stats = TileStats(nt, n_items, m, int(items_per_tile.max(initial=0)), time.perf_counter() - t0)
+    return tiles, stats
+
+
+def image_blocks(width: int, height: int, offsets: np.ndarray):
+    """Ray blocks covering the whole image for sub-pixel sample offsets [S, 2] (in [0, 1)^2).
+
+    Returns (xy [B, 64, 2] float32, block_tile [B] int32, pixel [B, 64] int32): block b holds sample
+    b % S of every pixel of tile b // S; `pixel` is y * W + x, or -1 for positions outside the image.
+    """
+    offsets = np.asarray(offsets, np.float32).reshape(-1, 2)
+    s = offsets.shape[0]
+    ntx, nty = -(-width // TILE), -(-height // TILE)
+    ly, lx = np.divmod(np.arange(RAYS_PER_BLOCK), TILE)
+    ty, tx = np.divmod(np.arange(ntx * nty), ntx)
+    px = tx[:, None] * TILE + lx[None, :]  # [NT, 64]
+    py = ty[:, None] * TILE + ly[None, :]
+    inside = (px < width) & (py < height)
+    pixel = np.where(inside, py * width + px, -1).astype(np.int32)
+    # Positions outside the image are clamped into it (their results are discarded).
+    cx = np.minimum(px, width - 1)
+    cy = np.minimum(py, height - 1)
+    xy = np.stack([cx, cy], -1)[:, None, :, :] + offsets[None, :, None, :]  # [NT, S, 64, 2]
+    block_tile = np.repeat(np.arange(ntx * nty, dtype=np.int32), s)
+    return (
+        xy.reshape(-1, RAYS_PER_BLOCK, 2).astype(np.float32),
+        block_tile,
+        np.repeat(pixel, s, axis=0).reshape(-1, RAYS_PER_BLOCK),
+    )
+
+
+def pairs_needed(tiles_host_start: np.ndarray, block_tile: np.ndarray) -> int:
+    """(block, item) pairs a query needs: pick `pair_capacity` >= this (host side)."""
+    start = np.asarray(tiles_host_start)
+    bt = np.asarray(block_tile)
+    return int((start[bt + 1] - start[bt]).sum())
+
+
+@partial(jax.jit, static_argnames=("pair_capacity",))
+def camera_closest_hit(
+    geom: Geometry,
+    tiles: CameraTiles,
+    frame: CameraFrame,
+    xy: Float[Array, "B R 2"],
+    block_tile: Int[Array, " B"],
+    pair_capacity: int,
+) -> Hit:
+    """Closest hit of camera rays through image-plane positions `xy`, block b lying in tile `block_tile[b]`.
+
+    Every position of a block must lie in its tile's closed pixel range. `pair_capacity` bounds the (block,
+    item) pairs; if the query needs more (see `pairs_needed`), the rays of the blocks beyond it get
+    STATUS_PAIR_OVERFLOW and no hit, never a wrong one. Returns a `Hit` with [B, R] leaves (normal [B, R, 3]).
+    """
+    b, r = xy.shape[0], xy.shape[1]
+    p = pair_capacity
+    dirs = ray_directions(frame, xy)  # [B, R, 3]
+    n_items = tiles.tile_start[block_tile + 1] - tiles.tile_start[block_tile]
+    ends = jnp.cumsum(n_items)
+    begins = ends - n_items
+    pid = jnp.arange(p, dtype=jnp.int32)
+    pb = jnp.minimum(jnp.searchsorted(ends, pid, side="right"), b - 1).astype(jnp.int32)
+    valid = pid < ends[-1]
+    item = tiles.tile_start[block_tile[pb]] + pid - begins[pb]
+    item = jnp.where(valid, item, 0)
+    tri_ids = jnp.where(valid[:, None], tiles.item_tris[item], tiles.planes.shape[0] - 1)  # [P, C]
+    pl = tiles.planes[tri_ids]  # [P, C, 10]
+    d = dirs[pb]  # [P, R, 3]
+
+    def dots(j):
+        return (
+            pl[:, :, None, j] * d[:, None, :, 0]
+            + pl[:, :, None, j + 1] * d[:, None, :, 1]
+            + pl[:, :, None, j + 2] * d[:, None, :, 2]
+        )
+
+    inv_v = pl[:, :, None, 9]
+    al, be, ga = dots(0) * inv_v, dots(3) * inv_v, dots(6) * inv_v
+    s = al + be + ga
+    hit = (al >= 0) & (be >= 0) & (ga >= 0) & (s > 0) & jnp.isfinite(s)
+    slot = jnp.arange(ITEM, dtype=jnp.int32)[None, :, None]
+    low = (1 << _SLOT_BITS) - 1
+    key = jnp.where(hit, (jax.lax.bitcast_convert_type(s, jnp.int32) & ~low) | (low - slot), 0)
+    key = jnp.max(key, axis=1)  # [P, R]
+    best = jax.ops.segment_max(key, pb, num_segments=b, indices_are_sorted=True)  # [B, R]
+    best = jnp.maximum(best, 0)
+    win = (key == best[pb]) & (key > 0)
+    big = jnp.int32(p)
+    win_p = jax.ops.segment_min(jnp.where(win, pid[:, None], big), pb, num_segments=b, indices_are_sorted=True)
+    found = best > 0
+    win_p = jnp.where(found, jnp.minimum(win_p, p - 1), 0)
+    c = low - (best & low)
+    tri = jnp.where(found, tri_ids[win_p, c], -1)
+
+    # Exact values for the winner, recomputed from its planes.
+    wp = tiles.planes[jnp.maximum(tri, 0)]  # [B, R, 10]
+    dd = dirs
+    a1 = (wp[..., 0] * dd[..., 0] + wp[..., 1] * dd[..., 1] + wp[..., 2] * dd[..., 2]) * wp[..., 9]
+    b1 = (wp[..., 3] * dd[..., 0] + wp[..., 4] * dd[..., 1] + wp[..., 5] * dd[..., 2]) * wp[..., 9]
+    g1 = (wp[..., 6] * dd[..., 0] + wp[..., 7] * dd[..., 1] + wp[..., 8] * dd[..., 2]) * wp[..., 9]
+    ss = jnp.where(found, a1 + b1 + g1, 1.0)
+    inv_s = 1.0 / ss
+    overflow = pid[-1] < ends[-1] - 1  # some pairs were not tested
+    blk_over = overflow & (ends > p)  # blocks with at least one untested item
+    status = jnp.broadcast_to(jnp.where(blk_over, STATUS_PAIR_OVERFLOW, 0)[:, None], (b, r)).astype(jnp.int32)
+    found = found & (status == 0)
+    tri = jnp.where(found, tri, -1)
+    safe = jnp.maximum(tri, 0)
+    return Hit(
+        t=jnp.where(found, inv_s, jnp.inf),
+        tri=tri,
+        obj=jnp.where(found, geom.tri_obj[safe], -1),
+        face=jnp.where(found, geom.tri_face[safe], -1),
+        b1=jnp.where(found, b1 * inv_s, 0.0),
+        b2=jnp.where(found, g1 * inv_s, 0.0),
+        normal=jnp.where(found[..., None], geom.tri_normal[safe], 0.0),
+        status=status,
+        steps=jnp.zeros((b, r), jnp.int32),
+    )
