@@ -31,8 +31,7 @@ def list_builtins() -> list[str]:
 
 def _unknown(name: str) -> SceneError:
     return SceneError(
-        f"unknown scene {name!r}: not a built-in (known: {', '.join(BUILTIN_SCENES)}) "
-        "and not a path to a .toml file"
+        f"unknown scene {name!r}: not a built-in (known: {', '.join(BUILTIN_SCENES)}) and not a path to a .toml file"
     )
 
 

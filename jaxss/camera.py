@@ -44,11 +44,7 @@ def ray_directions(frame: CameraFrame, xy: Float[Array, "... 2"]) -> Float[Array
     """Unit world-space directions through image-plane positions `xy` (pixel units, y down)."""
     sx = 2.0 * xy[..., 0] / frame.size[0] - 1.0
     sy = 1.0 - 2.0 * xy[..., 1] / frame.size[1]
-    d = (
-        frame.forward[None, :] * jnp.ones_like(sx)[..., None]
-        + sx[..., None] * frame.right
-        + sy[..., None] * frame.up
-    )
+    d = frame.forward[None, :] * jnp.ones_like(sx)[..., None] + sx[..., None] * frame.right + sy[..., None] * frame.up
     inv = 1.0 / jnp.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2 + d[..., 2] ** 2)
     return d * inv[..., None]
 

@@ -357,9 +357,7 @@ def test_wrong_types(tmp_path, old, new, fragments):
 
 @pytest.mark.parametrize("fov", ["0", "180", "-5", "200.5"])
 def test_fov_out_of_range(tmp_path, fov):
-    expect_error(
-        write(tmp_path, BASE.replace("fov_deg = 45", f"fov_deg = {fov}")), "camera.fov_deg", fov, "(0, 180)"
-    )
+    expect_error(write(tmp_path, BASE.replace("fov_deg = 45", f"fov_deg = {fov}")), "camera.fov_deg", fov, "(0, 180)")
 
 
 @pytest.mark.parametrize(
@@ -425,8 +423,7 @@ def test_fov_out_of_range(tmp_path, fov):
         ),
         (
             "[[objects]]",
-            '[[objects]]\nname = "twin"\nprimitive = "box"\n[[objects]]\nname = "twin"\n'
-            'primitive = "box"\n[[objects]]',
+            '[[objects]]\nname = "twin"\nprimitive = "box"\n[[objects]]\nname = "twin"\nprimitive = "box"\n[[objects]]',
             ["objects[1].name", "duplicate object name 'twin'", "objects[0]"],
         ),
     ],
@@ -437,9 +434,7 @@ def test_bad_values(tmp_path, old, new, fragments):
 
 
 def test_camera_up_parallel_to_view(tmp_path):
-    text = BASE.replace("look_at = [0, 0, 0]", "look_at = [0, -4, 5]").replace(
-        "up = [0, 1, 0]", "up = [0, 2, 0]"
-    )
+    text = BASE.replace("look_at = [0, 0, 0]", "look_at = [0, -4, 5]").replace("up = [0, 1, 0]", "up = [0, 2, 0]")
     expect_error(write(tmp_path, text), "camera.up", "parallel")
     text = BASE.replace("look_at = [0, 0, 0]", "look_at = [0, 1, 5]")
     expect_error(write(tmp_path, text, "same.toml"), "camera.look_at")
@@ -540,9 +535,7 @@ def test_builtin_scenes_load(name):
                 assert img.dtype == np.float32 and 0.0 <= img.min() and img.max() <= 1.0
     # the camera looks at the geometry: the look-at point lies inside (or near) the scene bounds
     lo, hi = scene.bounds()
-    assert np.all(np.asarray(scene.camera.look_at) >= lo - 1.0) and np.all(
-        np.asarray(scene.camera.look_at) <= hi + 1.0
-    )
+    assert np.all(np.asarray(scene.camera.look_at) >= lo - 1.0) and np.all(np.asarray(scene.camera.look_at) <= hi + 1.0)
     assert get_scene(path).n_triangles == scene.n_triangles
     assert get_scene(str(path)).n_triangles == scene.n_triangles
 
@@ -556,9 +549,7 @@ def test_builtin_scene_contents():
     whitted = get_scene("whitted")
     kinds = {o.material.kind for o in whitted.objects}
     assert {"mirror", "glass"} <= kinds and whitted.max_depth == 5
-    assert any(
-        o.material.texture is not None and o.material.texture.kind == "checker" for o in whitted.objects
-    )
+    assert any(o.material.texture is not None and o.material.texture.kind == "checker" for o in whitted.objects)
     assert next(o for o in whitted.objects if o.material.kind == "glass").material.ior == 1.5
     fence = get_scene("fence")
     assert len(fence.objects) > 10
