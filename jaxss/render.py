@@ -1,0 +1,228 @@
+"""Rendering images from samples: the uniform grid, ray records and timing.
+
+This module owns turning image-plane sample positions into pixels: camera rays through the tile fast path,
+shading, the box filter, ray counts by kind, and compile/run timing (SPEC section 5). Sampling *patterns*
+beyond the uniform grid live with the sampling methods; this module knows nothing of metrics.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.camera import CameraFrame, camera_frame, ray_directions
+from jaxss.camera_tiles import CameraTiles, TileStats, build_camera_tiles, camera_closest_hit, image_blocks
+from jaxss.color import display
+from jaxss.compile import DeviceScene, Effects, HostScene, compile_scene
+from jaxss.scene import Scene
+from jaxss.shading import ShadeConfig, shade
+from jaxss.tracer import TraceConfig, bucket
+
+
+class Prepared(NamedTuple):
+    """A scene made ready for one camera and resolution (host work done once)."""
+
+    scene: Scene
+    dev: DeviceScene
+    effects: Effects
+    host: HostScene
+    tiles: CameraTiles
+    tile_stats: TileStats
+    tile_start: np.ndarray  # host copy, for capacity planning
+    frame: CameraFrame
+    width: int
+    height: int
+
+
+def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceConfig()) -> Prepared:
+    if not (isinstance(width, int) and isinstance(height, int)) or width <= 0 or height <= 0:
+        raise ValueError(f"resolution: width and height must be positive integers, got {width} x {height}")
+    dev, effects, host = compile_scene(scene, trace)
+    tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, width, height)
+    return Prepared(
+        scene,
+        dev,
+        effects,
+        host,
+        tiles,
+        stats,
+        np.asarray(tiles.tile_start),
+        camera_frame(scene.camera, width, height),
+        width,
+        height,
+    )
+
+
+def grid_offsets(spp: int) -> np.ndarray:
+    """Sub-pixel positions of the n x n grid (spp = n * n): ((i + 0.5) / n, (j + 0.5) / n), row-major in j."""
+    n = int(round(np.sqrt(spp)))
+    if n < 1 or n * n != spp:
+        raise ValueError(f"spp: the grid needs a perfect square (1, 4, 9, 16, ...), got {spp}")
+    if n > 8:
+        raise ValueError(f"spp: the grid supports 1 to 64 samples per pixel, got {spp}")
+    c = (np.arange(n) + 0.5) / n
+    jj, ii = np.meshgrid(c, c, indexing="ij")
+    return np.stack([ii.ravel(), jj.ravel()], -1)
+
+
+@partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "n_pixels"))
+def trace_blocks(
+    dev: DeviceScene,
+    tiles: CameraTiles,
+    frame: CameraFrame,
+    xy,
+    block_tile,
+    pixel,
+    *,
+    effects: Effects,
+    pair_capacity: int,
+    config: ShadeConfig,
+    n_pixels: int,
+):
+    """Shade blocks of camera samples and sum them per pixel.
+
+    Returns (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], RayCounts, status OR, features
+    [B, R] leaves). Samples whose `pixel` is -1 are traced but not summed (nor counted).
+    """
+    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+    d = ray_directions(frame, xy).reshape(-1, 3)
+    o = jnp.broadcast_to(frame.origin, d.shape)
+    res = shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+    pix = pixel.reshape(-1)
+    keep = pix >= 0
+    idx = jnp.where(keep, pix, n_pixels)
+    sums = jnp.zeros((n_pixels + 1, 3), res.rgb.dtype).at[idx].add(res.rgb)[:n_pixels]
+    counts = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
+    n_valid = jnp.sum(keep.astype(jnp.int32))
+    rays = res.counts._replace(primary=n_valid)
+    status = jnp.max(jnp.where(keep, res.status, 0))
+    return sums, counts, rays, status, jax.tree.map(lambda x: x.reshape(xy.shape[:2] + x.shape[1:]), res.features)
+
+
+@dataclass
+class RenderResult:
+    """A rendered image and its record."""
+
+    linear: np.ndarray  # [H, W, 3] linear RGB
+    image: np.ndarray  # [H, W, 3] display (sRGB-encoded, clipped) in [0, 1]
+    rays: dict  # rays traced by kind: primary, shadow, reflection, refraction, total
+    rays_per_pixel: float
+    compile_seconds: float
+    run_seconds: float  # median over repeats
+    run_seconds_all: list = field(default_factory=list)
+    status: int = 0
+    extra: dict = field(default_factory=dict)
+
+
+def _time_it(fn, repeats: int):
+    out = fn()
+    jax.block_until_ready(out)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        jax.block_until_ready(out)
+        times.append(time.perf_counter() - t0)
+    return out, times
+
+
+def render_samples(
+    prep: Prepared,
+    offsets: np.ndarray,
+    *,
+    config: ShadeConfig = ShadeConfig(),
+    samples_per_call: int = 4,
+    repeats: int = 1,
+) -> RenderResult:
+    """Render with the same sub-pixel `offsets` [S, 2] in every pixel (box filter = mean of the samples).
+
+    Samples are traced `samples_per_call` at a time (one compiled program for all calls), which bounds memory.
+    Timing: the first call is compile + warm-up; then `repeats` timed runs of the whole frame, median reported.
+    """
+    w, h = prep.width, prep.height
+    offsets = np.asarray(offsets, np.float32).reshape(-1, 2)
+    s = offsets.shape[0]
+    chunk = max(1, min(samples_per_call, s))
+    groups = [offsets[i : i + chunk] for i in range(0, s, chunk)]
+    if groups[-1].shape[0] < chunk:  # pad the last group with repeats of its first sample, masked below
+        pad = np.repeat(groups[-1][:1], chunk - groups[-1].shape[0], axis=0)
+        groups[-1] = np.concatenate([groups[-1], pad])
+    n_real = [min(chunk, s - i) for i in range(0, s, chunk)]
+    calls = []
+    cap = None
+    for g, nr in zip(groups, n_real, strict=True):
+        xy, bt, pix = image_blocks(w, h, g)
+        if nr < chunk:  # blocks of padded samples are not summed
+            which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
+            pix = np.where((which < nr)[:, None], pix, -1)
+        need = int((prep.tile_start[bt + 1] - prep.tile_start[bt]).sum())
+        cap = bucket(max(need, 1)) if cap is None else max(cap, bucket(max(need, 1)))
+        calls.append((jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix)))
+
+    def run_all():
+        outs = [
+            trace_blocks(
+                prep.dev,
+                prep.tiles,
+                prep.frame,
+                xy,
+                bt,
+                pix,
+                effects=prep.effects,
+                pair_capacity=cap,
+                config=config,
+                n_pixels=w * h,
+            )
+            for xy, bt, pix in calls
+        ]
+        return outs
+
+    t0 = time.perf_counter()
+    xy0, bt0, pix0 = calls[0]
+    lowered = trace_blocks.lower(
+        prep.dev,
+        prep.tiles,
+        prep.frame,
+        xy0,
+        bt0,
+        pix0,
+        effects=prep.effects,
+        pair_capacity=cap,
+        config=config,
+        n_pixels=w * h,
+    )
+    lowered.compile()
+    compile_s = time.perf_counter() - t0
+    outs, times = _time_it(run_all, repeats)
+    sums = sum(o[0] for o in outs)
+    cnt = sum(o[1] for o in outs)
+    lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
+    rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in ("primary", "shadow", "reflection", "refraction")}
+    rays["total"] = sum(rays.values())
+    status = 0
+    for o in outs:
+        status |= int(o[3])
+    img = np.asarray(display(jnp.asarray(lin)))
+    return RenderResult(
+        linear=lin,
+        image=img,
+        rays=rays,
+        rays_per_pixel=rays["primary"] / (w * h),
+        compile_seconds=compile_s,
+        run_seconds=float(np.median(times)) if times else float("nan"),
+        run_seconds_all=times,
+        status=status,
+        extra={"pair_capacity": cap, "samples_per_call": chunk},
+    )
+
+
+def render_grid(prep: Prepared, spp: int, **kw) -> RenderResult:
+    """The uniform n x n grid with a box filter (SPEC section 4.1)."""
+    return render_samples(prep, grid_offsets(spp), **kw)
