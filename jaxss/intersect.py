@@ -98,7 +98,8 @@ def triangle(pre: RayPre, v0, v1, v2, t_max):
 
     Returns (hit, t, b1, b2): `t` in (0, t_max] where hit, `inf` elsewhere; (b1, b2) are the barycentric
     weights of v1 and v2 (0 where missed). Edges shared by two triangles are evaluated with the same operands
-    in both, so a ray through an edge or vertex hits at least one of them; zero-area triangles never hit.
+    in both, so a ray through an edge or vertex hits at least one of them. Triangles with a repeated vertex never
+    hit; `jaxss.tracer.build_geometry` collapses every other zero-area triangle onto one vertex.
     """
     ax_ = v0[..., 0] - pre.ox
     ay_ = v0[..., 1] - pre.oy
@@ -141,7 +142,10 @@ def slab(pre: RayPre, lo, hi, t_max):
     """Ray-box test with NaN-free arithmetic (Ize 2013). lo, hi: [..., 3].
 
     Returns (hit, t_near): hit when the ray's span [0, t_max] overlaps the box; an origin inside the box or on
-    its boundary hits with t_near <= 0. Axis-parallel rays and -0.0 components are handled by `safe_inverse`.
+    its boundary hits with t_near <= 0. Axis-parallel rays and -0.0 components are handled by `safe_inverse`:
+    a zero component acts as a tiny step in its sign's direction, so a parallel ray lying exactly on a slab
+    plane counts as inside on one side only. BVH bounds are rounded outward from the geometry, so no surface
+    lies on a box plane and no hit is lost.
     """
     tx0 = (lo[..., 0] - pre.ox) * pre.ix
     tx1 = (hi[..., 0] - pre.ox) * pre.ix

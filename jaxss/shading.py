@@ -259,7 +259,7 @@ def shade(
     feat = None
     for level in range(effects.depth + 1):
         k = o.shape[0]
-        flat = lambda x: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
+        flat = lambda x, k=k: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
         of, df, wf, af = flat(o), flat(d), flat(w), flat(alive)
         hf = jax.tree.map(flat, hits)
         s = _surface(dev, effects, of, df, hf)
@@ -354,7 +354,7 @@ def shade(
         d = cd.reshape(m, n, 3)
         w = jnp.concatenate(children_w).reshape(m, n, 3)
         alive = ca.reshape(m, n)
-        hits = jax.tree.map(lambda x: x.reshape((m, n) + x.shape[1:]), h)
+        hits = jax.tree.map(lambda x, m=m: x.reshape((m, n) + x.shape[1:]), h)
     rgb = jnp.maximum(rgb, 0.0)
     counts = RayCounts(jnp.int32(n), n_shadow, n_refl, n_refr)
     return ShadeResult(rgb, feat, counts, status)
