@@ -27,6 +27,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from jaxss import intersect as ix
 from jaxss.camera import CameraFrame, project_points, ray_directions
 from jaxss.scene import Camera
 from jaxss.tracer import Geometry, Hit, bucket
@@ -205,7 +206,10 @@ def camera_closest_hit(
     ends = jnp.cumsum(n_items)
     begins = ends - n_items
     pid = jnp.arange(p, dtype=jnp.int32)
-    pb = jnp.minimum(jnp.searchsorted(ends, pid, side="right"), b - 1).astype(jnp.int32)
+    # Block of each pair: a marker at every block's first pair, then a prefix sum (empty blocks share their
+    # successor's marker position, so pairs go to the last of them, the one that owns them). Loop-free.
+    marks = jnp.zeros((p,), jnp.int32).at[begins].add(1, mode="drop")
+    pb = jnp.clip(jnp.cumsum(marks) - 1, 0, b - 1).astype(jnp.int32)
     valid = pid < ends[-1]
     item = tiles.tile_start[block_tile[pb]] + pid - begins[pb]
     item = jnp.where(valid, item, 0)
@@ -238,14 +242,24 @@ def camera_closest_hit(
     c = low - (best & low)
     tri = jnp.where(found, tri_ids[win_p, c], -1)
 
-    # Exact values for the winner, recomputed from its planes.
-    wp = tiles.planes[jnp.maximum(tri, 0)]  # [B, R, 10]
+    # The shared-origin test decides hit or miss (watertight), but its t and barycentrics are poorly
+    # conditioned for triangles that subtend a tiny angle. Recompute them for the winner with the watertight
+    # ray-triangle kernel, the same arithmetic as the BVH path, so both report identical values.
+    tv = geom.tri_verts[jnp.maximum(tri, 0)]  # [B, R, 3, 3]
+    pre = ix.precompute(jnp.broadcast_to(tiles.origin, dirs.shape), dirs)
+    ok, t_w, b1_w, b2_w = ix.triangle(pre, tv[..., 0, :], tv[..., 1, :], tv[..., 2, :], jnp.inf)
+    # Where the kernel disagrees (a ray through an edge, decided the other way), fall back to the tile values.
+    wp = tiles.planes[jnp.maximum(tri, 0)]
     dd = dirs
     a1 = (wp[..., 0] * dd[..., 0] + wp[..., 1] * dd[..., 1] + wp[..., 2] * dd[..., 2]) * wp[..., 9]
     b1 = (wp[..., 3] * dd[..., 0] + wp[..., 4] * dd[..., 1] + wp[..., 5] * dd[..., 2]) * wp[..., 9]
     g1 = (wp[..., 6] * dd[..., 0] + wp[..., 7] * dd[..., 1] + wp[..., 8] * dd[..., 2]) * wp[..., 9]
     ss = jnp.where(found, a1 + b1 + g1, 1.0)
+    ss = jnp.where(ss > 0, ss, 1.0)
     inv_s = 1.0 / ss
+    t_out = jnp.where(ok, t_w, inv_s)
+    b1_out = jnp.where(ok, b1_w, b1 * inv_s)
+    b2_out = jnp.where(ok, b2_w, g1 * inv_s)
     overflow = pid[-1] < ends[-1] - 1  # some pairs were not tested
     blk_over = overflow & (ends > p)  # blocks with at least one untested item
     status = jnp.broadcast_to(jnp.where(blk_over, STATUS_PAIR_OVERFLOW, 0)[:, None], (b, r)).astype(jnp.int32)
@@ -253,12 +267,12 @@ def camera_closest_hit(
     tri = jnp.where(found, tri, -1)
     safe = jnp.maximum(tri, 0)
     return Hit(
-        t=jnp.where(found, inv_s, jnp.inf),
+        t=jnp.where(found, t_out, jnp.inf),
         tri=tri,
         obj=jnp.where(found, geom.tri_obj[safe], -1),
         face=jnp.where(found, geom.tri_face[safe], -1),
-        b1=jnp.where(found, b1 * inv_s, 0.0),
-        b2=jnp.where(found, g1 * inv_s, 0.0),
+        b1=jnp.where(found, b1_out, 0.0),
+        b2=jnp.where(found, b2_out, 0.0),
         normal=jnp.where(found[..., None], geom.tri_normal[safe], 0.0),
         status=status,
         steps=jnp.zeros((b, r), jnp.int32),

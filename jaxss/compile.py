@@ -76,7 +76,6 @@ class DeviceScene(NamedTuple):
 
     geom: Geometry
     # per triangle (triangle order), for shading
-    tri_verts: Float[Array, "T 3 3"]  # corners in float32, to place hit points by barycentrics
     uv: Float[Array, "T 3 2"]
     vnormal: Float[Array, "T 3 3"]  # per-corner shading normals (the geometric normal when flat)
     # per object
@@ -218,7 +217,6 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
     lo, hi = scene.bounds()
     dev = DeviceScene(
         geom=geom,
-        tri_verts=jnp.asarray(_pad(vertices[faces_a].astype(np.float32).reshape(-1, 3, 3), tp)),
         uv=jnp.asarray(_pad(uv_a.astype(np.float32), tp)),
         vnormal=jnp.asarray(_pad(vn_a.astype(np.float32), tp)),
         obj_material=jnp.asarray(_pad(np.arange(len(mats), dtype=np.int32), n_obj)),

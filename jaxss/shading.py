@@ -121,7 +121,7 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
     b0 = (1.0 - hit.b1 - hit.b2)[..., None]
     # The hit point from barycentrics, not o + t d: its error is then a few ulps of the vertex coordinates,
     # which is what the origin offset of secondary rays is scaled for (Waechter and Binder 2019).
-    tv = dev.tri_verts[tri]
+    tv = dev.geom.tri_verts[tri]
     p = tv[..., 0, :] * b0 + tv[..., 1, :] * hit.b1[..., None] + tv[..., 2, :] * hit.b2[..., None]
     p = jnp.where(found[..., None], p, o)
     ng = hit.normal

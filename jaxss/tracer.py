@@ -61,6 +61,7 @@ class Geometry(NamedTuple):
     root_lo: Float[Array, " 3"]
     root_hi: Float[Array, " 3"]
     tris: Float[Array, "Ts 10"]
+    tri_verts: Float[Array, "T 3 3"]  # triangle order: corners (collapsed when degenerate), float32
     tri_obj: Int[Array, " T"]  # triangle order
     tri_face: Int[Array, " T"]
     tri_normal: Float[Array, "T 3"]  # unit geometric normal, (v1 - v0) x (v2 - v0); zero when degenerate
@@ -157,6 +158,7 @@ def build_geometry(
         root_lo=jnp.asarray(bvh.lo[0]),
         root_hi=jnp.asarray(bvh.hi[0]),
         tris=jnp.asarray(tris),
+        tri_verts=jnp.asarray(pad(np.stack([a32, b32, c32], axis=1), tp)),
         tri_obj=jnp.asarray(pad(np.asarray(obj_ids, np.int32), tp, -1)),
         tri_face=jnp.asarray(pad(np.asarray(face_ids, np.int32), tp, -1)),
         tri_normal=jnp.asarray(pad(nrm, tp)),

@@ -1,0 +1,83 @@
+"""End to end: every built-in scene renders finite images; the command line writes PNG + JSON or fails clearly."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxss.builtins import get_scene, list_builtins
+from jaxss.cli import main
+from jaxss.render import grid_offsets, prepare, render_grid
+
+
+@pytest.mark.parametrize("name", list_builtins())
+def test_every_builtin_scene_renders(name):
+    prep = prepare(get_scene(name), 24, 16)
+    res = render_grid(prep, 1)
+    assert res.linear.shape == (16, 24, 3) and res.image.shape == (16, 24, 3)
+    assert np.all(np.isfinite(res.linear)) and np.all(res.linear >= 0)
+    assert 0.0 <= res.image.min() and res.image.max() <= 1.0
+    assert res.status == 0
+    assert res.rays["primary"] == 24 * 16
+    # Not a blank frame: the scene is in view.
+    assert res.image.std() > 0.01
+    assert (res.rays["shadow"] > 0) == prep.effects.any_shadows
+    assert (res.rays["reflection"] > 0) <= prep.effects.reflection
+
+
+def test_grid_offsets():
+    np.testing.assert_allclose(grid_offsets(1), [[0.5, 0.5]])
+    g = grid_offsets(4)
+    np.testing.assert_allclose(sorted(map(tuple, g)), [(0.25, 0.25), (0.25, 0.75), (0.75, 0.25), (0.75, 0.75)])
+    for bad in (0, 2, 3, 81):
+        with pytest.raises(ValueError, match="spp"):
+            grid_offsets(bad)
+
+
+def test_more_samples_converge_on_an_edge():
+    """A 4-spp grid lies between the 1-spp image and the 16-spp image on silhouette pixels."""
+    prep = prepare(get_scene("fence"), 32, 32)
+    i1, i4, i16 = (render_grid(prep, s).linear for s in (1, 4, 16))
+    e1, e4 = np.abs(i1 - i16).mean(), np.abs(i4 - i16).mean()
+    assert e4 < e1
+
+
+def test_cli_render_writes_png_and_record(tmp_path, capsys):
+    out = tmp_path / "img.png"
+    rc = main(["render", "fence", "--spp", "4", "--width", "16", "--height", "16", "--out", str(out)])
+    assert rc == 0 and out.exists()
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["rays"]["primary"] == 16 * 16 * 4
+    assert {"device", "jax", "commit", "compile_seconds", "run_seconds"} <= rec.keys()
+    assert sorted(rec["rays"]) == ["primary", "reflection", "refraction", "shadow", "total"]
+    assert not list(tmp_path.glob(".*.tmp"))
+    from PIL import Image
+
+    assert Image.open(out).size == (16, 16)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["render", "nope"], "unknown scene 'nope'"),
+        (["render", "fence", "--spp", "3"], "perfect square"),
+        (["render", "fence", "--out", "x.jpg"], "--out"),
+        (["render", "missing.toml"], "missing.toml"),
+    ],
+)
+def test_cli_bad_input_is_one_clear_line(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_cli_list(capsys):
+    assert main(["render", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in list_builtins():
+        assert name in out
