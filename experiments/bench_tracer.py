@@ -1,0 +1,191 @@
+"""Tracer throughput on the bunny scene: camera, shadow and incoherent rays, beside embreex when installed.
+
+Usage:  python experiments/bench_tracer.py [--size 512] [--repeats 5] [--rays N] [--json out/bench_tracer.json]
+
+Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) for:
+  camera     closest hit of one ray per pixel centre: the tile fast path end to end (host binning, transfer,
+             trace) and the trace alone; the BVH on the same rays for reference
+  shadow     any hit from the camera hits towards the point light (BVH)
+  incoherent closest hit of random rays (origins uniform in the scene bounds, directions uniform) (BVH)
+and embreex (one thread, `pip install .[bench]`) on the same rays, with the agreement of the hits.
+Performance claims are ratios from one run on one machine; the header names device, JAX version and commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss import intersect as ix
+from jaxss import provenance
+from jaxss.builtins import get_scene
+from jaxss.camera import camera_frame, ray_directions
+from jaxss.camera_tiles import build_camera_tiles, camera_closest_hit, image_blocks, pairs_needed
+from jaxss.compile import compile_scene
+from jaxss.tracer import any_hit, bucket, closest_hit
+
+
+def median_time(fn, repeats):
+    out = fn()
+    jax.block_until_ready(out)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        jax.block_until_ready(out)
+        ts.append(time.perf_counter() - t0)
+    return out, float(np.median(ts)), ts
+
+
+def compile_time(jitted, *args, **kw):
+    t0 = time.perf_counter()
+    jitted.lower(*args, **kw).compile()
+    return time.perf_counter() - t0
+
+
+def embree_scene(vertices, faces):
+    try:
+        from embreex import rtcore_scene as rtcs
+        from embreex.mesh_construction import TriangleMesh
+    except ImportError:
+        return None
+    sc = rtcs.EmbreeScene()
+    TriangleMesh(sc, vertices[faces].astype(np.float32))
+    return sc
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scene", default="bunny")
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--rays", type=int, default=None, help="incoherent rays (default size * size)")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args(argv)
+    w = h = args.size
+    print(f"# tracer benchmark: {args.scene} at {w}x{h}, median of {args.repeats}")
+    print(f"# {provenance.banner()}")
+    scene = get_scene(args.scene)
+    t0 = time.perf_counter()
+    dev, effects, host = compile_scene(scene)
+    print(
+        f"# {host.n_triangles} triangles, BVH {host.n_nodes} nodes depth {host.bvh_depth}, "
+        f"build {host.bvh_seconds:.2f} s (scene compile {time.perf_counter() - t0:.2f} s)"
+    )
+    geom = dev.geom
+    emb = embree_scene(host.vertices, host.faces)
+    rows = []
+
+    def row(kind, impl, n, secs, extra=""):
+        rows.append({"kind": kind, "impl": impl, "rays": n, "seconds": secs, "mrays_s": n / secs / 1e6})
+        print(f"{kind:11s} {impl:34s} {n:9d} rays {secs * 1e3:9.2f} ms {n / secs / 1e6:8.3f} Mrays/s {extra}")
+
+    # --- camera rays -------------------------------------------------------------------------------------
+    frame = camera_frame(scene.camera, w, h)
+    offsets = np.array([[0.5, 0.5]])
+    xy_np, bt_np, pix_np = image_blocks(w, h, offsets)
+    tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
+    cap = bucket(pairs_needed(np.asarray(tiles.tile_start), bt_np))
+    xy, bt = jnp.asarray(xy_np), jnp.asarray(bt_np)
+    c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt, cap)
+    print(f"# camera tiles: {stats.n_items} items, {stats.n_pairs_listed} (tile, triangle) entries, compile {c_s:.2f} s")
+    valid = pix_np.ravel() >= 0
+    n_cam = int(valid.sum())
+
+    def camera_end_to_end():
+        tl, _ = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
+        return camera_closest_hit(geom, tl, frame, jnp.asarray(xy_np), jnp.asarray(bt_np), cap)
+
+    cam_hit, s_e2e, _ = median_time(camera_end_to_end, args.repeats)
+    row("camera", "jaxss tiles, end to end", n_cam, s_e2e)
+    _, s_tr, _ = median_time(lambda: camera_closest_hit(geom, tiles, frame, xy, bt, cap), args.repeats)
+    row("camera", "jaxss tiles, trace only", n_cam, s_tr)
+    dirs = ray_directions(frame, xy).reshape(-1, 3)
+    orig = jnp.broadcast_to(frame.origin, dirs.shape)
+    c_b = compile_time(closest_hit, geom, orig, dirs)
+    bvh_cam, s_bvh, _ = median_time(lambda: closest_hit(geom, orig, dirs), args.repeats)
+    row("camera", "jaxss BVH closest_hit", n_cam, s_bvh, f"(compile {c_b:.1f} s)")
+    tri_tiles = np.asarray(cam_hit.tri).ravel()[valid]
+    o_np, d_np = np.asarray(orig)[valid], np.asarray(dirs)[valid]
+    if emb is not None:
+        res, s_emb, _ = median_time(lambda: emb.run(o_np, d_np, output=1), args.repeats)
+        row("camera", "embreex (1 thread)", n_cam, s_emb)
+        prim = res["primID"]
+        print(
+            f"#   agreement with embreex: hit/miss {np.mean((prim >= 0) == (tri_tiles >= 0)) * 100:.3f}%, "
+            f"triangle {np.mean(prim == tri_tiles) * 100:.3f}%"
+        )
+    print(f"#   tiles vs BVH: triangle {np.mean(np.asarray(bvh_cam.tri)[valid] == tri_tiles) * 100:.3f}%")
+
+    # --- shadow rays from the camera hits towards the first point light ---------------------------------
+    lights = [i for i, lt in enumerate(scene.lights) if lt.kind == "point"]
+    if lights:
+        lp = jnp.asarray(np.asarray(scene.lights[lights[0]].position, np.float32))
+        hit = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), cam_hit)
+        found = hit.tri >= 0
+        tv = geom.tri_verts[jnp.maximum(hit.tri, 0)]
+        b0 = (1 - hit.b1 - hit.b2)[:, None]
+        p = tv[:, 0] * b0 + tv[:, 1] * hit.b1[:, None] + tv[:, 2] * hit.b2[:, None]
+        n = hit.normal * jnp.where((jnp.sum(hit.normal * dirs, -1) < 0), 1.0, -1.0)[:, None]
+        so = ix.offset_origin(p, n)
+        to_l = lp - so
+        dist = jnp.sqrt(jnp.sum(to_l * to_l, -1))
+        sd = to_l / jnp.where(dist > 0, dist, 1.0)[:, None]
+        active = found & jnp.asarray(valid)
+        tmax = dist * (1 - 1e-5)
+        c_a = compile_time(any_hit, geom, so, sd, tmax, active)
+        (occ, _), s_sh, _ = median_time(lambda: any_hit(geom, so, sd, tmax, active), args.repeats)
+        n_sh = int(active.sum())
+        row("shadow", "jaxss BVH any_hit", n_sh, s_sh, f"(compile {c_a:.1f} s)")
+        if emb is not None:
+            act = np.asarray(active)
+            so_np, sd_np, tm_np = np.asarray(so)[act], np.asarray(sd)[act], np.asarray(tmax)[act]
+            occ_e, s_e, _ = median_time(lambda: emb.run(so_np, sd_np, dists=tm_np.copy(), query="OCCLUDED"), args.repeats)
+            row("shadow", "embreex (1 thread)", n_sh, s_e)
+            print(f"#   agreement with embreex: {np.mean((occ_e >= 0) == np.asarray(occ)[act]) * 100:.3f}%")
+
+    # --- incoherent rays ---------------------------------------------------------------------------------
+    n_inc = args.rays or w * h
+    lo, hi = scene.bounds()
+    rng = np.random.default_rng(0)
+    io = rng.uniform(lo, hi, (n_inc, 3)).astype(np.float32)
+    idr = rng.normal(size=(n_inc, 3))
+    idr = (idr / np.linalg.norm(idr, axis=1, keepdims=True)).astype(np.float32)
+    io_j, id_j = jnp.asarray(io), jnp.asarray(idr)
+    c_i = compile_time(closest_hit, geom, io_j, id_j)
+    inc, s_inc, _ = median_time(lambda: closest_hit(geom, io_j, id_j), args.repeats)
+    row("incoherent", "jaxss BVH closest_hit", n_inc, s_inc, f"(compile {c_i:.1f} s)")
+    print(f"#   mean traversal steps {float(inc.steps.mean()):.1f}, max {int(inc.steps.max())}")
+    if emb is not None:
+        res, s_e, _ = median_time(lambda: emb.run(io, idr, output=1), args.repeats)
+        row("incoherent", "embreex (1 thread)", n_inc, s_e)
+        print(f"#   agreement with embreex: triangle {np.mean(res['primID'] == np.asarray(inc.tri)) * 100:.3f}%")
+
+    by = {(r["kind"], r["impl"]): r for r in rows}
+    if emb is not None:
+        print("# ratios to embreex (same rays, this run):")
+        for kind, impl in [
+            ("camera", "jaxss tiles, end to end"),
+            ("camera", "jaxss tiles, trace only"),
+            ("shadow", "jaxss BVH any_hit"),
+            ("incoherent", "jaxss BVH closest_hit"),
+        ]:
+            if (kind, impl) in by and (kind, "embreex (1 thread)") in by:
+                ratio = by[(kind, impl)]["mrays_s"] / by[(kind, "embreex (1 thread)")]["mrays_s"]
+                print(f"#   {kind:11s} {impl:30s} {ratio:6.2f}x embreex")
+    if args.json:
+        from jaxss import atomic
+
+        atomic.write_json(args.json, {"rows": rows, **provenance.record(), "size": args.size, "scene": args.scene})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
