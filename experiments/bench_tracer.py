@@ -95,7 +95,9 @@ def main(argv=None):
     cap = bucket(pairs_needed(np.asarray(tiles.tile_start), bt_np))
     xy, bt = jnp.asarray(xy_np), jnp.asarray(bt_np)
     c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt, cap)
-    print(f"# camera tiles: {stats.n_items} items, {stats.n_pairs_listed} (tile, triangle) entries, compile {c_s:.2f} s")
+    print(
+        f"# camera tiles: {stats.n_items} items, {stats.n_pairs_listed} (tile, triangle) entries, compile {c_s:.2f} s"
+    )
     valid = pix_np.ravel() >= 0
     n_cam = int(valid.sum())
 
@@ -147,7 +149,9 @@ def main(argv=None):
         if emb is not None:
             act = np.asarray(active)
             so_np, sd_np, tm_np = np.asarray(so)[act], np.asarray(sd)[act], np.asarray(tmax)[act]
-            occ_e, s_e, _ = median_time(lambda: emb.run(so_np, sd_np, dists=tm_np.copy(), query="OCCLUDED"), args.repeats)
+            occ_e, s_e, _ = median_time(
+                lambda: emb.run(so_np, sd_np, dists=tm_np.copy(), query="OCCLUDED"), args.repeats
+            )
             row("shadow", "embreex (1 thread)", n_sh, s_e)
             print(f"#   agreement with embreex: {np.mean((occ_e >= 0) == np.asarray(occ)[act]) * 100:.3f}%")
 

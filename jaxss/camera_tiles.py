@@ -34,8 +34,8 @@ from jaxss.tracer import Geometry, Hit, bucket
 
 TILE = 8  # tile edge in pixels
 RAYS_PER_BLOCK = TILE * TILE
-ITEM = 32  # triangles per work item
-_SLOT_BITS = 5  # log2(ITEM): the slot index lives in the low bits of the packed key
+ITEM = 16  # triangles per work item
+_SLOT_BITS = 4  # log2(ITEM): the slot index lives in the low bits of the packed key
 _MARGIN_PX = 1e-3
 
 STATUS_PAIR_OVERFLOW = 4
@@ -45,7 +45,7 @@ class CameraTiles(NamedTuple):
     """Per-camera tile lists (traced arrays). T triangles (+1 dummy row), I items, NT tiles."""
 
     planes: Float[Array, "T1 10"]  # b x c, c x a, a x b (camera-relative), 1 / V; the last row never hits
-    item_tris: Int[Array, "I 32"]  # triangle index per slot; padding slots name the dummy row
+    item_tris: Int[Array, "I C"]  # triangle index per slot; padding slots name the dummy row
     tile_start: Int[Array, " NT1"]  # items of tile k are [tile_start[k], tile_start[k + 1])
     origin: Float[Array, " 3"]
 
@@ -73,27 +73,23 @@ def build_camera_tiles(
     ntx, nty = -(-width // TILE), -(-height // TILE)
     nt = ntx * nty
 
-    # Edge-plane normals, camera relative. Each undirected edge is computed once (lower vertex first) and
-    # negated for the other direction, so twin edges carry bit-for-bit opposite normals.
+    # Edge-plane normals, camera relative, in float64. NumPy rounds each product separately (no fused
+    # multiply-add), so the cross product of an edge's two vertices is exactly negated when they swap: twin
+    # edges of neighbouring triangles carry bit-for-bit opposite normals, in float64 and after rounding.
     rel = v - np.asarray(camera.position, np.float64)
-    ia, ib, ic = f[:, 0], f[:, 1], f[:, 2]
-
-    def edge(p, q):
-        lo_first = p < q
-        a = np.where(lo_first, p, q)
-        b = np.where(lo_first, q, p)
-        cr = np.cross(rel[a], rel[b])
-        return np.where(lo_first[:, None], cr, -cr)
-
-    n_bc, n_ca, n_ab = edge(ib, ic), edge(ic, ia), edge(ia, ib)
-    vol = np.einsum("ij,ij->i", rel[ia], n_bc)
+    ra, rb, rc = rel[f[:, 0]], rel[f[:, 1]], rel[f[:, 2]]
     planes = np.zeros((bucket(n) + 1, 10), np.float32)
+    for col, (p, q) in zip((0, 3, 6), ((rb, rc), (rc, ra), (ra, rb)), strict=True):
+        planes[:n, col + 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
+        planes[:n, col + 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
+        planes[:n, col + 2] = p[:, 0] * q[:, 1] - p[:, 1] * q[:, 0]
+    n_bc0 = rb[:, 1] * rc[:, 2] - rb[:, 2] * rc[:, 1]
+    n_bc1 = rb[:, 2] * rc[:, 0] - rb[:, 0] * rc[:, 2]
+    n_bc2 = rb[:, 0] * rc[:, 1] - rb[:, 1] * rc[:, 0]
+    vol = ra[:, 0] * n_bc0 + ra[:, 1] * n_bc1 + ra[:, 2] * n_bc2
     ok = (vol != 0) & np.isfinite(vol)
-    inv_v = np.where(ok, 1.0 / np.where(ok, vol, 1.0), 0.0)
-    planes[:n, 0:3] = n_bc
-    planes[:n, 3:6] = n_ca
-    planes[:n, 6:9] = n_ab
-    planes[:n, 9] = inv_v
+    with np.errstate(over="ignore"):
+        planes[:n, 9] = np.where(ok, 1.0 / np.where(ok, vol, 1.0), 0.0)
     # A triangle whose float32 1/V under- or overflows cannot be tested reliably this way: it is dropped.
     bad = ~np.isfinite(planes[:n, 9]) | (planes[:n, 9] == 0)
     planes[:n][bad] = 0.0
@@ -101,14 +97,17 @@ def build_camera_tiles(
 
     # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
     x, y, z = project_points(camera, width, height, v)
-    tx_, ty_, tz_ = x[f], y[f], z[f]
-    front = (tz_ > 0).all(1)
-    behind = (tz_ <= 0).all(1)
+    fa, fb, fc = f[:, 0], f[:, 1], f[:, 2]
+    za, zb, zc = z[fa], z[fb], z[fc]
+    front = (za > 0) & (zb > 0) & (zc > 0)
+    behind = (za <= 0) & (zb <= 0) & (zc <= 0)
     keep = ~behind & ~bad
-    xmin = np.where(front, tx_.min(1), -np.inf)
-    xmax = np.where(front, tx_.max(1), np.inf)
-    ymin = np.where(front, ty_.min(1), -np.inf)
-    ymax = np.where(front, ty_.max(1), np.inf)
+    xa, xb, xc = x[fa], x[fb], x[fc]
+    ya, yb, yc = y[fa], y[fb], y[fc]
+    xmin = np.where(front, np.minimum(np.minimum(xa, xb), xc), -np.inf)
+    xmax = np.where(front, np.maximum(np.maximum(xa, xb), xc), np.inf)
+    ymin = np.where(front, np.minimum(np.minimum(ya, yb), yc), -np.inf)
+    ymax = np.where(front, np.maximum(np.maximum(ya, yb), yc), np.inf)
     keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
     keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
     # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
@@ -125,7 +124,9 @@ def build_camera_tiles(
     owner = np.repeat(tri, cnt)
     wxr = np.repeat(wx, cnt)
     tile = (y0[owner] + k // wxr) * ntx + (x0[owner] + k % wxr)
-    order = np.argsort(tile, kind="stable")  # stable: ascending triangle index within each tile
+    # Stable, so triangles stay in ascending index order within each tile; 16-bit keys sort by radix.
+    key = tile.astype(np.uint16) if nt <= 1 << 16 else tile
+    order = np.argsort(key, kind="stable")
     tile = tile[order]
     owner = owner[order]
 
