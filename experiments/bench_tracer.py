@@ -14,10 +14,8 @@ Performance claims are ratios from one run on one machine; the header names devi
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -172,6 +170,19 @@ def main(argv=None):
         row("incoherent", "embreex (1 thread)", n_inc, s_e)
         print(f"#   agreement with embreex: triangle {np.mean(res['primID'] == np.asarray(inc.tri)) * 100:.3f}%")
 
+    # A harder incoherent set: origins inside the largest object's bounds (the mesh, not the floor).
+    big = max(scene.objects, key=lambda o: o.n_triangles)
+    blo, bhi = big.vertices.min(0), big.vertices.max(0)
+    io2 = rng.uniform(blo, bhi, (n_inc, 3)).astype(np.float32)
+    io2_j = jnp.asarray(io2)
+    inc2, s_inc2, _ = median_time(lambda: closest_hit(geom, io2_j, id_j), args.repeats)
+    row("incoherent", f"jaxss BVH, origins in {big.name} box", n_inc, s_inc2)
+    print(f"#   mean traversal steps {float(inc2.steps.mean()):.1f}, max {int(inc2.steps.max())}")
+    if emb is not None:
+        res, s_e, _ = median_time(lambda: emb.run(io2, idr, output=1), args.repeats)
+        row("incoherent", f"embreex, origins in {big.name} box", n_inc, s_e)
+        print(f"#   agreement with embreex: triangle {np.mean(res['primID'] == np.asarray(inc2.tri)) * 100:.3f}%")
+
     by = {(r["kind"], r["impl"]): r for r in rows}
     if emb is not None:
         print("# ratios to embreex (same rays, this run):")
@@ -180,9 +191,11 @@ def main(argv=None):
             ("camera", "jaxss tiles, trace only"),
             ("shadow", "jaxss BVH any_hit"),
             ("incoherent", "jaxss BVH closest_hit"),
+            ("incoherent", f"jaxss BVH, origins in {big.name} box"),
         ]:
-            if (kind, impl) in by and (kind, "embreex (1 thread)") in by:
-                ratio = by[(kind, impl)]["mrays_s"] / by[(kind, "embreex (1 thread)")]["mrays_s"]
+            ref = f"embreex, origins in {big.name} box" if "origins" in impl else "embreex (1 thread)"
+            if (kind, impl) in by and (kind, ref) in by:
+                ratio = by[(kind, impl)]["mrays_s"] / by[(kind, ref)]["mrays_s"]
                 print(f"#   {kind:11s} {impl:30s} {ratio:6.2f}x embreex")
     if args.json:
         from jaxss import atomic

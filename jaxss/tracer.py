@@ -23,6 +23,8 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxss import intersect as ix
 from jaxss.bvh import BVH, build_bvh
 
+# While loops in one BVH query (the wavefront's wide phase and its narrow tail phase).
+LOOPS_PER_QUERY = 2
 # Status bits reported per ray.
 STATUS_STACK_OVERFLOW = 1
 STATUS_STEP_LIMIT = 2
@@ -337,8 +339,27 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh, lanes)
         return ray, nxt, rows, lanes, outs
 
+    # Phase 1: the full pool, while rays wait in the queue or many lanes are busy. Phase 2: the stragglers
+    # (a few long traversals) move to a pool of 1/8 the size, so the tail costs 1/8 per iteration.
+    # Small batches (under 256 lanes) keep one pool, but still run two loops so every query has the same
+    # structure.
+    small = b // 8 if b >= 256 else b
+
+    def cond_wide(carry):
+        return (carry[1] < n_act) | (jnp.sum((carry[0] >= 0).astype(jnp.int32)) > small)
+
     carry = (ray0, jnp.minimum(jnp.int32(b), n_act), rows0, lanes0, outs0)
-    outs = jax.lax.while_loop(cond, body, carry)[-1][:n]
+    ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond_wide, body, carry)
+    if small < b:
+        busy = ray >= 0
+        slot = jnp.where(busy, jnp.cumsum(busy.astype(jnp.int32)) - 1, small)
+        shrink = lambda x, fill: jnp.full((small,) + x.shape[1:], fill, x.dtype).at[slot].set(x, mode="drop")  # noqa: E731
+        ray = shrink(ray, -1)
+        rows = shrink(rows, 0)
+        lanes = jax.tree.map(lambda x: shrink(x, 0), lanes)
+        lanes = lanes._replace(node=jnp.where(ray >= 0, lanes.node, -1))
+    ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond, body, (ray, nxt, rows, lanes, outs))
+    outs = outs[:n]
     outs = jnp.zeros_like(outs).at[perm].set(outs)
     i32 = jnp.int32
     return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2], outs[:, 3], outs[:, 4].astype(i32), outs[:, 5].astype(i32)

@@ -13,7 +13,7 @@ from jaxss import primitives
 from jaxss.compile import compile_scene, derive_effects
 from jaxss.scene import Camera, Light, Material, Object, Scene
 from jaxss.shading import _fresnel_refract, reflect, shade
-from jaxss.tracer import closest_hit
+from jaxss.tracer import LOOPS_PER_QUERY, closest_hit
 
 
 def plane_scene(material, lights, background=(0.0, 0.0, 0.0), extra=(), max_depth=2, ambient=(0, 0, 0)):
@@ -127,7 +127,9 @@ def _count_loops(scene):
     xy, bt, pix = image_blocks(16, 16, np.array([[0.5, 0.5]]))
     fn = functools.partial(trace_blocks, effects=prep.effects, pair_capacity=1024, config=ShadeConfig(), n_pixels=256)
     jaxpr = jax.make_jaxpr(fn)(prep.dev, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix))
-    return count_while_loops(jaxpr.jaxpr), prep.effects
+    loops = count_while_loops(jaxpr.jaxpr)
+    assert loops % LOOPS_PER_QUERY == 0
+    return loops // LOOPS_PER_QUERY, prep.effects
 
 
 def count_while_loops(jaxpr) -> int:
@@ -147,7 +149,7 @@ def count_while_loops(jaxpr) -> int:
 
 
 def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for_it():
-    """Counted from the lowered program itself: every BVH traversal is one while loop."""
+    """Counted from the traced program itself: every BVH query is LOOPS_PER_QUERY while loops."""
     diffuse = Material("phong", color=(0.5, 0.5, 0.5))
     shadowless = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=False)])
     shadowed = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=True)])
