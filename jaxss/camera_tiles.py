@@ -152,13 +152,18 @@ def build_camera_tiles(
 
 
 def image_blocks(width: int, height: int, offsets: np.ndarray):
-    """Ray blocks covering the whole image for sub-pixel sample offsets [S, 2] (in [0, 1)^2).
+    """Ray blocks covering the whole image for sub-pixel sample offsets in [0, 1)^2: the same [S, 2] in
+    every pixel, or per pixel [H * W, S, 2] (row-major pixels).
 
     Returns (xy [B, 64, 2] float32, block_tile [B] int32, pixel [B, 64] int32): block b holds sample
     b % S of every pixel of tile b // S; `pixel` is y * W + x, or -1 for positions outside the image.
     """
-    offsets = np.asarray(offsets, np.float32).reshape(-1, 2)
-    s = offsets.shape[0]
+    offsets = np.asarray(offsets, np.float32)
+    per_pixel = offsets.ndim == 3
+    if per_pixel and offsets.shape[0] != width * height:
+        raise ValueError(f"offsets: expected [{width * height}, S, 2] per-pixel offsets, got {offsets.shape}")
+    offsets = offsets if per_pixel else offsets.reshape(-1, 2)
+    s = offsets.shape[-2]
     ntx, nty = -(-width // TILE), -(-height // TILE)
     ly, lx = np.divmod(np.arange(RAYS_PER_BLOCK), TILE)
     ty, tx = np.divmod(np.arange(ntx * nty), ntx)
@@ -169,7 +174,12 @@ def image_blocks(width: int, height: int, offsets: np.ndarray):
     # Positions outside the image are clamped into it (their results are discarded).
     cx = np.minimum(px, width - 1)
     cy = np.minimum(py, height - 1)
-    xy = np.stack([cx, cy], -1)[:, None, :, :] + offsets[None, :, None, :]  # [NT, S, 64, 2]
+    base = np.stack([cx, cy], -1).astype(np.float32)[:, None, :, :]  # [NT, 1, 64, 2]
+    if per_pixel:
+        off = offsets[cy * width + cx]  # [NT, 64, S, 2]
+        xy = base + off.transpose(0, 2, 1, 3)
+    else:
+        xy = base + offsets[None, :, None, :]  # [NT, S, 64, 2]
     block_tile = np.repeat(np.arange(ntx * nty, dtype=np.int32), s)
     return (
         xy.reshape(-1, RAYS_PER_BLOCK, 2).astype(np.float32),
@@ -193,17 +203,21 @@ def camera_closest_hit(
     xy: Float[Array, "B R 2"],
     block_tile: Int[Array, " B"],
     pair_capacity: int,
+    block_valid=None,
 ) -> Hit:
     """Closest hit of camera rays through image-plane positions `xy`, block b lying in tile `block_tile[b]`.
 
     Every position of a block must lie in its tile's closed pixel range. `pair_capacity` bounds the (block,
     item) pairs; if the query needs more (see `pairs_needed`), the rays of the blocks beyond it get
-    STATUS_PAIR_OVERFLOW and no hit, never a wrong one. Returns a `Hit` with [B, R] leaves (normal [B, R, 3]).
+    STATUS_PAIR_OVERFLOW and no hit, never a wrong one. Blocks with `block_valid` False (padding) are not
+    tested. Returns a `Hit` with [B, R] leaves (normal [B, R, 3]).
     """
     b, r = xy.shape[0], xy.shape[1]
     p = pair_capacity
     dirs = ray_directions(frame, xy)  # [B, R, 3]
     n_items = tiles.tile_start[block_tile + 1] - tiles.tile_start[block_tile]
+    if block_valid is not None:  # padding blocks get no work items (and so no hits)
+        n_items = jnp.where(block_valid, n_items, 0)
     ends = jnp.cumsum(n_items)
     begins = ends - n_items
     pid = jnp.arange(p, dtype=jnp.int32)

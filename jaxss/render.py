@@ -22,7 +22,7 @@ from jaxss.color import display
 from jaxss.compile import DeviceScene, Effects, HostScene, compile_scene
 from jaxss.scene import Scene
 from jaxss.shading import ShadeConfig, shade
-from jaxss.tracer import TraceConfig, bucket
+from jaxss.tracer import TraceConfig, bucket, mask_hits
 
 
 class Prepared(NamedTuple):
@@ -91,6 +91,7 @@ def trace_blocks(
     [B, R] leaves). Samples whose `pixel` is -1 are traced but not summed (nor counted).
     """
     hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity)
+    hit = mask_hits(hit, pixel >= 0)  # clamped positions outside the image: no secondary or shadow rays
     flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
     d = ray_directions(frame, xy).reshape(-1, 3)
     o = jnp.broadcast_to(frame.origin, d.shape)
@@ -135,70 +136,66 @@ def _time_it(fn, repeats: int):
 
 def render_samples(
     prep: Prepared,
-    offsets: np.ndarray,
+    offsets,
     *,
+    n_samples: int | None = None,
     config: ShadeConfig = ShadeConfig(),
     samples_per_call: int = 4,
     repeats: int = 1,
 ) -> RenderResult:
-    """Render with the same sub-pixel `offsets` [S, 2] in every pixel (box filter = mean of the samples).
+    """Render with `n_samples` samples per pixel, box filter (the mean of the samples).
 
-    Samples are traced `samples_per_call` at a time (one compiled program for all calls), which bounds memory.
-    Timing: the first call is compile + warm-up; then `repeats` timed runs of the whole frame, median reported.
+    `offsets` gives the sub-pixel positions in [0, 1)^2: an array [S, 2] shared by all pixels, an array
+    [H * W, S, 2] per pixel, or a function of an index array [k] of sample numbers returning either form for
+    those samples (so large sample counts never hold all positions at once; then `n_samples` is required).
+    Samples are traced `samples_per_call` at a time through one compiled program, which bounds memory.
+    Timing: the first pass over all samples is compile + warm-up; then `repeats` timed passes, median reported.
     """
     w, h = prep.width, prep.height
-    offsets = np.asarray(offsets, np.float32).reshape(-1, 2)
-    s = offsets.shape[0]
+    if callable(offsets):
+        if n_samples is None:
+            raise ValueError("n_samples: required when offsets is a function")
+        offsets_fn = offsets
+        s = int(n_samples)
+    else:
+        arr = np.asarray(offsets, np.float32)
+        s = arr.shape[-2] if arr.ndim == 3 else arr.reshape(-1, 2).shape[0]
+
+        def offsets_fn(idx):
+            return arr[:, idx] if arr.ndim == 3 else arr.reshape(-1, 2)[idx]
+
     chunk = max(1, min(samples_per_call, s))
-    groups = [offsets[i : i + chunk] for i in range(0, s, chunk)]
-    if groups[-1].shape[0] < chunk:  # pad the last group with repeats of its first sample, masked below
-        pad = np.repeat(groups[-1][:1], chunk - groups[-1].shape[0], axis=0)
-        groups[-1] = np.concatenate([groups[-1], pad])
-    n_real = [min(chunk, s - i) for i in range(0, s, chunk)]
-    calls = []
-    cap = None
-    for g, nr in zip(groups, n_real, strict=True):
-        xy, bt, pix = image_blocks(w, h, g)
-        if nr < chunk:  # blocks of padded samples are not summed
+    starts = list(range(0, s, chunk))
+
+    def group(i0):
+        idx = np.arange(i0, i0 + chunk)
+        nr = int(min(chunk, s - i0))
+        idx = np.where(idx < s, idx, i0)  # pad the last group with repeats of its first sample, masked below
+        xy, bt, pix = image_blocks(w, h, offsets_fn(idx))
+        if nr < chunk:
             which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
             pix = np.where((which < nr)[:, None], pix, -1)
-        need = int((prep.tile_start[bt + 1] - prep.tile_start[bt]).sum())
-        cap = bucket(max(need, 1)) if cap is None else max(cap, bucket(max(need, 1)))
-        calls.append((jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix)))
+        return xy, bt, pix
+
+    # Every group has the same tiles, so the same pair count: one capacity for all calls.
+    _, bt0_np, _ = image_blocks(w, h, np.zeros((chunk, 2), np.float32))
+    cap = bucket(max(int((prep.tile_start[bt0_np + 1] - prep.tile_start[bt0_np]).sum()), 1))
+    kw = dict(effects=prep.effects, pair_capacity=cap, config=config, n_pixels=w * h)
+
+    # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
+    # (references), which bounds memory.
+    cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in starts} if s <= 64 else None
 
     def run_all():
-        outs = [
-            trace_blocks(
-                prep.dev,
-                prep.tiles,
-                prep.frame,
-                xy,
-                bt,
-                pix,
-                effects=prep.effects,
-                pair_capacity=cap,
-                config=config,
-                n_pixels=w * h,
-            )
-            for xy, bt, pix in calls
-        ]
+        outs = []
+        for i0 in starts:
+            xy, bt, pix = cached[i0] if cached is not None else group(i0)
+            outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw)[:4])
         return outs
 
     t0 = time.perf_counter()
-    xy0, bt0, pix0 = calls[0]
-    lowered = trace_blocks.lower(
-        prep.dev,
-        prep.tiles,
-        prep.frame,
-        xy0,
-        bt0,
-        pix0,
-        effects=prep.effects,
-        pair_capacity=cap,
-        config=config,
-        n_pixels=w * h,
-    )
-    lowered.compile()
+    xy0, bt0, pix0 = group(0)
+    trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **kw).compile()
     compile_s = time.perf_counter() - t0
     outs, times = _time_it(run_all, repeats)
     sums = sum(o[0] for o in outs)

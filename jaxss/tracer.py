@@ -466,3 +466,17 @@ def closest_hit_bruteforce(
     bb2 = jnp.where(slot >= 0, jnp.take_along_axis(b2, pick, 1)[:, 0], 0.0)
     zeros = jnp.zeros((n,), jnp.int32)
     return _hit_record(geom, best_t, slot, bb1, bb2, zeros, zeros)
+
+
+def mask_hits(hit: Hit, keep) -> Hit:
+    """The same record with the rays where `keep` is False turned into misses (so nothing is shaded there)."""
+    k = jnp.asarray(keep, bool)
+    return hit._replace(
+        t=jnp.where(k, hit.t, jnp.inf),
+        tri=jnp.where(k, hit.tri, -1),
+        obj=jnp.where(k, hit.obj, -1),
+        face=jnp.where(k, hit.face, -1),
+        b1=jnp.where(k, hit.b1, 0.0),
+        b2=jnp.where(k, hit.b2, 0.0),
+        normal=jnp.where(k[..., None], hit.normal, 0.0),
+    )

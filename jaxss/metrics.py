@@ -1,0 +1,147 @@
+"""Image quality metrics, pinned (SPEC section 6): SSIM, PSNR, their edge-restricted forms, and FLIP.
+
+This module owns how images are scored; it knows nothing of rays, scenes or sampling. Inputs are display
+images (sRGB-encoded, clipped to [0, 1]) as [H, W, 3] arrays.
+
+SSIM is pinned to scikit-image's `structural_similarity(a, b, gaussian_weights=True, sigma=1.5,
+use_sample_covariance=False, data_range=1.0, channel_axis=-1)`: an 11 x 11 Gaussian window with sigma 1.5
+(scipy's truncate 3.5), K1 = 0.01, K2 = 0.03, population covariance, averaged over the valid region (pixels
+at least 5 from the border) and then over the three channels. `SSIM_SETTINGS` is recorded with every result.
+PSNR of identical images is not infinite: the MSE is floored so that PSNR is at most `PSNR_CAP` dB, and results
+say so (`psnr_capped`).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+SSIM_SETTINGS = {
+    "window": "gaussian 11x11",
+    "sigma": 1.5,
+    "K1": 0.01,
+    "K2": 0.03,
+    "data_range": 1.0,
+    "covariance": "population",
+    "region": "valid (5-pixel border excluded)",
+    "channels": "mean over RGB",
+    "image": "display (sRGB, clipped)",
+}
+PSNR_CAP = 100.0
+_RADIUS = 5
+_SIGMA = 1.5
+
+
+def _gauss_1d() -> np.ndarray:
+    x = np.arange(-_RADIUS, _RADIUS + 1, dtype=np.float64)
+    k = np.exp(-0.5 * (x / _SIGMA) ** 2)
+    return (k / k.sum()).astype(np.float32)
+
+
+def _filter_valid(x):
+    """Separable 11-tap Gaussian over [H, W, C], valid region only: [H - 10, W - 10, C]."""
+    k = _gauss_1d()
+    h, w = x.shape[0], x.shape[1]
+    rows = sum(float(k[i]) * x[i : h - 2 * _RADIUS + i] for i in range(2 * _RADIUS + 1))
+    return sum(float(k[j]) * rows[:, j : w - 2 * _RADIUS + j] for j in range(2 * _RADIUS + 1))
+
+
+@jax.jit
+def ssim_map(a, b):
+    """Per-pixel, per-channel SSIM over the valid region: [H - 10, W - 10, 3]."""
+    a = jnp.asarray(a, jnp.float32)
+    b = jnp.asarray(b, jnp.float32)
+    c1 = (0.01 * 1.0) ** 2
+    c2 = (0.03 * 1.0) ** 2
+    ux, uy = _filter_valid(a), _filter_valid(b)
+    uxx, uyy, uxy = _filter_valid(a * a), _filter_valid(b * b), _filter_valid(a * b)
+    vx = uxx - ux * ux
+    vy = uyy - uy * uy
+    vxy = uxy - ux * uy
+    return ((2 * ux * uy + c1) * (2 * vxy + c2)) / ((ux * ux + uy * uy + c1) * (vx + vy + c2))
+
+
+def ssim(a, b) -> float:
+    """Mean SSIM (pinned settings, see module docstring)."""
+    _check(a, b)
+    return float(jnp.mean(ssim_map(a, b)))
+
+
+def psnr(a, b, mask=None) -> tuple[float, bool]:
+    """PSNR in dB (data range 1) over all pixels, or over `mask` [H, W]; returns (value, capped)."""
+    _check(a, b)
+    d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
+    se = (d * d).mean(axis=-1)
+    if mask is not None:
+        m = np.asarray(mask, bool)
+        if not m.any():
+            return float("nan"), False
+        se = se[m]
+    mse = float(se.mean())
+    floor = 10.0 ** (-PSNR_CAP / 10.0)
+    return float(10.0 * np.log10(1.0 / max(mse, floor))), mse <= floor
+
+
+def edge_mask(obj_ids) -> np.ndarray:
+    """Pixels whose ObjectID differs from one of their eight neighbours', dilated by one pixel. [H, W] bool."""
+    o = np.asarray(obj_ids)
+    h, w = o.shape
+    p = np.pad(o, 1, mode="edge")
+    edge = np.zeros((h, w), bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy or dx:
+                edge |= p[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w] != o
+    pe = np.pad(edge, 1)
+    out = np.zeros_like(edge)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            out |= pe[1 + dy : 1 + dy + h, 1 + dx : 1 + dx + w]
+    return out
+
+
+def ssim_masked(a, b, mask) -> float:
+    """Mean of the SSIM map over `mask` pixels inside the valid region (NaN when there are none)."""
+    _check(a, b)
+    m = np.asarray(mask, bool)[_RADIUS:-_RADIUS, _RADIUS:-_RADIUS]
+    if not m.any():
+        return float("nan")
+    s = np.asarray(ssim_map(a, b)).mean(axis=-1)
+    return float(s[m].mean())
+
+
+def flip(a, b) -> float | None:
+    """Mean FLIP (LDR) through `flip-evaluator` when it is installed, else None."""
+    try:
+        import flip_evaluator as flip_mod
+    except ImportError:
+        return None
+    ref = np.ascontiguousarray(np.asarray(b, np.float32))
+    test = np.ascontiguousarray(np.asarray(a, np.float32))
+    _, mean, _ = flip_mod.evaluate(ref, test, "LDR")
+    return float(mean)
+
+
+def score(image, reference, obj_ids=None) -> dict:
+    """All metrics of a display image against a display reference (and edge metrics given ObjectIDs)."""
+    out = {"ssim": ssim(image, reference)}
+    out["psnr"], out["psnr_capped"] = psnr(image, reference)
+    if obj_ids is not None:
+        em = edge_mask(obj_ids)
+        out["edge_fraction"] = float(em.mean())
+        out["ssim_edges"] = ssim_masked(image, reference, em)
+        out["psnr_edges"], _ = psnr(image, reference, em)
+    out["flip"] = flip(image, reference)
+    out["ssim_settings"] = SSIM_SETTINGS
+    return out
+
+
+def _check(a, b):
+    sa, sb = np.shape(a), np.shape(b)
+    if sa != sb:
+        raise ValueError(f"images differ in shape: {sa} vs {sb}")
+    if len(sa) != 3 or sa[-1] != 3:
+        raise ValueError(f"expected [H, W, 3] images, got {sa}")
+    if sa[0] <= 2 * _RADIUS or sa[1] <= 2 * _RADIUS:
+        raise ValueError(f"images must be larger than 11 x 11 for SSIM, got {sa[0]} x {sa[1]}")
