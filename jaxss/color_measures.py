@@ -21,7 +21,8 @@ from jaxss.color import srgb_to_linear
 LUMINANCE_FLOOR = 1e-4
 # sRGB (IEC 61966-2-1) linear RGB -> CIE XYZ, D65.
 _RGB_TO_XYZ = np.array([[0.4124, 0.3576, 0.1805], [0.2126, 0.7152, 0.0722], [0.0193, 0.1192, 0.9505]], dtype=np.float64)
-_WHITE = _RGB_TO_XYZ.sum(axis=1)  # XYZ of RGB (1, 1, 1)
+# Reference white: CIE D65 from its chromaticity (0.3127, 0.3290), as colour-science does.
+_WHITE = np.array([0.3127 / 0.3290, 1.0, (1.0 - 0.3127 - 0.3290) / 0.3290])
 
 
 def _xyz(display):
