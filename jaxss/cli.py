@@ -38,7 +38,7 @@ def _render_record(name, prep, result, method: dict) -> dict:
         "rays_per_pixel": result.rays_per_pixel,
         "compile_seconds": result.compile_seconds,
         "run_seconds": result.run_seconds,
-        "run_seconds_all": result.run_seconds_all,
+        "stage_seconds": result.stage_seconds,
         "status": result.status,
         "effects": {
             "shadows": list(prep.effects.shadows),
@@ -59,11 +59,72 @@ def _render_record(name, prep, result, method: dict) -> dict:
     }
 
 
+def method_params(args) -> tuple[str, dict]:
+    """The sampling method and its parameters from the command line (validated before any rendering)."""
+    from jaxss.render import grid_offsets
+    from jaxss.sas import VARIANTS
+
+    if args.method == "grid":
+        grid_offsets(args.spp)
+        return "grid", {"spp": args.spp}
+    if args.method == "jittered":
+        n = int(round(args.spp**0.5))
+        if n * n != args.spp or n > 16:
+            raise ValueError(f"--spp: jittered sampling needs a perfect square from 1 to 256, got {args.spp}")
+        return "jittered", {"spp": args.spp, "seed": args.seed}
+    if args.variant not in VARIANTS:
+        raise ValueError(f"--variant: unknown variant {args.variant!r} (known: {', '.join(VARIANTS)})")
+    if args.tau is not None and not args.tau >= 0:
+        raise ValueError(f"--tau: the colour threshold must be >= 0, got {args.tau}")
+    return "sas", {
+        "variant": args.variant,
+        "tau": args.tau,
+        "measure": args.measure,
+        "normal_angle_deg": args.normal_angle,
+        "jitter": args.jitter,
+        "seed": args.seed,
+    }
+
+
+def write_maps(out: Path, result) -> list[Path]:
+    """Flag and density maps of a SAS result, as PNGs beside the image."""
+    import numpy as np
+
+    from jaxss import atomic
+
+    written = []
+    flags = result.maps.get("flags")
+    if flags is not None:
+        h, w = flags.shape[:2]
+        quad = np.zeros((2 * h, 2 * w), np.uint8)  # one sub-pixel per quadrant, white where flagged
+        quad[0::2, 0::2] = flags[..., 0]
+        quad[0::2, 1::2] = flags[..., 1]
+        quad[1::2, 0::2] = flags[..., 2]
+        quad[1::2, 1::2] = flags[..., 3]
+        p = out.with_name(out.stem + "_flags.png")
+        atomic.write_png(p, quad * 255)
+        written.append(p)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from matplotlib import colormaps
+
+    dens = np.asarray(result.density, np.float64)
+    rgb = colormaps["viridis"]((dens - 1.0) / 16.0)[..., :3]
+    p = out.with_name(out.stem + "_density.png")
+    atomic.write_png(p, (rgb * 255 + 0.5).astype(np.uint8))
+    written.append(p)
+    return written
+
+
 def cmd_render(args) -> int:
+    import numpy as np
+
     from jaxss import atomic
     from jaxss.builtins import get_scene, list_builtins
     from jaxss.color import to_uint8
-    from jaxss.render import grid_offsets, prepare, render_samples
+    from jaxss.render import prepare
+    from jaxss.sampling import render_method
 
     if args.list:
         from jaxss.builtins import BUILTIN_SCENES
@@ -73,21 +134,80 @@ def cmd_render(args) -> int:
         return 0
     if args.scene is None:
         raise ValueError("render: name a scene (a built-in, see --list, or a .toml file)")
-    offsets = grid_offsets(args.spp)  # validates spp before any work
+    method, params = method_params(args)  # validates before any work
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise ValueError(f"--out: expected a .png path, got {args.out!r}")
     scene = get_scene(args.scene)
     prep = prepare(scene, args.width, args.height)
-    result = render_samples(prep, offsets, repeats=args.repeats)
-    rec = _render_record(args.scene, prep, result, {"name": "grid", "spp": args.spp})
+    result = render_method(prep, method, repeats=args.repeats, **params)
+    rec = _render_record(args.scene, prep, result, result.method)
+    rec["stage_seconds"] = result.stage_seconds
+    rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
     atomic.write_png(out, to_uint8(result.image))
+    atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
+    if method == "sas":
+        rec["maps"] = [p.name for p in write_maps(out, result)]
     atomic.write_json(out.with_suffix(".json"), rec)
     r = result.rays
     print(
-        f"{out}: {prep.width}x{prep.height} grid {args.spp} spp | rays primary {r['primary']} shadow {r['shadow']} "
-        f"reflection {r['reflection']} refraction {r['refraction']} | compile {result.compile_seconds:.2f} s, "
-        f"run {result.run_seconds:.3f} s | {rec['device']}"
+        f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
+        f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
+        f"{r['refraction']} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | {rec['device']}"
+    )
+    return 0
+
+
+def _describe(method: dict) -> str:
+    if method["name"] == "sas":
+        return f"sas {method['variant']} tau {method['tau']:g} ({method['measure']})"
+    return f"{method['name']} {method['spp']} spp"
+
+
+def cmd_compare(args) -> int:
+    import json
+
+    import numpy as np
+
+    from jaxss import atomic, metrics
+    from jaxss.builtins import get_scene
+    from jaxss.render import prepare
+    from jaxss.sampling import reference
+
+    img_path = Path(args.image)
+    if not img_path.exists():
+        raise ValueError(f"{img_path}: no such image")
+    rec_path = img_path.with_suffix(".json")
+    rec = {}
+    if rec_path.exists():
+        try:
+            rec = json.loads(rec_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{rec_path}: not a valid render record ({exc})") from None
+    scene_name = args.scene or rec.get("scene")
+    if scene_name is None:
+        raise ValueError(f"{img_path}: no record beside it names the scene; pass --scene")
+    npz = img_path.with_suffix(".npz")
+    if npz.exists():
+        with np.load(npz) as z:
+            image = z["image"]
+    else:
+        from PIL import Image
+
+        image = np.asarray(Image.open(img_path).convert("RGB"), np.float32) / 255.0
+    h, w = image.shape[:2]
+    prep = prepare(get_scene(scene_name), w, h)
+    ref = reference(prep, spp=args.ref_spp)
+    m = metrics.score(image, ref["image"], ref["obj"])
+    m.update(
+        {"image": str(img_path), "scene": scene_name, "reference": str(ref["path"]), "reference_spp": args.ref_spp}
+    )
+    out = img_path.with_name(img_path.stem + ".metrics.json")
+    atomic.write_json(out, m)
+    flip = "n/a (flip-evaluator not installed)" if m["flip"] is None else f"{m['flip']:.4f}"
+    print(
+        f"{img_path}: SSIM {m['ssim']:.4f} (edges {m['ssim_edges']:.4f}) | PSNR {m['psnr']:.2f} dB "
+        f"(edges {m['psnr_edges']:.2f}) | FLIP {flip} | vs {ref['path'].name} -> {out}"
     )
     return 0
 
@@ -95,7 +215,7 @@ def cmd_render(args) -> int:
 def cmd_demo(args) -> int:
     from jaxss.demo import run_demo
 
-    report = run_demo(Path(args.out), args.scene, args.size, args.repeats)
+    report = run_demo(Path(args.out), args.scene, args.size, args.repeats, args.ref_spp)
     print(report.read_text())
     print(f"wrote {report}")
     return 0
@@ -107,17 +227,30 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene to a PNG (and a JSON record beside it)")
     r.add_argument("scene", nargs="?", help="a built-in scene name or a scene .toml file")
     r.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
+    r.add_argument("--method", choices=["grid", "jittered", "sas"], default="grid", help="sampling method")
     r.add_argument("--spp", type=_positive_int("--spp"), default=1, help="samples per pixel (a perfect square)")
+    r.add_argument("--seed", type=int, default=0, help="jitter seed (jittered; sas with --jitter)")
+    r.add_argument("--variant", default="both", help="sas: geometry, color, both or features")
+    r.add_argument("--tau", type=float, default=None, help="sas: colour threshold (default: the measure's)")
+    r.add_argument("--measure", default="max_channel", choices=["max_channel", "luminance", "delta_e2000"])
+    r.add_argument("--normal-angle", type=float, default=30.0, help="sas features: normal test angle, degrees")
+    r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
     r.add_argument("--width", type=_positive_int("--width"), default=256)
     r.add_argument("--height", type=_positive_int("--height"), default=256)
     r.add_argument("--out", default="out/render.png", help="PNG path; the record goes to the same name .json")
     r.add_argument("--repeats", type=_positive_int("--repeats"), default=1, help="timed runs after warm-up")
     r.set_defaults(func=cmd_render)
+    c = sub.add_parser("compare", help="score a rendered image against its scene's reference")
+    c.add_argument("image", help="a PNG written by `jaxss render` (its .json and .npz are read when present)")
+    c.add_argument("--scene", default=None, help="the scene, when no record lies beside the image")
+    c.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
+    c.set_defaults(func=cmd_compare)
     d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
     d.add_argument("--out", default="out/demo")
     d.add_argument("--scene", default="bunny")
     d.add_argument("--size", type=_positive_int("--size"), default=256)
     d.add_argument("--repeats", type=_positive_int("--repeats"), default=3)
+    d.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
     d.set_defaults(func=cmd_demo)
     return p
 

@@ -1,43 +1,71 @@
-"""The main job of the quick start: render the default scene and write images and a short report."""
+"""The main job of the quick start: the default scene rendered with SAS, beside the 1- and 16-spp grids.
+
+Writes the SAS image with its flag and density maps, the grid images, and `report.md` with rays, time per
+frame and SSIM / PSNR against the scene's reference (jittered, cached on disk after the first run).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from jaxss import atomic, provenance
+from jaxss import atomic, metrics, provenance
 from jaxss.builtins import DEFAULT_SCENE, get_scene
 from jaxss.color import to_uint8
-from jaxss.render import prepare, render_grid
+from jaxss.render import prepare
+from jaxss.sampling import reference, render_method
 
 
-def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeats: int = 3) -> Path:
+def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeats: int = 3, ref_spp: int = 256) -> Path:
+    from jaxss.cli import write_maps
+
     out = Path(out)
     scene = get_scene(scene_name)
     prep = prepare(scene, size, size)
+    ref = reference(prep, spp=ref_spp)
+    runs = [
+        ("grid 1 spp", "grid", {"spp": 1}),
+        ("grid 16 spp", "grid", {"spp": 16}),
+        ("SAS both (default tau)", "sas", {"variant": "both"}),
+        ("SAS features (default tau)", "sas", {"variant": "features"}),
+    ]
     rows = []
-    for spp in (1, 16):
-        res = render_grid(prep, spp, repeats=repeats)
-        path = out / f"{scene_name}_grid{spp}.png"
+    for label, method, params in runs:
+        res = render_method(prep, method, repeats=repeats, **params)
+        stem = f"{scene_name}_{method}" + (f"{params['spp']}" if method == "grid" else f"_{params['variant']}")
+        path = out / f"{stem}.png"
         atomic.write_png(path, to_uint8(res.image))
-        rows.append((f"grid {spp} spp", res, path.name))
+        maps = [p.name for p in write_maps(path, res)] if method == "sas" else []
+        score = metrics.score(res.image, ref["image"], ref["obj"])
+        rows.append((label, res, path.name, maps, score))
+    t16 = rows[1][1].run_seconds
+    r16 = rows[1][1].rays_per_pixel
     lines = [
         f"# jaxss demo: `{scene_name}` at {size}x{size}",
         "",
-        f"{provenance.banner()}",
+        provenance.banner(),
         "",
-        f"Scene: {prep.host.n_triangles} triangles, BVH {prep.host.n_nodes} nodes (depth {prep.host.bvh_depth}), "
-        f"effects: shadows {list(prep.effects.shadows)}, reflection {prep.effects.reflection}, "
-        f"refraction {prep.effects.refraction}, depth {prep.effects.depth}.",
+        f"Scene: {prep.host.n_triangles} triangles; effects: shadows {list(prep.effects.shadows)}, reflection "
+        f"{prep.effects.reflection}, refraction {prep.effects.refraction}, depth {prep.effects.depth}. "
+        f"Reference: jittered {ref_spp} spp ({'cached' if ref['cached'] else 'rendered now'}). "
+        f"Times: median of {repeats} frames after a warm-up, compile apart.",
         "",
-        "| method | rays/pixel | primary | shadow | reflection | refraction | compile s | run s (median) | image |",
+        "| method | rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges | PSNR dB | image |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, res, name in rows:
-        r = res.rays
+    for label, res, name, maps, sc in rows:
         lines.append(
-            f"| {label} | {res.rays_per_pixel:.2f} | {r['primary']} | {r['shadow']} | {r['reflection']} | "
-            f"{r['refraction']} | {res.compile_seconds:.2f} | {res.run_seconds:.3f} | ![]({name}) |"
+            f"| {label} | {res.rays_per_pixel:.2f} | {100 * res.rays_per_pixel / r16:.1f} | {res.run_seconds:.3f} | "
+            f"{100 * res.run_seconds / t16:.1f} | {sc['ssim']:.4f} | {sc['ssim_edges']:.4f} | {sc['psnr']:.2f} | "
+            f"![]({name}) |"
         )
+    lines += ["", "SAS stage times (s, median):", ""]
+    for label, res, _, maps, _ in rows:
+        if res.method["name"] == "sas":
+            st = ", ".join(f"{k} {v:.4f}" for k, v in res.stage_seconds.items())
+            lines.append(
+                f"- {label}: {st}; flagged quadrants {res.extra['flagged_fraction'] * 100:.1f}%; maps: "
+                + ", ".join(f"![]({m})" for m in maps)
+            )
     report = out / "report.md"
     atomic.write_text(report, "\n".join(lines) + "\n")
     return report
