@@ -49,10 +49,11 @@ def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeat
         f"Reference: jittered {ref_spp} spp ({'cached' if ref['cached'] else 'rendered now'}). "
         f"Times: median of {repeats} frames after a warm-up, compile apart.",
         "",
-        "| method | rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges | PSNR dB | image |",
+        "| method | rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges | PSNR dB "
+        "| image |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, res, name, maps, sc in rows:
+    for label, res, name, _maps, sc in rows:
         lines.append(
             f"| {label} | {res.rays_per_pixel:.2f} | {100 * res.rays_per_pixel / r16:.1f} | {res.run_seconds:.3f} | "
             f"{100 * res.run_seconds / t16:.1f} | {sc['ssim']:.4f} | {sc['ssim_edges']:.4f} | {sc['psnr']:.2f} | "
