@@ -39,7 +39,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     scenes = [s for s in args.scenes.split(",") if s]
     print(
-        f"# SAS benchmark at {args.size}x{args.size}, median of {args.repeats} frames, reference jittered {args.ref_spp} spp"
+        f"# SAS benchmark at {args.size}x{args.size}, median of {args.repeats} frames, "
+        f"reference jittered {args.ref_spp} spp"
     )
     print(f"# {provenance.banner()}")
     rows = []

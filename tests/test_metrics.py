@@ -120,3 +120,16 @@ def test_max_channel_and_luminance_contrast_formulas_and_black():
         v = np.asarray(fn(black, black))
         assert np.all(v == 0)
         assert np.all(np.isfinite(np.asarray(fn(black, near)))) and np.all(np.asarray(fn(black, near)) >= 0)
+
+
+def test_flip_when_installed():
+    from jaxss.metrics import flip
+
+    a, b = _pair(7)
+    try:
+        import flip_evaluator  # noqa: F401
+    except ImportError:
+        assert flip(a, b) is None
+        return
+    assert flip(a, a) == pytest.approx(0.0, abs=1e-6)
+    assert flip(a, b) > 0.01

@@ -81,3 +81,41 @@ def test_cli_list(capsys):
     out = capsys.readouterr().out
     for name in list_builtins():
         assert name in out
+
+
+def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "sas.png"
+    argv = ["render", "shadows", "--method", "sas", "--variant", "both", "--tau", "0.1"]
+    rc = main(argv + ["--width", "24", "--height", "24", "--out", str(out)])
+    assert rc == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["method"]["name"] == "sas" and rec["method"]["tau"] == 0.1
+    assert set(rec["stage_seconds"]) >= {"pass1", "tests", "compaction", "refinement", "blend"}
+    assert 1.0 <= rec["rays_per_pixel"] <= 17.0
+    for name in rec["maps"]:
+        assert (tmp_path / name).exists()
+    assert main(["compare", str(out), "--ref-spp", "4"]) == 0
+    m = json.loads((tmp_path / "sas.metrics.json").read_text())
+    assert 0.5 < m["ssim"] <= 1.0 and m["ssim_settings"]["sigma"] == 1.5
+    assert list((tmp_path / "cache" / "references").glob("*.npz"))
+    # the cached reference is reused, and gives the same scores
+    assert main(["compare", str(out), "--ref-spp", "4"]) == 0
+    m2 = json.loads((tmp_path / "sas.metrics.json").read_text())
+    assert m2["ssim"] == m["ssim"]
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["render", "fence", "--method", "sas", "--variant", "nope"], "--variant"),
+        (["render", "fence", "--method", "sas", "--tau", "-1"], "--tau"),
+        (["render", "fence", "--method", "jittered", "--spp", "5"], "--spp"),
+        (["compare", "nothing.png"], "nothing.png"),
+    ],
+)
+def test_cli_bad_method_parameters(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
