@@ -117,8 +117,9 @@ def flip(a, b) -> float | None:
         import flip_evaluator as flip_mod
     except ImportError:
         return None
-    ref = np.ascontiguousarray(np.asarray(b, np.float32))
-    test = np.ascontiguousarray(np.asarray(a, np.float32))
+    # flip-evaluator needs writable, C-ordered float32 arrays (cached images load read-only).
+    ref = np.array(b, dtype=np.float32, order="C", copy=True)
+    test = np.array(a, dtype=np.float32, order="C", copy=True)
     _, mean, _ = flip_mod.evaluate(ref, test, "LDR")
     return float(mean)
 
