@@ -49,8 +49,9 @@ QUADS_PER_TILE = TILE * TILE * 4
 DEFAULT_NORMAL_ANGLE_DEG = 30.0
 # Refinement capacities, as fractions of the blocks that would hold every quadrant: a call traces one
 # capacity's worth of blocks; the smallest capacity that holds the flagged blocks is used, and above the
-# largest the refinement takes several calls.
-CAPACITY_FRACTIONS = (1 / 64, 1 / 16, 1 / 4)
+# largest the refinement takes several calls of the largest. Steps of 2 keep the padding below half a call;
+# the largest is one sample per pixel's worth of rays, so all flags take 16 calls.
+CAPACITY_FRACTIONS = (1 / 128, 1 / 64, 1 / 32, 1 / 16)
 
 
 @dataclass(frozen=True)
