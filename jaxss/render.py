@@ -71,6 +71,20 @@ def grid_offsets(spp: int) -> np.ndarray:
     return np.stack([ii.ravel(), jj.ravel()], -1)
 
 
+def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_capacity, config, block_valid=None):
+    """Camera rays through `xy` [B, R, 2] (block b in tile `block_tile[b]`), traced on the tile path and shaded.
+
+    Rays where `keep` [B, R] is False are computed (fixed shapes) but treated as misses, so they spawn no
+    shadow or secondary rays. Returns the flat `ShadeResult` over B * R rays. Call inside `jit`.
+    """
+    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity, block_valid=block_valid)
+    hit = mask_hits(hit, keep)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+    d = ray_directions(frame, xy).reshape(-1, 3)
+    o = jnp.broadcast_to(frame.origin, d.shape)
+    return shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+
+
 @partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "n_pixels"))
 def trace_blocks(
     dev: DeviceScene,
@@ -90,12 +104,8 @@ def trace_blocks(
     Returns (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], RayCounts, status OR, features
     [B, R] leaves). Samples whose `pixel` is -1 are traced but not summed (nor counted).
     """
-    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity)
-    hit = mask_hits(hit, pixel >= 0)  # clamped positions outside the image: no secondary or shadow rays
-    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-    d = ray_directions(frame, xy).reshape(-1, 3)
-    o = jnp.broadcast_to(frame.origin, d.shape)
-    res = shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+    # clamped positions outside the image get no secondary or shadow rays
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
     pix = pixel.reshape(-1)
     keep = pix >= 0
     idx = jnp.where(keep, pix, n_pixels)

@@ -28,14 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss.camera import ray_directions
-from jaxss.camera_tiles import RAYS_PER_BLOCK, TILE, camera_closest_hit, image_blocks
+from jaxss.camera_tiles import RAYS_PER_BLOCK, TILE, image_blocks
 from jaxss.color import display
 from jaxss.color_measures import COLOR_MEASURES
-from jaxss.render import Prepared
+from jaxss.render import Prepared, shade_camera_blocks
 from jaxss.sampling import MethodResult
-from jaxss.shading import ShadeConfig, shade
-from jaxss.tracer import bucket, mask_hits
+from jaxss.shading import ShadeConfig
+from jaxss.tracer import bucket
 
 TESTS = ("geometry", "color", "shadow", "reflection", "refraction", "texture", "normal")
 VARIANTS = {
@@ -110,12 +109,7 @@ def enabled_mask(variant: str, tests: tuple[str, ...] | None = None) -> np.ndarr
 @partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "width", "height"))
 def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, config, width, height):
     n = width * height
-    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity)
-    hit = mask_hits(hit, pixel >= 0)  # clamped positions outside the image: no secondary or shadow rays
-    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-    d = ray_directions(frame, xy).reshape(-1, 3)
-    o = jnp.broadcast_to(frame.origin, d.shape)
-    res = shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
     pix = pixel.reshape(-1)
     idx = jnp.where(pix >= 0, pix, n)
 
@@ -333,13 +327,9 @@ def _refine(
     ok = quads >= 0
     xy = quadrant_ray_positions(jnp.maximum(quads, 0), width, jitter, seed)  # [K, 16, 4, 2]
     xy = xy.reshape(capacity, RAYS_PER_BLOCK, 2)
-    hit = camera_closest_hit(dev.geom, tiles, frame, xy, btile, pair_capacity, block_valid=valid_block)
     # Empty slots of a block are computed (fixed shapes) but not shaded further: no shadow or secondary rays.
-    hit = mask_hits(hit, jnp.repeat(ok, 4, axis=1))
-    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
-    d = ray_directions(frame, xy).reshape(-1, 3)
-    o = jnp.broadcast_to(frame.origin, d.shape)
-    res = shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+    keep = jnp.repeat(ok, 4, axis=1)
+    res = shade_camera_blocks(dev, tiles, frame, xy, btile, keep, effects, pair_capacity, config, valid_block)
     rgb = res.rgb.reshape(capacity, QUADS_PER_BLOCK, 4, 3).mean(axis=2)
     c = res.counts
     rays = jnp.stack([4 * jnp.sum(ok.astype(jnp.int32)), c.shadow, c.reflection, c.refraction])
