@@ -212,6 +212,14 @@ def cmd_compare(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from jaxss.study import sweep
+
+    results = sweep(args.config, args.out, smoke=args.smoke, progress=not args.quiet)
+    print(f"wrote {results}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from jaxss.demo import run_demo
 
@@ -245,6 +253,12 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--scene", default=None, help="the scene, when no record lies beside the image")
     c.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
     c.set_defaults(func=cmd_compare)
+    w = sub.add_parser("sweep", help="run a study config: one JSONL row per run, resumable")
+    w.add_argument("config", help="a study config, e.g. experiments/configs/paper.toml")
+    w.add_argument("--smoke", action="store_true", help="the config's smoke mode (seconds)")
+    w.add_argument("--out", default=None, help="results folder (default out/studies/NAME[-smoke])")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
     d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
     d.add_argument("--out", default="out/demo")
     d.add_argument("--scene", default="bunny")
