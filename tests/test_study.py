@@ -10,6 +10,7 @@ import pytest
 from jaxss.cli import main
 from jaxss.study import ConfigError, expand, load_config, read_rows, run_hash, sweep
 
+BASE = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n'
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "experiments" / "configs").glob("*.toml"))
 
 
@@ -68,11 +69,11 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch):
     "text,needle",
     [
         (
-            'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\nbogus = 1\n',
+            BASE + "bogus = 1\n",
             "bogus: unknown key",
         ),
         (
-            'name = "x"\n[fixed]\nwidth = -4\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n',
+            BASE.replace("[fixed]\n", "[fixed]\nwidth = -4\n"),
             "fixed.width",
         ),
         ('name = "x"\n[fixed]\n[study]\nscenes = ["nope"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n', "nope"),
