@@ -74,6 +74,10 @@ def method_params(args) -> tuple[str, dict]:
         return "jittered", {"spp": args.spp, "seed": args.seed}
     if args.variant not in VARIANTS:
         raise ValueError(f"--variant: unknown variant {args.variant!r} (known: {', '.join(VARIANTS)})")
+    if args.tau is not None and args.rays_per_pixel is not None:
+        raise ValueError("--tau and --rays-per-pixel: give one or the other")
+    if args.rays_per_pixel is not None and not args.rays_per_pixel >= 1:
+        raise ValueError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
     if args.tau is not None and not args.tau >= 0:
         raise ValueError(f"--tau: the colour threshold must be >= 0, got {args.tau}")
     return "sas", {
@@ -140,9 +144,22 @@ def cmd_render(args) -> int:
         raise ValueError(f"--out: expected a .png path, got {args.out!r}")
     scene = get_scene(args.scene)
     prep = prepare(scene, args.width, args.height)
+    budget = None
+    if method == "sas" and args.rays_per_pixel is not None:
+        from jaxss.sas import budget_threshold
+
+        budget = budget_threshold(prep, args.rays_per_pixel, params["variant"], params["measure"])
+        if not budget["reachable"]:
+            raise ValueError(
+                f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
+                f"threshold ({budget['floor']:.3f})"
+            )
+        params["tau"] = budget["tau"]
     result = render_method(prep, method, repeats=args.repeats, **params)
     rec = _render_record(args.scene, prep, result, result.method)
     rec["stage_seconds"] = result.stage_seconds
+    if budget is not None:
+        rec["budget"] = {"rays_per_pixel": args.rays_per_pixel, **budget}
     rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
     atomic.write_png(out, to_uint8(result.image))
     atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
@@ -243,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--measure", default="max_channel", choices=["max_channel", "luminance", "delta_e2000"])
     r.add_argument("--normal-angle", type=float, default=30.0, help="sas features: normal test angle, degrees")
     r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
+    r.add_argument(
+        "--rays-per-pixel", type=float, default=None, help="sas: pick the smallest tau within this budget (no tracing)"
+    )
     r.add_argument("--width", type=_positive_int("--width"), default=256)
     r.add_argument("--height", type=_positive_int("--height"), default=256)
     r.add_argument("--out", default="out/render.png", help="PNG path; the record goes to the same name .json")

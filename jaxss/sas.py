@@ -513,3 +513,47 @@ def render_sas(
         },
         status=int(out["status"]),
     )
+
+
+def budget_threshold(
+    prep: Prepared,
+    rays_per_pixel: float,
+    variant: str = "both",
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    tau_max: float | None = None,
+    iterations: int = 40,
+) -> dict:
+    """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
+
+    Flags are cheap to count: pass 1 runs once, then a bisection over tau runs only the quadrant tests (no
+    candidate threshold traces a ray). Rays per pixel fall as tau grows (the colour test is monotone); the
+    tests that do not depend on tau set a floor. Returns {'tau', 'rays_per_pixel', 'reachable', 'floor'}.
+    """
+    if not rays_per_pixel >= 1.0:
+        raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
+    cfg = SASConfig(measure=measure)
+    enabled = jnp.asarray(enabled_mask(variant))
+    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
+    p1 = pass1(prep, cfg)
+    n_pix = prep.width * prep.height
+
+    def rpp(tau):
+        flags, _ = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)
+        return 1.0 + 4.0 * int(jnp.sum(flags)) / n_pix
+
+    hi = tau_max if tau_max is not None else {"max_channel": 1.0, "luminance": 1.0, "delta_e2000": 150.0}[measure]
+    floor = rpp(hi)
+    if floor > rays_per_pixel:
+        return {"tau": hi, "rays_per_pixel": floor, "reachable": False, "floor": floor}
+    lo_rpp = rpp(0.0)
+    if lo_rpp <= rays_per_pixel:
+        return {"tau": 0.0, "rays_per_pixel": lo_rpp, "reachable": True, "floor": floor}
+    lo = 0.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if rpp(mid) <= rays_per_pixel:
+            hi = mid
+        else:
+            lo = mid
+    return {"tau": hi, "rays_per_pixel": rpp(hi), "reachable": True, "floor": floor}

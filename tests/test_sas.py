@@ -152,3 +152,25 @@ def test_bad_parameters_are_clear_errors(shadows_prep):
         render_sas(shadows_prep, "both", tau=-0.1, repeats=0)
     with pytest.raises(ValueError, match="measure"):
         SASConfig(measure="hsv")
+
+
+def test_budget_mode_finds_the_smallest_threshold_within_the_budget(shadows_prep):
+    from jaxss.sas import budget_threshold
+
+    top = budget_threshold(shadows_prep, 17.0, variant="both")  # everything fits: tau = 0
+    assert top["tau"] == 0.0 and top["reachable"]
+    target = 0.5 * (top["floor"] + top["rays_per_pixel"])
+    assert top["floor"] < target < top["rays_per_pixel"]
+    b = budget_threshold(shadows_prep, target, variant="both")
+    assert b["reachable"] and b["rays_per_pixel"] <= target and b["tau"] > 0
+    # the real adaptive run at that threshold traces what the budget counted
+    r = render_sas(shadows_prep, "both", tau=b["tau"], repeats=0)
+    assert r.rays_per_pixel == pytest.approx(b["rays_per_pixel"])
+    # and a slightly smaller threshold would exceed the budget
+    r_lo = render_sas(shadows_prep, "both", tau=b["tau"] * 0.98, repeats=0)
+    assert r_lo.rays_per_pixel > target
+    # below the floor set by the geometry test, the budget is unreachable and says so
+    low = budget_threshold(shadows_prep, 0.5 * (1.0 + top["floor"]), variant="both")
+    assert not low["reachable"] and low["floor"] == top["floor"]
+    with pytest.raises(ValueError, match="rays_per_pixel"):
+        budget_threshold(shadows_prep, 0.5)
