@@ -27,18 +27,12 @@ from jaxss.builtins import get_scene
 from jaxss.camera import camera_frame, ray_directions
 from jaxss.camera_tiles import build_camera_tiles, camera_closest_hit, image_blocks, pairs_needed
 from jaxss.compile import compile_scene
+from jaxss.render import time_runs
 from jaxss.tracer import any_hit, bucket, closest_hit
 
 
 def median_time(fn, repeats):
-    out = fn()
-    jax.block_until_ready(out)
-    ts = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        jax.block_until_ready(out)
-        ts.append(time.perf_counter() - t0)
+    out, ts = time_runs(fn, repeats)
     return out, float(np.median(ts)), ts
 
 

@@ -11,13 +11,12 @@ from pathlib import Path
 from jaxss import atomic, metrics, provenance
 from jaxss.builtins import DEFAULT_SCENE, get_scene
 from jaxss.color import to_uint8
+from jaxss.maps import write_maps
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
 
 
 def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeats: int = 3, ref_spp: int = 256) -> Path:
-    from jaxss.cli import write_maps
-
     out = Path(out)
     scene = get_scene(scene_name)
     prep = prepare(scene, size, size)

@@ -101,8 +101,8 @@ def trace_blocks(
 ):
     """Shade blocks of camera samples and sum them per pixel.
 
-    Returns (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], RayCounts, status OR, features
-    [B, R] leaves). Samples whose `pixel` is -1 are traced but not summed (nor counted).
+    Returns (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], RayCounts, status OR). Samples
+    whose `pixel` is -1 are traced but not summed (nor counted).
     """
     # clamped positions outside the image get no secondary or shadow rays
     res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
@@ -114,7 +114,7 @@ def trace_blocks(
     n_valid = jnp.sum(keep.astype(jnp.int32))
     rays = res.counts._replace(primary=n_valid)
     status = jnp.max(jnp.where(keep, res.status, 0))
-    return sums, counts, rays, status, jax.tree.map(lambda x: x.reshape(xy.shape[:2] + x.shape[1:]), res.features)
+    return sums, counts, rays, status
 
 
 @dataclass
@@ -132,7 +132,11 @@ class RenderResult:
     extra: dict = field(default_factory=dict)
 
 
-def _time_it(fn, repeats: int):
+def time_runs(fn, repeats: int):
+    """Call `fn` once (warm-up, compile), then `repeats` timed times, waiting for device results each time.
+
+    Returns (last output, list of seconds per timed call).
+    """
     out = fn()
     jax.block_until_ready(out)
     times = []
@@ -200,14 +204,14 @@ def render_samples(
         outs = []
         for i0 in starts:
             xy, bt, pix = cached[i0] if cached is not None else group(i0)
-            outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw)[:4])
+            outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw))
         return outs
 
     t0 = time.perf_counter()
     xy0, bt0, pix0 = group(0)
     trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **kw).compile()
     compile_s = time.perf_counter() - t0
-    outs, times = _time_it(run_all, repeats)
+    outs, times = time_runs(run_all, repeats)
     sums = sum(o[0] for o in outs)
     cnt = sum(o[1] for o in outs)
     lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)

@@ -122,46 +122,12 @@ def test_cli_bad_method_parameters(argv, needle, capsys, tmp_path, monkeypatch):
 
 
 def test_cli_budget_mode(tmp_path, capsys):
+    size = ["--width", "16", "--height", "16"]
     out = tmp_path / "b.png"
-    assert (
-        main(
-            [
-                "render",
-                "fence",
-                "--method",
-                "sas",
-                "--rays-per-pixel",
-                "17",
-                "--width",
-                "16",
-                "--height",
-                "16",
-                "--out",
-                str(out),
-            ]
-        )
-        == 0
-    )
+    assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "17", *size, "--out", str(out)]) == 0
     rec = json.loads(out.with_suffix(".json").read_text())
     assert rec["budget"]["tau"] == 0.0 and rec["rays_per_pixel"] <= 17
-    assert (
-        main(
-            [
-                "render",
-                "fence",
-                "--method",
-                "sas",
-                "--rays-per-pixel",
-                "1.00001",
-                "--width",
-                "16",
-                "--height",
-                "16",
-                "--out",
-                str(tmp_path / "c.png"),
-            ]
-        )
-        == 2
-    )
+    bad = tmp_path / "c.png"
+    assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "1.00001", *size, "--out", str(bad)]) == 2
     assert "--rays-per-pixel" in capsys.readouterr().err
-    assert not (tmp_path / "c.png").exists()
+    assert not bad.exists()

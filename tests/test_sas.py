@@ -103,7 +103,8 @@ def test_rays_counted_equal_the_flagged_quadrants_and_the_rays_traced(shadows_pr
     py = (bq // 4) // W
     tile = (py // 8) * (W // 8) + px // 8
     assert np.all((bq < 0) | (tile == bt[:, None]))
-    assert set(r.maps["tests"].shape) >= {len(TESTS)}
+    assert r.maps["tests"].shape == (len(TESTS), H, W, 4)
+    np.testing.assert_array_equal(r.maps["tests"].any(axis=0), flags)
 
 
 def test_overflow_of_the_refinement_capacity_still_refines_every_quadrant(shadows_prep):
