@@ -557,3 +557,93 @@ def budget_threshold(
         else:
             lo = mid
     return {"tau": hi, "rays_per_pixel": rpp(hi), "reachable": True, "floor": floor}
+
+
+def budget_threshold_time(
+    prep: Prepared,
+    seconds_per_frame: float,
+    variant: str = "both",
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    repeats: int = 3,
+    rounds: int = 4,
+    tau_max: float | None = None,
+    timer=None,
+) -> dict:
+    """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
+
+    Times are not predictable from flags alone, so they come from real adaptive runs; flags still need no
+    tracing. The frame time is modelled as a line in the number of flagged tile blocks (the refinement's
+    cost), fitted to real runs: one at the largest threshold (the floor), one half-way in blocks. A
+    bisection over tau then finds the smallest threshold whose block count the line puts within the budget,
+    and a real run checks it; a run over the budget becomes one more point of the fit and the search
+    repeats, at most `rounds` times. `timer(tau) -> seconds` replaces the real run (for tests).
+
+    Returns {'tau', 'seconds', 'predicted_seconds', 'reachable', 'runs': [(tau, blocks, seconds)]}.
+    """
+    if not seconds_per_frame > 0:
+        raise ValueError(f"seconds_per_frame: the budget must be a positive time, got {seconds_per_frame!r}")
+    cfg = SASConfig(measure=measure)
+    enabled = jnp.asarray(enabled_mask(variant))
+    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
+    p1 = pass1(prep, cfg)
+
+    def blocks(tau):
+        flags, _ = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)
+        return int(compact(prep, flags).n_blocks)
+
+    if timer is None:
+
+        def timer(tau):
+            return render_sas(
+                prep, variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, repeats=repeats
+            ).run_seconds
+
+    hi = tau_max if tau_max is not None else {"max_channel": 1.0, "luminance": 1.0, "delta_e2000": 150.0}[measure]
+    runs = [(hi, blocks(hi), timer(hi))]
+    if runs[0][2] > seconds_per_frame:
+        return {
+            "tau": hi,
+            "seconds": runs[0][2],
+            "predicted_seconds": runs[0][2],
+            "reachable": False,
+            "runs": runs,
+        }
+    b0 = blocks(0.0)
+
+    def smallest_tau(max_blocks):
+        """Smallest tau (by bisection) with at most `max_blocks` flagged blocks."""
+        if b0 <= max_blocks:
+            return 0.0
+        lo, up = 0.0, hi
+        for _ in range(30):
+            mid = 0.5 * (lo + up)
+            lo, up = (lo, mid) if blocks(mid) <= max_blocks else (mid, up)
+        return up
+
+    if b0 > runs[0][1]:
+        mid = smallest_tau(0.5 * (runs[0][1] + b0))
+        runs.append((mid, blocks(mid), timer(mid)))
+    for _ in range(rounds):
+        b = np.array([r[1] for r in runs], float)
+        t = np.array([r[2] for r in runs], float)
+        if np.ptp(b) > 0:
+            slope, icpt = np.polyfit(b, t, 1)
+            slope = max(slope, 1e-12)
+        else:
+            slope, icpt = 1e-12, t.mean()
+        tau = smallest_tau((seconds_per_frame - icpt) / slope)
+        if any(r[0] == tau for r in runs):  # measured already
+            break
+        runs.append((tau, blocks(tau), timer(tau)))
+        if runs[-1][2] <= seconds_per_frame:
+            break
+    # the smallest measured threshold within the budget (the floor is, so there is one)
+    best = min((r for r in runs if r[2] <= seconds_per_frame), key=lambda r: r[0])
+    return {
+        "tau": best[0],
+        "seconds": best[2],
+        "predicted_seconds": float(icpt + slope * best[1]),
+        "reachable": True,
+        "runs": runs,
+    }

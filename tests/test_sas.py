@@ -21,6 +21,7 @@ from jaxss.sas import (
     pass1,
     render_sas,
 )
+from jaxss.sas_cache import SampleCache
 from jaxss.scene import Camera, Material, Object, Scene
 
 W = H = 32
@@ -123,6 +124,7 @@ def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_pr
     assert np.array_equal(a.image, b.image)
     c = render_sas(shadows_prep, "both", config=SASConfig(jitter=True, seed=8), repeats=0)
     assert not np.array_equal(a.image, c.image)
+    _assert_cached_blend_equals(SampleCache(shadows_prep, cfg).render("both"), a)  # jittered samples cache too
     # All quadrants flagged with jitter = the 16-spp jittered sampler with the same seed, sample for sample.
     full = render_sas(shadows_prep, config=cfg, flags_override=np.ones((H, W, 4), bool), repeats=0)
     jit16 = render_jittered_method(shadows_prep, spp=16, seed=7, repeats=0)
@@ -134,12 +136,21 @@ def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_pr
     )
 
 
-def test_thresholds_and_variants_do_not_retrace(shadows_prep):
-    render_sas(shadows_prep, "both", tau=0.1, repeats=0)
+def _assert_cached_blend_equals(cached, real):
+    assert np.array_equal(cached.flags, real.maps["flags"])
+    assert np.array_equal(cached.linear, real.linear) and np.array_equal(cached.image, real.image)
+    assert cached.rays_per_pixel == real.rays_per_pixel and np.array_equal(cached.density, real.density)
+
+
+def test_thresholds_and_variants_do_not_retrace_and_cached_sweeps_equal_real_runs(shadows_prep):
+    cache = SampleCache(shadows_prep)  # pass 1 and all sixteen samples, traced once
+    _assert_cached_blend_equals(cache.render("both", 0.1), render_sas(shadows_prep, "both", tau=0.1, repeats=0))
     size = flag_quadrants._cache_size()
     for tau in (0.05, 0.3):
         for variant in ("geometry", "color", "features"):
-            render_sas(shadows_prep, variant, tau=tau, repeats=0)
+            real = render_sas(shadows_prep, variant, tau=tau, repeats=0)
+            # the sweep's cheap image of this setting is the real adaptive run's image, bit for bit
+            _assert_cached_blend_equals(cache.render(variant, tau), real)
     assert flag_quadrants._cache_size() == size
     # a larger tau never flags more quadrants (the colour test is monotone in tau)
     counts = [render_sas(shadows_prep, "color", tau=t, repeats=0).extra["flagged_quadrants"] for t in (0.02, 0.1, 0.4)]
@@ -175,3 +186,39 @@ def test_budget_mode_finds_the_smallest_threshold_within_the_budget(shadows_prep
     assert not low["reachable"] and low["floor"] == top["floor"]
     with pytest.raises(ValueError, match="rays_per_pixel"):
         budget_threshold(shadows_prep, 0.5)
+
+
+def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
+    from jaxss.sas import budget_threshold_time
+
+    p1 = pass1(shadows_prep)
+    en = jnp.asarray(enabled_mask("both"))
+
+    def blocks(tau):
+        f, _ = flag_quadrants(p1, jnp.float32(tau), jnp.float32(np.cos(np.radians(30))), en)
+        return int(compact(shadows_prep, f).n_blocks)
+
+    calls = []
+
+    def timer(tau):  # a frame time that is exactly linear in the blocks, so the fitted line is exact
+        calls.append(tau)
+        return 0.01 + 0.001 * blocks(tau)
+
+    floor, top = timer(1.0), timer(0.0)
+    budget = 0.5 * (floor + top)
+    b = budget_threshold_time(shadows_prep, budget, "both", timer=timer)
+    assert b["reachable"] and b["seconds"] <= budget and b["seconds"] == timer(b["tau"])
+    assert timer(b["tau"] * 0.98) > budget  # a slightly smaller threshold runs over
+    assert all(t in calls for t, _, _ in b["runs"])  # every reported time came from the timer
+    low = budget_threshold_time(shadows_prep, 0.5 * floor, "both", timer=timer)
+    assert not low["reachable"]
+    with pytest.raises(ValueError, match="seconds_per_frame"):
+        budget_threshold_time(shadows_prep, 0.0)
+
+
+@pytest.mark.slow
+def test_time_budget_with_real_runs(shadows_prep):
+    from jaxss.sas import budget_threshold_time
+
+    real = budget_threshold_time(shadows_prep, 1.0, "both", repeats=1)
+    assert real["reachable"] and 0 < real["seconds"] <= 1.0 and len(real["runs"]) >= 2
