@@ -74,8 +74,21 @@ def method_params(args) -> tuple[str, dict]:
         return "jittered", {"spp": args.spp, "seed": args.seed}
     if args.variant not in VARIANTS:
         raise ValueError(f"--variant: unknown variant {args.variant!r} (known: {', '.join(VARIANTS)})")
-    if args.tau is not None and args.rays_per_pixel is not None:
-        raise ValueError("--tau and --rays-per-pixel: give one or the other")
+    chosen = [
+        n
+        for n, v in (
+            ("--tau", args.tau),
+            ("--rays-per-pixel", args.rays_per_pixel),
+            ("--time-per-frame", args.time_per_frame),
+        )
+        if v is not None
+    ]
+    if len(chosen) > 1:
+        raise ValueError(f"{' and '.join(chosen)}: give one of them")
+    if args.time_per_frame is not None and not args.time_per_frame > 0:
+        raise ValueError(
+            f"--time-per-frame: the budget must be a positive number of seconds, got {args.time_per_frame}"
+        )
     if args.rays_per_pixel is not None and not args.rays_per_pixel >= 1:
         raise ValueError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
     if args.tau is not None and not args.tau >= 0:
@@ -124,11 +137,30 @@ def cmd_render(args) -> int:
                 f"threshold ({budget['floor']:.3f})"
             )
         params["tau"] = budget["tau"]
+    if method == "sas" and args.time_per_frame is not None:
+        from jaxss.sas import budget_threshold_time
+
+        tb = budget_threshold_time(
+            prep, args.time_per_frame, params["variant"], params["measure"], repeats=max(args.repeats, 1)
+        )
+        if not tb["reachable"]:
+            raise ValueError(
+                f"--time-per-frame: {args.time_per_frame} s is below what the {params['variant']} variant takes at "
+                f"any threshold ({tb['seconds']:.3f} s per frame here)"
+            )
+        params["tau"] = tb["tau"]
+        budget = {
+            "seconds_per_frame": args.time_per_frame,
+            **{k: v for k, v in tb.items() if k != "runs"},
+            "calibration_runs": [list(r) for r in tb["runs"]],
+        }
     result = render_method(prep, method, repeats=args.repeats, **params)
     rec = _render_record(args.scene, prep, result, result.method)
     rec["stage_seconds"] = result.stage_seconds
     if budget is not None:
-        rec["budget"] = {"rays_per_pixel": args.rays_per_pixel, **budget}
+        rec["budget"] = (
+            {"rays_per_pixel": args.rays_per_pixel, **budget} if "seconds_per_frame" not in budget else budget
+        )
     rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
     atomic.write_png(out, to_uint8(result.image))
     atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
@@ -233,6 +265,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
     r.add_argument(
         "--rays-per-pixel", type=float, default=None, help="sas: pick the smallest tau within this budget (no tracing)"
+    )
+    r.add_argument(
+        "--time-per-frame",
+        type=float,
+        default=None,
+        help="sas: pick the smallest tau whose measured frame time fits this many seconds (real timed runs)",
     )
     r.add_argument("--width", type=_positive_int("--width"), default=256)
     r.add_argument("--height", type=_positive_int("--height"), default=256)

@@ -184,28 +184,54 @@ def _progress(done, total, t0, first_done):
 
 
 def execute(run: dict, out_dir: Path, cache: dict) -> dict:
-    """Render and score one run; returns its row (without the bookkeeping fields)."""
+    """Render and score one run; returns its row (without the bookkeeping fields).
+
+    Times always come from the real run (its median frame after a warm-up). For SAS, the quality numbers come
+    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene), and the
+    row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
+    """
     import numpy as np
 
     from jaxss import metrics
     from jaxss.builtins import get_scene
     from jaxss.color import to_uint8
+    from jaxss.maps import write_maps
     from jaxss.render import prepare
     from jaxss.sampling import reference, render_method
 
-    key = (run["scene"], run["width"], run["height"])
-    if key not in cache:
+    key = (run["scene"], run["width"], run["height"], run["ref_spp"])
+    if cache.get("key") != key:
         cache.clear()  # one scene at a time in memory
         prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
-        cache[key] = (prep, reference(prep, spp=run["ref_spp"]))
-    prep, ref = cache[key]
+        ref = reference(prep, spp=run["ref_spp"])
+        ref_png = out_dir / "references" / f"{run['scene']}_{run['width']}x{run['height']}.png"
+        if not ref_png.exists():
+            atomic.write_png(ref_png, to_uint8(ref["image"]))
+        cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
+    prep, ref = cache["prep"], cache["ref"]
     params = {k: run[k] for k in ("spp", "seed", "variant", "tau", "measure") if k in run}
     if run["method"] == "grid":
         params.pop("seed", None)
     res = render_method(prep, run["method"], repeats=run["repeats"], **params)
-    sc = metrics.score(res.image, ref["image"], ref["obj"])
+    image, extra = res.image, {}
+    if run["method"] == "sas":
+        from jaxss.sas_cache import SampleCache
+
+        if "samples" not in cache:
+            cache["samples"] = SampleCache(prep)
+        cached = cache["samples"].render(run["variant"], run["tau"], run["measure"])
+        image = cached.image
+        extra = {
+            "quality_from": "sample_cache",
+            "cache_equals_run": bool(
+                np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.maps["flags"])
+            ),
+            "cache_build_seconds": cache["samples"].build_seconds,
+        }
+    sc = metrics.score(image, ref["image"], ref["obj"])
     img = out_dir / "images" / f"{run_hash(run)}.png"
-    atomic.write_png(img, to_uint8(res.image))
+    atomic.write_png(img, to_uint8(image))
+    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if run["method"] == "sas" else []
     return {
         "compile_seconds": res.compile_seconds,
         "run_seconds": res.run_seconds,
@@ -221,8 +247,11 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         "flip": sc["flip"],
         "ssim_settings": sc["ssim_settings"],
         "image": str(img.relative_to(out_dir)),
+        "maps": maps,
+        "reference_image": str(cache["ref_png"].relative_to(out_dir)),
         "status": res.status,
         "density_mean": float(np.mean(res.density)),
+        **extra,
     }
 
 
