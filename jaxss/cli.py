@@ -240,6 +240,14 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from jaxss.report import write_report
+
+    path = write_report(args.results, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
 def cmd_demo(args) -> int:
     from jaxss.demo import run_demo
 
@@ -288,6 +296,10 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--out", default=None, help="results folder (default out/studies/NAME[-smoke])")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(func=cmd_sweep)
+    rp = sub.add_parser("report", help="figures and a Markdown report (SSIM against time and rays) from sweep rows")
+    rp.add_argument("results", help="a results.jsonl written by `jaxss sweep`, or its folder")
+    rp.add_argument("--out", default=None, help="report folder (default: report/ beside the results)")
+    rp.set_defaults(func=cmd_report)
     d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
     d.add_argument("--out", default="out/demo")
     d.add_argument("--scene", default="bunny")

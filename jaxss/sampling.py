@@ -21,6 +21,9 @@ from jaxss import atomic
 from jaxss.render import Prepared, RenderResult, grid_offsets, render_samples
 
 REFERENCE_SPP = 256
+# The reference's jitter seed, apart from the seeds methods use (0, 1, ...), so that no method's samples are
+# the reference's own samples (jittered 16 spp with seed 0 would otherwise share hash values with it).
+REFERENCE_SEED = 0x5EED_0F_5
 
 
 def _mix32(x: np.ndarray) -> np.ndarray:
@@ -160,7 +163,7 @@ def scene_key(prep: Prepared) -> str:
     return h.hexdigest()[:16]
 
 
-def reference(prep: Prepared, spp: int = REFERENCE_SPP, seed: int = 0, use_cache: bool = True) -> dict:
+def reference(prep: Prepared, spp: int = REFERENCE_SPP, seed: int = REFERENCE_SEED, use_cache: bool = True) -> dict:
     """The scene's reference (jittered, `spp` samples): {'image', 'linear', 'obj', 'path', 'cached'}.
 
     Cached on disk under `cache_dir()`, keyed by scene digest, resolution and sampler, written atomically.
