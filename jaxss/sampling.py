@@ -23,7 +23,7 @@ from jaxss.render import Prepared, RenderResult, grid_offsets, render_samples
 REFERENCE_SPP = 256
 # The reference's jitter seed, apart from the seeds methods use (0, 1, ...), so that no method's samples are
 # the reference's own samples (jittered 16 spp with seed 0 would otherwise share hash values with it).
-REFERENCE_SEED = 0x5EED_0F_5
+REFERENCE_SEED = 0x5EED
 
 
 def _mix32(x: np.ndarray) -> np.ndarray:
