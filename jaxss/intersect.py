@@ -158,16 +158,26 @@ def slab(pre: RayPre, lo, hi, t_max):
     return tnear <= tfar, tnear
 
 
-def offset_origin(p: jax.Array, n: jax.Array) -> jax.Array:
-    """Move a hit point off its surface along the geometric normal n (Waechter and Binder 2019).
+OFFSET_ULPS = 8.0
 
-    Pass `n` facing the side the new ray leaves from (flip it for transmission). The offset is a few ulps in
-    integer space for large coordinates and a fixed epsilon near the origin, so it scales with the scene.
-    p, n: [..., 3] float32.
+
+def offset_origin(p: jax.Array, n: jax.Array, magnitude: jax.Array | None = None) -> jax.Array:
+    """Move a hit point off its surface, to the side the normal n points to.
+
+    Pass `n` facing the side the new ray leaves from (flip it for transmission), and as `magnitude` [..., 3]
+    the largest absolute value of each coordinate over the hit triangle's vertices, at least the triangle's
+    extent (default: |p|). A hit point interpolated from the vertices has an error of a few ulps of the
+    coordinates in each, so its distance to the plane is off by about 3 sum_k |n_k| ulp(magnitude_k); the
+    watertight test of a ray starting that close to the plane errs by ulps of the extent. Each coordinate moves
+    by OFFSET_ULPS (8) ulps of its magnitude with the sign of n_k, which moves the point
+    8 sum_k |n_k| ulp(magnitude_k) off the plane: clear of that error at any scale and any distance from the
+    origin. (Waechter and Binder offset 256 ulps of the point's own coordinates and a fixed 1/65536 near the
+    origin: 1e5 from the origin that is a unit long, and light came through small objects.)
+    p, n: [..., 3] float32 or float64.
     """
-    origin, float_scale, int_scale = 1.0 / 32.0, 1.0 / 65536.0, 256.0
-    of_i = (int_scale * n).astype(jnp.int32)
-    p_bits = jax.lax.bitcast_convert_type(p, jnp.int32)
-    p_i = jax.lax.bitcast_convert_type(jnp.where(p < 0, p_bits - of_i, p_bits + of_i), p.dtype)
-    p_i = jnp.where(jnp.isfinite(p_i), p_i, p)
-    return jnp.where(jnp.abs(p) < origin, p + float_scale * n, p_i)
+    if magnitude is None:
+        magnitude = jnp.abs(p)
+    fi = jnp.finfo(p.dtype)
+    step = OFFSET_ULPS * fi.eps * jnp.maximum(magnitude, fi.tiny)  # >= 8 ulps of any |p_k| <= magnitude_k
+    q = p + jnp.sign(n) * step
+    return jnp.where(jnp.isfinite(q), q, p)

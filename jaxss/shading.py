@@ -113,6 +113,7 @@ class _Surface(NamedTuple):
     kind: Array
     diffuse: Array
     textured: Array
+    magnitude: Array  # [N, 3] per coordinate: max(|vertex coordinate|, triangle extent); scales the offset
 
 
 def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
@@ -120,7 +121,7 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
     tri = jnp.maximum(hit.tri, 0)
     b0 = (1.0 - hit.b1 - hit.b2)[..., None]
     # The hit point from barycentrics, not o + t d: its error is then a few ulps of the vertex coordinates,
-    # which is what the origin offset of secondary rays is scaled for (Waechter and Binder 2019).
+    # which is what the origin offset of secondary rays is scaled by (`jaxss.intersect.offset_origin`).
     tv = dev.geom.tri_verts[tri]
     p = tv[..., 0, :] * b0 + tv[..., 1, :] * hit.b1[..., None] + tv[..., 2, :] * hit.b2[..., None]
     p = jnp.where(found[..., None], p, o)
@@ -142,7 +143,11 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
         texel = 1.0
         textured = jnp.zeros_like(found)
     diffuse = dev.mat_color[mat] * texel
-    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured)
+    # The offset must clear the interpolation error (ulps of each coordinate) and the intersection test's own
+    # error for an origin near the plane (ulps of the triangle's extent seen from there).
+    extent = jnp.max(jnp.max(tv, axis=-2) - jnp.min(tv, axis=-2), axis=-1, keepdims=True)
+    mag = jnp.maximum(jnp.max(jnp.abs(tv), axis=-2), extent)
+    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag)
 
 
 def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
@@ -172,7 +177,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     blocked = {}
     n_shadow = jnp.int32(0)
     if shadow_lights:
-        origin = ix.offset_origin(s.point, s.n_geo)
+        origin = ix.offset_origin(s.point, s.n_geo, s.magnitude)
         oo, dd, tt, aa = [], [], [], []
         for i in shadow_lights:
             l_dir, _, _, facing, dist, is_point = per_light[i]
@@ -185,7 +190,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         occ, _ = any_hit(
             dev.geom, jnp.concatenate(oo), jnp.concatenate(dd), jnp.concatenate(tt), act, config=config.trace
         )
-        n_shadow = jnp.sum(act.astype(jnp.int32))
+        n_shadow = jnp.sum(act, dtype=jnp.int32)
         for k, i in enumerate(shadow_lights):
             blocked[i] = occ[k * n : (k + 1) * n]
     for i in range(effects.n_lights):
@@ -302,10 +307,10 @@ def shade(
             t_ok = glass & (_dot(t_dir, s.n_geo) < 0)
         refl_w = wf * refl_coef
         refl_a = live & jnp.any(refl_w > 0, axis=-1)
-        r_org = ix.offset_origin(s.point, s.n_geo)
+        r_org = ix.offset_origin(s.point, s.n_geo, s.magnitude)
         if effects.refraction:
             refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
-            t_org = ix.offset_origin(s.point, -s.n_geo)
+            t_org = ix.offset_origin(s.point, -s.n_geo, s.magnitude)
             if 2 * k <= config.max_streams:
                 children_o += [r_org, t_org]
                 children_d += [r_dir, t_dir]
@@ -335,13 +340,13 @@ def shade(
         for j, kd in enumerate(kinds):
             a_j = children_a[j]
             if kd == "reflection":
-                n_refl = n_refl + jnp.sum(a_j.astype(jnp.int32))
+                n_refl = n_refl + jnp.sum(a_j, dtype=jnp.int32)
             elif kd == "refraction":
-                n_refr = n_refr + jnp.sum(a_j.astype(jnp.int32))
+                n_refr = n_refr + jnp.sum(a_j, dtype=jnp.int32)
             else:
                 take_t = kd[1]
-                n_refr = n_refr + jnp.sum((a_j & take_t).astype(jnp.int32))
-                n_refl = n_refl + jnp.sum((a_j & ~take_t).astype(jnp.int32))
+                n_refr = n_refr + jnp.sum(a_j & take_t, dtype=jnp.int32)
+                n_refl = n_refl + jnp.sum(a_j & ~take_t, dtype=jnp.int32)
         if level == 0:
             obj_children = h.obj.reshape(m, n)
             act_children = ca.reshape(m, n)
