@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from jaxss.precision import real_dtype
 from jaxss.scene import Camera
 
 
@@ -30,7 +31,7 @@ def camera_frame(camera: Camera, width: int, height: int) -> CameraFrame:
     right, up, fwd = camera.basis()
     tan_half = np.tan(np.radians(camera.fov_deg) / 2.0)
     aspect = width / height
-    f32 = lambda x: jnp.asarray(np.asarray(x, np.float64), jnp.float32)  # noqa: E731
+    f32 = lambda x: jnp.asarray(np.asarray(x, np.float64), real_dtype())  # noqa: E731
     return CameraFrame(
         origin=f32(camera.position),
         forward=f32(fwd),

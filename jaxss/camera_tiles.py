@@ -12,9 +12,11 @@ hits when the three products (d . n) / V are all >= 0; they are the unnormalised
 1 / t. Edge normals are computed once per edge direction in float64 and rounded, so an edge shared by two
 triangles has exactly negated normals in both and its sign tests agree: the test is watertight.
 
-Contract: the same `Hit` record as `jaxss.tracer.closest_hit`, with t along the unit direction. Ties: within a
-tile, the lowest triangle index among hits whose 1/t agree to within 2**-19 (relative); closest_hit breaks
-ties at exactly equal t. This module knows cameras and geometry, nothing of shading or sampling methods.
+Contract: the same `Hit` record as `jaxss.tracer.closest_hit`, with t along the unit direction. Ties: the
+lowest triangle index among the hits whose float32 1/t fall in the nearest one's bucket of width 2**-19
+(relative; the key's low bits hold the slot), so exact ties (a triangle and its copy, equal 1/t) always go
+to the lower index and near ties that straddle a bucket boundary to the nearer; closest_hit breaks ties at
+exactly equal t. This module knows cameras and geometry, nothing of shading or sampling methods.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from jaxtyping import Array, Float, Int
 
 from jaxss import intersect as ix
 from jaxss.camera import CameraFrame, project_points, ray_directions
+from jaxss.precision import real_dtype
 from jaxss.scene import Camera
 from jaxss.tracer import Geometry, Hit, bucket
 
@@ -78,7 +81,7 @@ def build_camera_tiles(
     # edges of neighbouring triangles carry bit-for-bit opposite normals, in float64 and after rounding.
     rel = v - np.asarray(camera.position, np.float64)
     ra, rb, rc = rel[f[:, 0]], rel[f[:, 1]], rel[f[:, 2]]
-    planes = np.zeros((bucket(n) + 1, 10), np.float32)
+    planes = np.zeros((bucket(n) + 1, 10), real_dtype())
     for col, (p, q) in zip((0, 3, 6), ((rb, rc), (rc, ra), (ra, rb)), strict=True):
         planes[:n, col + 0] = p[:, 1] * q[:, 2] - p[:, 2] * q[:, 1]
         planes[:n, col + 1] = p[:, 2] * q[:, 0] - p[:, 0] * q[:, 2]
@@ -145,7 +148,7 @@ def build_camera_tiles(
         planes=jnp.asarray(planes),
         item_tris=jnp.asarray(item_tris),
         tile_start=jnp.asarray(tile_start.astype(np.int32)),
-        origin=jnp.asarray(np.asarray(camera.position, np.float32)),
+        origin=jnp.asarray(np.asarray(camera.position, real_dtype())),
     )
     stats = TileStats(nt, n_items, m, int(items_per_tile.max(initial=0)), time.perf_counter() - t0)
     return tiles, stats
@@ -158,7 +161,7 @@ def image_blocks(width: int, height: int, offsets: np.ndarray):
     Returns (xy [B, 64, 2] float32, block_tile [B] int32, pixel [B, 64] int32): block b holds sample
     b % S of every pixel of tile b // S; `pixel` is y * W + x, or -1 for positions outside the image.
     """
-    offsets = np.asarray(offsets, np.float32)
+    offsets = np.asarray(offsets, real_dtype())
     per_pixel = offsets.ndim == 3
     if per_pixel and offsets.shape[0] != width * height:
         raise ValueError(f"offsets: expected [{width * height}, S, 2] per-pixel offsets, got {offsets.shape}")
@@ -174,7 +177,7 @@ def image_blocks(width: int, height: int, offsets: np.ndarray):
     # Positions outside the image are clamped into it (their results are discarded).
     cx = np.minimum(px, width - 1)
     cy = np.minimum(py, height - 1)
-    base = np.stack([cx, cy], -1).astype(np.float32)[:, None, :, :]  # [NT, 1, 64, 2]
+    base = np.stack([cx, cy], -1).astype(real_dtype())[:, None, :, :]  # [NT, 1, 64, 2]
     if per_pixel:
         off = offsets[cy * width + cx]  # [NT, 64, S, 2]
         xy = base + off.transpose(0, 2, 1, 3)
@@ -182,7 +185,7 @@ def image_blocks(width: int, height: int, offsets: np.ndarray):
         xy = base + offsets[None, :, None, :]  # [NT, S, 64, 2]
     block_tile = np.repeat(np.arange(ntx * nty, dtype=np.int32), s)
     return (
-        xy.reshape(-1, RAYS_PER_BLOCK, 2).astype(np.float32),
+        xy.reshape(-1, RAYS_PER_BLOCK, 2).astype(real_dtype()),
         block_tile,
         np.repeat(pixel, s, axis=0).reshape(-1, RAYS_PER_BLOCK),
     )
@@ -218,13 +221,13 @@ def camera_closest_hit(
     n_items = tiles.tile_start[block_tile + 1] - tiles.tile_start[block_tile]
     if block_valid is not None:  # padding blocks get no work items (and so no hits)
         n_items = jnp.where(block_valid, n_items, 0)
-    ends = jnp.cumsum(n_items)
+    ends = jnp.cumsum(n_items, dtype=jnp.int32)
     begins = ends - n_items
     pid = jnp.arange(p, dtype=jnp.int32)
     # Block of each pair: a marker at every block's first pair, then a prefix sum (empty blocks share their
     # successor's marker position, so pairs go to the last of them, the one that owns them). Loop-free.
     marks = jnp.zeros((p,), jnp.int32).at[begins].add(1, mode="drop")
-    pb = jnp.clip(jnp.cumsum(marks) - 1, 0, b - 1).astype(jnp.int32)
+    pb = jnp.clip(jnp.cumsum(marks, dtype=jnp.int32) - 1, 0, b - 1)
     valid = pid < ends[-1]
     item = tiles.tile_start[block_tile[pb]] + pid - begins[pb]
     item = jnp.where(valid, item, 0)
@@ -243,9 +246,13 @@ def camera_closest_hit(
     al, be, ga = dots(0) * inv_v, dots(3) * inv_v, dots(6) * inv_v
     s = al + be + ga
     hit = (al >= 0) & (be >= 0) & (ga >= 0) & (s > 0) & jnp.isfinite(s)
-    slot = jnp.arange(ITEM, dtype=jnp.int32)[None, :, None]
+    # Nearest hit, ties to the lowest slot: one max over a key made of 1/t's float bits with the low bits
+    # replaced by the (inverted) slot. Hits whose 1/t share the high bits (a 2**-19-wide bucket in float32)
+    # tie. A two-pass rule (nearest, then lowest index within a tolerance) was 3x slower here.
+    it = jnp.int64 if s.dtype == jnp.float64 else jnp.int32
+    slot = jnp.arange(ITEM, dtype=it)[None, :, None]
     low = (1 << _SLOT_BITS) - 1
-    key = jnp.where(hit, (jax.lax.bitcast_convert_type(s, jnp.int32) & ~low) | (low - slot), 0)
+    key = jnp.where(hit, (jax.lax.bitcast_convert_type(s, it) & ~low) | (low - slot), 0)
     key = jnp.max(key, axis=1)  # [P, R]
     best = jax.ops.segment_max(key, pb, num_segments=b, indices_are_sorted=True)  # [B, R]
     best = jnp.maximum(best, 0)
@@ -254,7 +261,7 @@ def camera_closest_hit(
     win_p = jax.ops.segment_min(jnp.where(win, pid[:, None], big), pb, num_segments=b, indices_are_sorted=True)
     found = best > 0
     win_p = jnp.where(found, jnp.minimum(win_p, p - 1), 0)
-    c = low - (best & low)
+    c = (low - (best & low)).astype(jnp.int32)
     tri = jnp.where(found, tri_ids[win_p, c], -1)
 
     # The shared-origin test decides hit or miss (watertight), but its t and barycentrics are poorly

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float, Int
 
+from jaxss.precision import real_dtype
 from jaxss.scene import Scene
 from jaxss.tracer import Geometry, TraceConfig, bucket, build_geometry
 
@@ -169,13 +170,13 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
     if images:
         hmax = max(i.shape[0] for i in images)
         wmax = max(i.shape[1] for i in images)
-        img = np.zeros((len(images), hmax, wmax, 3), np.float32)
+        img = np.zeros((len(images), hmax, wmax, 3), real_dtype())
         size = np.zeros((len(images), 2), np.int32)
         for k, i in enumerate(images):
             img[k, : i.shape[0], : i.shape[1]] = i
             size[k] = (i.shape[1], i.shape[0])
     else:
-        img = np.zeros((1, 1, 1, 3), np.float32)
+        img = np.zeros((1, 1, 1, 3), real_dtype())
         size = np.ones((1, 2), np.int32)
     kind, color, spec, shin, refl, ior = [], [], [], [], [], []
     tkind, tscale, ta, tb, tidx = [], [], [], [], []
@@ -199,7 +200,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
             tidx.append(0)
 
     def f32(x, shape=None):
-        a = np.asarray(x, np.float32)
+        a = np.asarray(x, real_dtype())
         if shape is not None and a.size == 0:
             a = a.reshape(shape)
         return a
@@ -217,8 +218,8 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
     lo, hi = scene.bounds()
     dev = DeviceScene(
         geom=geom,
-        uv=jnp.asarray(_pad(uv_a.astype(np.float32), tp)),
-        vnormal=jnp.asarray(_pad(vn_a.astype(np.float32), tp)),
+        uv=jnp.asarray(_pad(uv_a.astype(real_dtype()), tp)),
+        vnormal=jnp.asarray(_pad(vn_a.astype(real_dtype()), tp)),
         obj_material=jnp.asarray(_pad(np.arange(len(mats), dtype=np.int32), n_obj)),
         mat_kind=jnp.asarray(_pad(np.asarray(kind, np.int32), n_obj)),
         mat_color=jnp.asarray(_pad(f32(color, (0, 3)), n_obj)),
@@ -239,7 +240,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         light_is_point=jnp.asarray(np.asarray([lt.kind == "point" for lt in lights], bool).reshape(n_l)),
         ambient=jnp.asarray(f32(scene.ambient)),
         background=jnp.asarray(f32(scene.background)),
-        scene_scale=jnp.asarray(np.float32(np.linalg.norm(hi - lo))),
+        scene_scale=jnp.asarray(real_dtype()(np.linalg.norm(hi - lo))),
     )
     host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds)
     return dev, derive_effects(scene), host

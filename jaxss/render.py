@@ -20,7 +20,8 @@ from jaxss.camera import CameraFrame, camera_frame, ray_directions
 from jaxss.camera_tiles import CameraTiles, TileStats, build_camera_tiles, camera_closest_hit, image_blocks
 from jaxss.color import display
 from jaxss.compile import DeviceScene, Effects, HostScene, compile_scene
-from jaxss.scene import Scene
+from jaxss.precision import real_dtype
+from jaxss.scene import Scene, SceneError
 from jaxss.shading import ShadeConfig, shade
 from jaxss.tracer import TraceConfig, bucket, mask_hits
 
@@ -43,6 +44,8 @@ class Prepared(NamedTuple):
 def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceConfig()) -> Prepared:
     if not (isinstance(width, int) and isinstance(height, int)) or width <= 0 or height <= 0:
         raise ValueError(f"resolution: width and height must be positive integers, got {width} x {height}")
+    if scene.n_triangles == 0:
+        raise SceneError(f"{scene.source or scene.name}: the scene is empty (no triangles): nothing to render")
     dev, effects, host = compile_scene(scene, trace)
     tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, width, height)
     return Prepared(
@@ -111,7 +114,7 @@ def trace_blocks(
     idx = jnp.where(keep, pix, n_pixels)
     sums = jnp.zeros((n_pixels + 1, 3), res.rgb.dtype).at[idx].add(res.rgb)[:n_pixels]
     counts = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
-    n_valid = jnp.sum(keep.astype(jnp.int32))
+    n_valid = jnp.sum(keep, dtype=jnp.int32)
     rays = res.counts._replace(primary=n_valid)
     status = jnp.max(jnp.where(keep, res.status, 0))
     return sums, counts, rays, status
@@ -172,7 +175,7 @@ def render_samples(
         offsets_fn = offsets
         s = int(n_samples)
     else:
-        arr = np.asarray(offsets, np.float32)
+        arr = np.asarray(offsets, real_dtype())
         s = arr.shape[-2] if arr.ndim == 3 else arr.reshape(-1, 2).shape[0]
 
         def offsets_fn(idx):
@@ -192,7 +195,7 @@ def render_samples(
         return xy, bt, pix
 
     # Every group has the same tiles, so the same pair count: one capacity for all calls.
-    _, bt0_np, _ = image_blocks(w, h, np.zeros((chunk, 2), np.float32))
+    _, bt0_np, _ = image_blocks(w, h, np.zeros((chunk, 2), real_dtype()))
     cap = bucket(max(int((prep.tile_start[bt0_np + 1] - prep.tile_start[bt0_np]).sum()), 1))
     kw = dict(effects=prep.effects, pair_capacity=cap, config=config, n_pixels=w * h)
 

@@ -120,7 +120,7 @@ def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, 
     lin = img(res.rgb, 0.0)
     f = res.features
     c = res.counts
-    rays = jnp.stack([jnp.sum((pix >= 0).astype(jnp.int32)), c.shadow, c.reflection, c.refraction])
+    rays = jnp.stack([jnp.sum(pix >= 0, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
     return Pass1(
         lin,
         display(lin),
@@ -240,10 +240,10 @@ def _compact(flags, order, tile_start, *, n_tiles):
     flat = flags.reshape(-1)
     f = jnp.where(order >= 0, flat[jnp.maximum(order, 0)], False).reshape(n_tiles, QUADS_PER_TILE)
     fi = f.astype(jnp.int32)
-    per_tile = jnp.sum(fi, axis=1)
+    per_tile = jnp.sum(fi, axis=1, dtype=jnp.int32)
     blocks_per_tile = (per_tile + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK
-    block_start = jnp.cumsum(blocks_per_tile) - blocks_per_tile
-    rank = jnp.cumsum(fi, axis=1) - 1
+    block_start = jnp.cumsum(blocks_per_tile, dtype=jnp.int32) - blocks_per_tile
+    rank = jnp.cumsum(fi, axis=1, dtype=jnp.int32) - 1
     k_max = n_tiles * (QUADS_PER_TILE // QUADS_PER_BLOCK)
     dest = block_start[:, None] + rank // QUADS_PER_BLOCK
     slot = rank % QUADS_PER_BLOCK
@@ -255,10 +255,12 @@ def _compact(flags, order, tile_start, *, n_tiles):
     block_tile = (
         jnp.zeros((k_max,), jnp.int32).at[jnp.where(f, dest, k_max).reshape(-1)].set(tiles.reshape(-1), mode="drop")
     )
-    n_blocks = jnp.sum(blocks_per_tile)
+    n_blocks = jnp.sum(blocks_per_tile, dtype=jnp.int32)
     valid = jnp.arange(k_max) < n_blocks
     items = jnp.where(valid, tile_start[block_tile + 1] - tile_start[block_tile], 0)
-    return Compacted(block_quads, block_tile, n_blocks, jnp.sum(fi), jnp.cumsum(items))
+    return Compacted(
+        block_quads, block_tile, n_blocks, jnp.sum(fi, dtype=jnp.int32), jnp.cumsum(items, dtype=jnp.int32)
+    )
 
 
 def compact(prep: Prepared, flags) -> Compacted:
@@ -332,7 +334,7 @@ def _refine(
     res = shade_camera_blocks(dev, tiles, frame, xy, btile, keep, effects, pair_capacity, config, valid_block)
     rgb = res.rgb.reshape(capacity, QUADS_PER_BLOCK, 4, 3).mean(axis=2)
     c = res.counts
-    rays = jnp.stack([4 * jnp.sum(ok.astype(jnp.int32)), c.shadow, c.reflection, c.refraction])
+    rays = jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
     status = jnp.max(jnp.where(jnp.repeat(ok.reshape(-1), 4), res.status, 0))
     return quads, rgb, rays, status
 
@@ -398,7 +400,7 @@ def _blend(centre_linear, quads, rgb):
 def blend(p1: Pass1, refined):
     if not refined:
         quads = jnp.full((1, QUADS_PER_BLOCK), -1, jnp.int32)
-        rgb = jnp.zeros((1, QUADS_PER_BLOCK, 3), jnp.float32)
+        rgb = jnp.zeros((1, QUADS_PER_BLOCK, 3), p1.linear.dtype)
     else:
         quads = jnp.concatenate([q for q, _ in refined])
         rgb = jnp.concatenate([c for _, c in refined])
@@ -583,6 +585,8 @@ def budget_threshold_time(
     """
     if not seconds_per_frame > 0:
         raise ValueError(f"seconds_per_frame: the budget must be a positive time, got {seconds_per_frame!r}")
+    if rounds < 1:
+        raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
     cfg = SASConfig(measure=measure)
     enabled = jnp.asarray(enabled_mask(variant))
     ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))

@@ -22,6 +22,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxss import intersect as ix
 from jaxss.bvh import BVH, build_bvh
+from jaxss.precision import real_dtype
 
 # While loops in one BVH query (the wavefront's wide phase and its narrow tail phase).
 LOOPS_PER_QUERY = 2
@@ -113,7 +114,7 @@ def build_geometry(
     tp = bucket(n)
     npad = bucket(bvh.n_nodes)
     order = bvh.order
-    a32, b32, c32 = (x.astype(np.float32) for x in (a, b, c))
+    a32, b32, c32 = (x.astype(real_dtype()) for x in (a, b, c))
     # Zero-area triangles (after rounding to float32) collapse onto one vertex: with repeated vertices the
     # watertight test's determinant is exactly zero, so they are never hit, whatever the ray.
     area2 = np.cross(b32.astype(np.float64) - a32, c32.astype(np.float64) - a32)
@@ -121,14 +122,14 @@ def build_geometry(
     b32 = np.where(degenerate[:, None], a32, b32)
     c32 = np.where(degenerate[:, None], a32, c32)
 
-    tris = np.zeros((tp + config.max_leaf, 10), np.float32)
+    tris = np.zeros((tp + config.max_leaf, 10), real_dtype())
     tris[:, 9] = -1
     tris[:n, 0:3] = a32[order]
     tris[:n, 3:6] = b32[order]
     tris[:n, 6:9] = c32[order]
     tris[:n, 9] = order
 
-    nodes = np.zeros((npad, 16), np.float32)
+    nodes = np.zeros((npad, 16), real_dtype())
     nodes[:, 12:14] = -1
     # Empty child boxes (lo > hi) for leaves and padding: the slab test never reports them.
     nodes[:, 0:3] = nodes[:, 6:9] = 1.0
@@ -153,7 +154,7 @@ def build_geometry(
 
     nrm = np.cross(b - a, c - a)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)
-    nrm = np.where(ln > 0, nrm / np.where(ln > 0, ln, 1.0), 0.0).astype(np.float32)
+    nrm = np.where(ln > 0, nrm / np.where(ln > 0, ln, 1.0), 0.0).astype(real_dtype())
     nrm[degenerate] = 0.0
     geom = Geometry(
         nodes=jnp.asarray(nodes),
@@ -250,7 +251,7 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     stack = jnp.where(push & (slots == c.sp), far, c.stack)
     sp = jnp.where(push, c.sp + 1, c.sp)
     pop = ~(hl | hr)
-    popped = jnp.sum(jnp.where(slots == sp - 1, stack, 0))
+    popped = jnp.sum(jnp.where(slots == sp - 1, stack, 0), dtype=jnp.int32)
     nxt = jnp.where(pop, jnp.where(sp > 0, popped, -1), near)
     sp = jnp.where(pop & (sp > 0), sp - 1, sp)
     if any_hit:
@@ -293,8 +294,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     n = o.shape[0]
     # Stable compaction: active rays first, in order; `perm[i]` is the ray at position i.
     act = active.astype(jnp.int32)
-    n_act = jnp.sum(act)
-    pos = jnp.where(active, jnp.cumsum(act) - 1, n_act + jnp.cumsum(1 - act) - 1)
+    n_act = jnp.sum(act, dtype=jnp.int32)
+    pos = jnp.where(active, jnp.cumsum(act, dtype=jnp.int32) - 1, n_act + jnp.cumsum(1 - act, dtype=jnp.int32) - 1)
     perm = jnp.zeros((n,), jnp.int32).at[pos].set(jnp.arange(n, dtype=jnp.int32))
     o, d, t_max = o[perm], d[perm], t_max[perm]
     b = min(config.lanes, n)
@@ -329,11 +330,11 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         res = jnp.stack([r.astype(dt) for r in _lane_result(lanes, config)], axis=1)
         outs = outs.at[jnp.where(done, ray, n)].set(res)  # row n collects the lanes that did not finish
         free = done | (ray < 0)
-        rank = jnp.cumsum(free.astype(jnp.int32)) - 1
+        rank = jnp.cumsum(free, dtype=jnp.int32) - 1
         new_ray = nxt + rank
         refill = free & (new_ray < n_act)
         ray = jnp.where(refill, new_ray, jnp.where(free, -1, ray))
-        nxt = jnp.minimum(nxt + jnp.sum(free.astype(jnp.int32)), n_act)
+        nxt = jnp.minimum(nxt + jnp.sum(free, dtype=jnp.int32), n_act)
         rows = jnp.where(refill[:, None], packed[jnp.maximum(ray, 0)], rows)
         fresh = start(*unpack(rows))
         lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh, lanes)
@@ -346,13 +347,13 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     small = b // 8 if b >= 256 else b
 
     def cond_wide(carry):
-        return (carry[1] < n_act) | (jnp.sum((carry[0] >= 0).astype(jnp.int32)) > small)
+        return (carry[1] < n_act) | (jnp.sum(carry[0] >= 0, dtype=jnp.int32) > small)
 
     carry = (ray0, jnp.minimum(jnp.int32(b), n_act), rows0, lanes0, outs0)
     ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond_wide, body, carry)
     if small < b:
         busy = ray >= 0
-        slot = jnp.where(busy, jnp.cumsum(busy.astype(jnp.int32)) - 1, small)
+        slot = jnp.where(busy, jnp.cumsum(busy, dtype=jnp.int32) - 1, small)
         shrink = lambda x, fill: jnp.full((small,) + x.shape[1:], fill, x.dtype).at[slot].set(x, mode="drop")  # noqa: E731
         ray = shrink(ray, -1)
         rows = shrink(rows, 0)
