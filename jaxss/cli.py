@@ -249,9 +249,10 @@ def cmd_report(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    from jaxss.demo import run_demo
+    from jaxss.demo import PAPER_STUDY, run_demo
 
-    report = run_demo(Path(args.out), args.scene, args.size, args.repeats, args.ref_spp)
+    study = None if args.no_study else Path(args.study) if args.study else PAPER_STUDY
+    report = run_demo(Path(args.out), args.scene, args.size, args.repeats, args.ref_spp, study)
     print(report.read_text())
     print(f"wrote {report}")
     return 0
@@ -306,6 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--size", type=_positive_int("--size"), default=256)
     d.add_argument("--repeats", type=_positive_int("--repeats"), default=3)
     d.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
+    d.add_argument("--study", default=None, help="study config whose smoke mode runs on the scene (default: paper)")
+    d.add_argument("--no-study", action="store_true", help="skip the smoke study")
     d.set_defaults(func=cmd_demo)
     return p
 

@@ -6,6 +6,7 @@ frame and SSIM / PSNR against the scene's reference (jittered, cached on disk af
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from jaxss import atomic, metrics, provenance
@@ -15,9 +16,21 @@ from jaxss.maps import write_maps
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
 
+PAPER_STUDY = Path(__file__).resolve().parent.parent / "experiments" / "configs" / "paper.toml"
 
-def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeats: int = 3, ref_spp: int = 256) -> Path:
+
+def run_demo(
+    out: Path,
+    scene_name: str = DEFAULT_SCENE,
+    size: int = 256,
+    repeats: int = 3,
+    ref_spp: int = 256,
+    study: Path | None = PAPER_STUDY,
+) -> Path:
+    """Render the demo images and `report.md`; then run the smoke `study` on the scene and write its report."""
     out = Path(out)
+    if study is not None and not Path(study).exists():
+        raise ValueError(f"{study}: the study config is missing (the demo runs its smoke mode)")
     scene = get_scene(scene_name)
     prep = prepare(scene, size, size)
     ref = reference(prep, spp=ref_spp)
@@ -66,6 +79,21 @@ def run_demo(out: Path, scene_name: str = DEFAULT_SCENE, size: int = 256, repeat
                 f"- {label}: {st}; flagged quadrants {res.extra['flagged_fraction'] * 100:.1f}%; maps: "
                 + ", ".join(f"![]({m})" for m in maps)
             )
+    if study is not None:
+        from jaxss.report import write_report
+        from jaxss.study import sweep
+
+        results = sweep(study, out / "study", smoke=True, scenes=[scene_name])
+        study_report = write_report(results)
+        lines += [
+            "",
+            f"## The smoke `{Path(study).stem}` study on `{scene_name}`",
+            "",
+            f"Every method and SAS variant of `{study.name}` in its smoke mode (tiny images, seconds): "
+            f"rows in `{results.relative_to(out)}`, report in [{study_report.relative_to(out)}]"
+            f"({study_report.relative_to(out)}). The full study: `jaxss sweep {os.path.relpath(study)}`, then "
+            f"`jaxss report out/studies/{Path(study).stem}`.",
+        ]
     report = out / "report.md"
     atomic.write_text(report, "\n".join(lines) + "\n")
     return report

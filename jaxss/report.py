@@ -37,8 +37,16 @@ def _rows(results: Path) -> tuple[list[dict], list[str]]:
     rows, problems = read_rows(results)
     good = []
     for r in rows:
-        if not all(k in r for k in ("run", "ssim", "run_seconds", "rays_per_pixel")):
+        run = r.get("run")
+        if not (
+            isinstance(run, dict)
+            and all(k in run for k in ("scene", "method", "width", "height"))
+            and all(isinstance(r.get(k), (int, float)) for k in ("ssim", "run_seconds", "rays_per_pixel"))
+        ):
             problems.append(f"{results}: row {r.get('hash')} lacks the run, SSIM, time or rays; skipped")
+            continue
+        if not (np.isfinite(r["run_seconds"]) and r["run_seconds"] > 0):
+            problems.append(f"{results}: row {r.get('hash')} has no measured time (repeats = 0?); skipped")
             continue
         good.append(r)
     if not good:
@@ -204,7 +212,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     ref = _read_png(base / ref_rel) if ref_rel and (base / ref_rel).exists() else None
     if ref is not None:
         panels.append(("reference", ref))
-    if sas is not None:
+    if sas is not None and (base / sas["image"]).exists():
         img = _read_png(base / sas["image"])
         panels.append((label(sas["run"]), img))
         for m in sas.get("maps", []):
@@ -281,9 +289,13 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
         stem = f"{scene}_{w}x{h}"
         title = f"{scene} {w}x{h}"
         plot_tradeoff(rs, title, out / f"{stem}_tradeoff.png")
-        maps = plot_maps(
-            base, rs, match, title + ": cheapest matching SAS setting, maps and errors", out / f"{stem}_maps.png"
-        )
+        if match["best"]:
+            what = "cheapest SAS setting matching the 16-spp grid"
+        elif match["grid16"] is None:
+            what = "best SAS setting (no 16-spp grid to match)"
+        else:
+            what = "best SAS setting (none matches the 16-spp grid)"
+        maps = plot_maps(base, rs, match, f"{title}: {what}, its maps and error maps", out / f"{stem}_maps.png")
         body += [f"## {scene} ({w}x{h})", "", f"![SSIM against time and rays]({stem}_tradeoff.png)", ""]
         if maps is not None:
             body += [f"![maps]({stem}_maps.png)", ""]

@@ -4,8 +4,8 @@ An SAS image is determined by pass 1 and the set of flagged quadrants: a flagged
 its four refinement rays, whose positions depend only on the quadrant (and the jitter seed), not on which
 other quadrants are flagged. So for one scene, `SampleCache` runs pass 1 once and refines *every* quadrant
 once (the 16-spp grid's worth of rays, through the same `refine` stage); the image of any variant and
-threshold is then the flag test plus a blend of cached colours, with no ray traced. `tests/test_sas_cache.py`
-checks that this equals what a real adaptive run gives.
+threshold is then the flag test plus a blend of cached colours, with no ray traced. `tests/test_sas.py` checks
+that this equals what a real adaptive run gives, bit for bit.
 
 This is for quality numbers only. The time of a threshold has to come from a real adaptive run
 (`jaxss.sas.render_sas`), because the refinement cost follows the flagged blocks, which the cache hides.
@@ -58,7 +58,8 @@ class SampleCache:
         self.quads = jnp.concatenate([q for q, _ in refined])  # [K, 16] every quadrant once
         self.rgb = jnp.concatenate([c for _, c in refined])  # [K, 16, 3]
         n = int(np.sum(np.asarray(self.quads) >= 0))
-        assert n == 4 * h * w, f"the cache holds {n} of {4 * h * w} quadrants"
+        if n != 4 * h * w:
+            raise RuntimeError(f"the sample cache holds {n} of {4 * h * w} quadrants")
         self.build_seconds = time.perf_counter() - t
 
     def flags(

@@ -102,13 +102,16 @@ def _validate(cfg: dict, path: Path):
                 raise err(f"study.methods[{i}].tau", f"thresholds must be numbers >= 0, got {t!r}")
 
 
-def expand(cfg: dict, smoke: bool = False) -> list[dict]:
-    """The runs of a study as flat dicts (scene, method and its parameters, resolution, seed, ...)."""
+def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> list[dict]:
+    """The runs of a study as flat dicts (scene, method and its parameters, resolution, seed, ...).
+
+    `scenes` replaces the study's (or the smoke mode's) list of scenes.
+    """
     fixed = dict(cfg["fixed"])
     study = cfg["study"]
     over = cfg.get("smoke", {}) if smoke else {}
     fixed.update({k: v for k, v in over.items() if k in _FIXED_KEYS})
-    scenes = over.get("scenes", study["scenes"])
+    scenes = scenes or over.get("scenes", study["scenes"])
     runs = []
     for scene in scenes:
         for m in study["methods"]:
@@ -255,10 +258,19 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     }
 
 
-def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True) -> Path:
-    """Run every run of a study that has no row yet in `<out_dir>/results.jsonl`; returns that path."""
+def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True, scenes=None) -> Path:
+    """Run every run of a study that has no row yet in `<out_dir>/results.jsonl`; returns that path.
+
+    `scenes` (a list of scene names) replaces the study's scenes.
+    """
     cfg = load_config(config_path)
-    runs = expand(cfg, smoke)
+    if scenes:
+        from jaxss.builtins import BUILTIN_SCENES
+
+        for s in scenes:
+            if s not in BUILTIN_SCENES and not str(s).endswith(".toml"):
+                raise ConfigError(f"scenes: unknown scene {s!r} (known: {', '.join(BUILTIN_SCENES)})")
+    runs = expand(cfg, smoke, scenes)
     out = Path(out_dir or Path("out") / "studies" / (cfg["name"] + ("-smoke" if smoke else "")))
     results = out / "results.jsonl"
     rows, problems = read_rows(results)
