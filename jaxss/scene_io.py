@@ -30,7 +30,7 @@ A scene file looks like this (every key shown; optional ones are marked)::
     texture = { kind = "checker", scale = 8, color_a = [0.9, 0.9, 0.9], color_b = [0.1, 0.1, 0.1] }
     # texture = { kind = "image", path = "assets/x.png", scale = 1 }   # path relative to this file
 
-    [[objects]]                       # required key: write `objects = []` for an empty scene
+    [[objects]]                       # required: at least one object (an empty scene is an error)
     name = "floor"                    # optional, default "<primitive or mesh stem><index>"; unique
     primitive = "plane"               # a jaxss.primitives.PRIMITIVES name, OR
     # mesh = "assets/bunny.ply"       # a mesh file read with trimesh, path relative to this file
@@ -538,8 +538,8 @@ def load_scene(path) -> Scene:
 
     r = _Reader(path=path_str, base=file.parent)
     r.table(data, "", _TOP_KEYS, required=("camera",))
-    if "objects" not in data:
-        raise r.error("objects", "missing: no objects (write `objects = []` for an empty scene)")
+    if "objects" not in data or data["objects"] == []:
+        raise r.error("objects", "the scene is empty: give at least one [[objects]] table")
 
     name = r.string(data["name"], "name") if "name" in data else file.stem
     max_depth = r.integer(data["max_depth"], "max_depth", 0) if "max_depth" in data else 4

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 import trimesh
 
 from jaxss.tracer import build_geometry
+
+
+def pytest_configure(config):
+    if os.environ.get("JAXSS_DEBUG_NANS") == "1":  # `make test-nans`: the whole suite with NaN checks on
+        import jax
+
+        jax.config.update("jax_debug_nans", True)
 
 
 def soup(n: int, seed: int = 0, spread: float = 1.0, size: float = 0.3):

@@ -235,11 +235,10 @@ def test_base_scene_loads(tmp_path):
     assert scene.lights[0].kind == "point" and scene.lights[0].shadows
 
 
-def test_empty_objects_allowed_but_key_required(tmp_path):
+def test_an_empty_scene_is_an_error(tmp_path):
     head = BASE.split("[[objects]]")[0]
-    scene = load_scene(write(tmp_path, "objects = []\n" + head))  # top-level keys come before tables
-    assert scene.objects == () and scene.n_triangles == 0
-    expect_error(write(tmp_path, head, "none.toml"), "objects", "no objects")
+    expect_error(write(tmp_path, "objects = []\n" + head), "objects", "empty")  # top-level keys before tables
+    expect_error(write(tmp_path, head, "none.toml"), "objects", "empty")
 
 
 def test_transform_inline_material_and_mirroring(tmp_path):
