@@ -73,6 +73,9 @@ def _validate(cfg: dict, path: Path):
         for k in ("width", "height", "repeats", "ref_spp"):
             if k in t and (not isinstance(t[k], int) or isinstance(t[k], bool) or t[k] < (0 if k == "repeats" else 1)):
                 raise err(f"{table}.{k}", f"expected a positive integer, got {t[k]!r}")
+        for k in ("width", "height"):
+            if k in t and t[k] < 16:
+                raise err(f"{table}.{k}", f"must be at least 16 (SSIM uses an 11 x 11 window), got {t[k]!r}")
     study = cfg["study"]
     from jaxss.builtins import BUILTIN_SCENES
 

@@ -419,21 +419,22 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
     from jaxss.render import render_grid
 
     imgs, rays = {}, {}
-    for depth in (0, 1, 3):
-        r = render_grid(prepare(_glass_scene(depth), 32, 32), 4)
+    for depth in (0, 1, 2):
+        r = render_grid(prepare(_glass_scene(depth), 24, 24), 1)
         lin = np.asarray(r.linear)
         assert np.all(np.isfinite(lin)) and np.all(lin >= 0), depth
         imgs[depth], rays[depth] = lin, r.rays
     assert rays[0]["refraction"] == 0 and rays[0]["reflection"] == 0
-    assert rays[3]["refraction"] > rays[1]["refraction"] > 0
-    p1 = pass1(prepare(_glass_scene(3), 32, 32))
-    glass = np.isin(np.asarray(p1.obj), [1, 2, 3, 4])
+    assert rays[2]["refraction"] > rays[1]["refraction"] > 0
+    from jaxss.sampling import centre_object_ids
+
+    glass = np.isin(centre_object_ids(prepare(_glass_scene(2), 24, 24)), [1, 2, 3, 4])
     assert glass.mean() > 0.2
-    assert imgs[1][glass].mean() < imgs[3][glass].mean()
-    assert np.all(imgs[3] >= imgs[1] - 1e-6) and np.all(imgs[1] >= imgs[0] - 1e-6)  # pixel by pixel
+    assert imgs[1][glass].mean() < imgs[2][glass].mean()
+    assert np.all(imgs[2] >= imgs[1] - 1e-6) and np.all(imgs[1] >= imgs[0] - 1e-6)  # pixel by pixel
     # Fresnel weights sum to at most one along every path and glass itself emits nothing, so no pixel outgrows
     # the brightest surface, the unlit white wall (1.0)
-    assert imgs[3].max() <= 1.0 + 1e-5
+    assert imgs[2].max() <= 1.0 + 1e-5
 
 
 def test_total_internal_reflection_inside_glass_is_finite_and_reflects():

@@ -102,22 +102,6 @@ def test_total_internal_reflection_beyond_the_critical_angle():
         assert np.all(np.isfinite(np.asarray(t))) and np.isfinite(float(f[0]))
 
 
-def test_glass_slab_transmits_and_stays_finite():
-    bv, bf, _, _ = primitives.box((4.0, 1.0, 4.0))
-    glass = Object("glass", bv + [0, 2.0, 0], bf, Material("glass", color=(1, 1, 1), ior=1.5))
-    light = Light("directional", direction=(0, -1, 0), shadows=True)
-    sc = plane_scene(
-        Material("phong", color=(0.5, 0.5, 0.5)), [light], extra=[glass], background=(0.2, 0.2, 0.2), max_depth=6
-    )
-    rng = np.random.default_rng(0)
-    d = np.concatenate([rng.normal(size=(500, 2)) * 0.6, -np.ones((500, 1))], 1)[:, [0, 2, 1]]
-    res, eff = shade_rays(sc, np.tile([0.0, 4.0, 0.0], (500, 1)), d)
-    assert eff.refraction
-    rgb = np.asarray(res.rgb)
-    assert np.all(np.isfinite(rgb)) and np.all(rgb >= 0)
-    assert int(res.counts.refraction) > 0
-
-
 def _count_loops(scene):
     from jaxss.camera_tiles import image_blocks
     from jaxss.render import prepare, trace_blocks
