@@ -56,6 +56,8 @@ def _rows(results: Path) -> tuple[list[dict], list[str]]:
 
 def label(run: dict) -> str:
     if run["method"] == "sas":
+        if run.get("tau") is None:  # a variant without the colour test: the threshold plays no part
+            return f"SAS {run['variant']}"
         return f"SAS {run['variant']} tau={run['tau']:g}" + (
             f" ({run['measure']})" if run.get("measure", "max_channel") != "max_channel" else ""
         )
@@ -111,12 +113,12 @@ def _series(rows):
     sas = [r for r in rows if r["run"]["method"] == "sas"]
     colours = {"geometry": "tab:blue", "color": "tab:orange", "both": "tab:green", "features": "tab:red"}
     groups = sorted(
-        {(r["run"]["variant"], r["run"].get("measure", "max_channel")) for r in sas},
+        {(r["run"]["variant"], r["run"].get("measure") or "max_channel") for r in sas},
         key=lambda g: (_variant_key(g[0]), g[1]),
     )
     for v, meas in groups:
         rs = sorted(
-            (r for r in sas if r["run"]["variant"] == v and r["run"].get("measure", "max_channel") == meas),
+            (r for r in sas if r["run"]["variant"] == v and (r["run"].get("measure") or "max_channel") == meas),
             key=lambda r: r["rays_per_pixel"],
         )
         name = f"SAS {v}" + (f" ({meas})" if meas != "max_channel" else "")
@@ -136,6 +138,7 @@ def _savefig(fig, path: Path):
 def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
     """SSIM against time per frame and against rays per pixel; returns the figure (or writes it to `path`)."""
     import matplotlib
+    import matplotlib.ticker
 
     if path is not None:
         matplotlib.use("Agg")
@@ -170,6 +173,7 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
                 label=f"16-spp grid SSIM - {MATCH_TOLERANCE}",
             )
         ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
         ax.set_xlabel(xlabel)
         ax.set_ylabel("SSIM vs reference")
         ax.grid(alpha=0.3)

@@ -134,6 +134,9 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                     }
                     if m["name"] == "sas":
                         run.setdefault("measure", fixed.get("measure", "max_channel"))
+                        if "tau" in run and not _uses_tau(run.get("variant", "both")):
+                            run["tau"] = None  # the threshold does nothing here: one run, not one per tau
+                            run.pop("measure")
                     if m["name"] != "grid":
                         run["seed"] = seed
                     run.update({k: fixed[k] for k in ("width", "height", "repeats", "ref_spp") if k in fixed})
@@ -147,6 +150,12 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
             seen.add(h)
             out.append(r)
     return out
+
+
+def _uses_tau(variant: str) -> bool:
+    from jaxss.sas import VARIANTS
+
+    return "color" in VARIANTS.get(variant, ("color",))
 
 
 def run_hash(run: dict) -> str:
@@ -215,7 +224,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
             atomic.write_png(ref_png, to_uint8(ref["image"]))
         cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
     prep, ref = cache["prep"], cache["ref"]
-    params = {k: run[k] for k in ("spp", "seed", "variant", "tau", "measure") if k in run}
+    params = {k: run[k] for k in ("spp", "seed", "variant", "tau", "measure") if run.get(k) is not None}
     if run["method"] == "grid":
         params.pop("seed", None)
     res = render_method(prep, run["method"], repeats=run["repeats"], **params)
@@ -225,7 +234,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
 
         if "samples" not in cache:
             cache["samples"] = SampleCache(prep)
-        cached = cache["samples"].render(run["variant"], run["tau"], run["measure"])
+        cached = cache["samples"].render(run["variant"], run.get("tau"), run.get("measure"))
         image = cached.image
         extra = {
             "quality_from": "sample_cache",
