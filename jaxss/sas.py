@@ -517,6 +517,22 @@ def render_sas(
     )
 
 
+# Thresholds above which the colour test of each measure flags nothing more (the budget searches' upper end).
+TAU_MAX = {"max_channel": 1.0, "luminance": 1.0, "delta_e2000": 150.0}
+
+
+def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: float):
+    """Pass 1 once; returns tau -> flags [H, W, 4] (the quadrant tests only, no ray traced)."""
+    enabled = jnp.asarray(enabled_mask(variant))
+    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
+    p1 = pass1(prep, SASConfig(measure=measure))
+
+    def flags_at(tau):
+        return flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
+
+    return flags_at
+
+
 def budget_threshold(
     prep: Prepared,
     rays_per_pixel: float,
@@ -534,17 +550,13 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    cfg = SASConfig(measure=measure)
-    enabled = jnp.asarray(enabled_mask(variant))
-    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
-    p1 = pass1(prep, cfg)
+    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
-        flags, _ = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)
-        return 1.0 + 4.0 * int(jnp.sum(flags)) / n_pix
+        return 1.0 + 4.0 * int(jnp.sum(flags_at(tau))) / n_pix
 
-    hi = tau_max if tau_max is not None else {"max_channel": 1.0, "luminance": 1.0, "delta_e2000": 150.0}[measure]
+    hi = tau_max if tau_max is not None else TAU_MAX[measure]
     floor = rpp(hi)
     if floor > rays_per_pixel:
         return {"tau": hi, "rays_per_pixel": floor, "reachable": False, "floor": floor}
@@ -587,14 +599,10 @@ def budget_threshold_time(
         raise ValueError(f"seconds_per_frame: the budget must be a positive time, got {seconds_per_frame!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    cfg = SASConfig(measure=measure)
-    enabled = jnp.asarray(enabled_mask(variant))
-    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
-    p1 = pass1(prep, cfg)
+    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
 
     def blocks(tau):
-        flags, _ = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)
-        return int(compact(prep, flags).n_blocks)
+        return int(compact(prep, flags_at(tau)).n_blocks)
 
     if timer is None:
 
@@ -603,7 +611,7 @@ def budget_threshold_time(
                 prep, variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, repeats=repeats
             ).run_seconds
 
-    hi = tau_max if tau_max is not None else {"max_channel": 1.0, "luminance": 1.0, "delta_e2000": 150.0}[measure]
+    hi = tau_max if tau_max is not None else TAU_MAX[measure]
     runs = [(hi, blocks(hi), timer(hi))]
     if runs[0][2] > seconds_per_frame:
         return {
