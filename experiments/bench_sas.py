@@ -19,11 +19,12 @@ import time
 
 import numpy as np
 
-from jaxss import metrics, provenance
-from jaxss.builtins import get_scene, list_builtins
+from jaxss import metrics
+from jaxss.io import provenance
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
-from jaxss.sas import render_sas
+from jaxss.sampling.sas import render_sas
+from jaxss.scene import get_scene, list_builtins
 
 VARIANTS = ("geometry", "color", "both", "features")
 
@@ -58,7 +59,7 @@ def main(argv=None):
         scene_rows = []
         for method, params, label in runs:
             res = render_method(prep, method, repeats=args.repeats, **params)
-            sc = metrics.score(res.image, ref["image"], ref["obj"])
+            sc = metrics.score(res.image, ref.image, ref.obj)
             row = {
                 "scene": name,
                 "label": label,
@@ -117,7 +118,7 @@ def main(argv=None):
                 f"{s['frame_seconds']:8.3f} {s['share_of_full']:11.3f}"
             )
     if args.json:
-        from jaxss import atomic
+        from jaxss.io import atomic
 
         atomic.write_json(args.json, {"rows": rows, "scaling": scaling, "size": args.size, **provenance.record()})
     return 0

@@ -20,12 +20,12 @@ import time
 import jax
 import numpy as np
 
-from jaxss import metrics, provenance
-from jaxss.builtins import get_scene
+from jaxss import metrics
+from jaxss.io import provenance
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
-from jaxss.sas import render_sas
-from jaxss.sas_cache import SampleCache
+from jaxss.sampling.sas import SampleCache, render_sas
+from jaxss.scene import get_scene
 
 VARIANTS = ("geometry", "color", "both", "features")
 TAUS = "0.02,0.03,0.05,0.07,0.1,0.14,0.2,0.28,0.4,0.56"
@@ -61,7 +61,7 @@ def main(argv=None):
         for v in VARIANTS:
             for tau in taus:
                 c = cache.render(v, tau)
-                cached[v, tau] = (c, metrics.ssim(c.image, ref["image"]))
+                cached[v, tau] = (c, metrics.ssim(c.image, ref.image))
         t_blend = time.perf_counter() - t
         t = time.perf_counter()
         equal = 0

@@ -21,14 +21,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss import intersect as ix
-from jaxss import provenance
-from jaxss.builtins import get_scene
-from jaxss.camera import camera_frame, ray_directions
-from jaxss.camera_tiles import build_camera_tiles, camera_closest_hit, image_blocks, pairs_needed
-from jaxss.compile import compile_scene
-from jaxss.render import time_runs
-from jaxss.tracer import any_hit, bucket, closest_hit
+from jaxss.io import provenance
+from jaxss.render import compile_scene, time_runs
+from jaxss.scene import get_scene
+from jaxss.trace import (
+    any_hit,
+    build_camera_tiles,
+    camera_closest_hit,
+    camera_frame,
+    closest_hit,
+    image_blocks,
+    offset_origin,
+    plan_pair_capacity,
+    ray_directions,
+)
 
 
 def median_time(fn, repeats):
@@ -84,7 +90,7 @@ def main(argv=None):
     offsets = np.array([[0.5, 0.5]])
     xy_np, bt_np, pix_np = image_blocks(w, h, offsets)
     tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
-    cap = bucket(pairs_needed(np.asarray(tiles.tile_start), bt_np))
+    cap = plan_pair_capacity(np.asarray(tiles.tile_start), bt_np)
     xy, bt = jnp.asarray(xy_np), jnp.asarray(bt_np)
     c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt, cap)
     print(
@@ -128,7 +134,7 @@ def main(argv=None):
         b0 = (1 - hit.b1 - hit.b2)[:, None]
         p = tv[:, 0] * b0 + tv[:, 1] * hit.b1[:, None] + tv[:, 2] * hit.b2[:, None]
         n = hit.normal * jnp.where((jnp.sum(hit.normal * dirs, -1) < 0), 1.0, -1.0)[:, None]
-        so = ix.offset_origin(p, n)
+        so = offset_origin(p, n)
         to_l = lp - so
         dist = jnp.sqrt(jnp.sum(to_l * to_l, -1))
         sd = to_l / jnp.where(dist > 0, dist, 1.0)[:, None]
@@ -192,7 +198,7 @@ def main(argv=None):
                 ratio = by[(kind, impl)]["mrays_s"] / by[(kind, ref)]["mrays_s"]
                 print(f"#   {kind:11s} {impl:30s} {ratio:6.2f}x embreex")
     if args.json:
-        from jaxss import atomic
+        from jaxss.io import atomic
 
         atomic.write_json(args.json, {"rows": rows, **provenance.record(), "size": args.size, "scene": args.scene})
     return 0

@@ -1,35 +1,91 @@
 """jaxss: selective and adaptive supersampling experiments on a pure-JAX ray tracer.
 
-The public names, by stage (data flows one way: scene -> device arrays -> passes -> image -> metrics):
+The pipeline runs one way, one subpackage per stage:
+
+    jaxss.scene     host scene: types, TOML reader, primitives, built-in scenes (no JAX)
+    jaxss.trace     BVH build, one-ray kernels, BVH traversal, the camera-tile path, status bits
+    jaxss.render    scene compilation and Effects, shading, display colour, samples -> pixels
+    jaxss.sampling  the method registry, grid and jittered patterns, references, SAS (jaxss.sampling.sas)
+    jaxss.metrics   SSIM, PSNR, edge metrics, FLIP
+    jaxss.study     study configs, sweeps, reports, maps
+    jaxss.cli       the command line and the main job
+    jaxss.io        atomic writes and provenance (used by every stage)
+
+The most used names are re-exported here, grouped by stage.
 """
 
-from jaxss.builtins import get_scene, list_builtins
-from jaxss.camera_tiles import build_camera_tiles, camera_closest_hit
-from jaxss.compile import Effects, compile_scene, derive_effects
+# scene
+# metrics
 from jaxss.metrics import psnr, score, ssim
-from jaxss.render import prepare, render_grid, render_samples
-from jaxss.sampling import METHODS, reference, render_method
-from jaxss.sas import VARIANTS, budget_threshold, budget_threshold_time, render_sas
-from jaxss.sas_cache import SampleCache
-from jaxss.scene import Camera, Light, Material, Object, Scene, SceneError, Texture
-from jaxss.scene_io import load_scene
-from jaxss.tracer import Hit, TraceConfig, any_hit, build_geometry, closest_hit, closest_hit_bruteforce
+
+# render
+from jaxss.render import Effects, Prepared, RenderResult, compile_scene, derive_effects, prepare, render_samples
+
+# sampling
+from jaxss.sampling import METHODS, Param, ParamError, Reference, reference, render_grid, render_method
+from jaxss.sampling.sas import (
+    COLOR_MEASURES,
+    TESTS,
+    VARIANTS,
+    SampleCache,
+    budget_threshold,
+    budget_threshold_time,
+    render_sas,
+)
+from jaxss.scene import (
+    Camera,
+    Light,
+    Material,
+    MaterialKind,
+    Object,
+    Scene,
+    SceneError,
+    Texture,
+    TextureKind,
+    get_scene,
+    list_builtins,
+    load_scene,
+)
+
+# trace
+from jaxss.trace import (
+    Hit,
+    Status,
+    TraceConfig,
+    any_hit,
+    build_camera_tiles,
+    build_geometry,
+    camera_closest_hit,
+    closest_hit,
+    closest_hit_bruteforce,
+    status_names,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "COLOR_MEASURES",
     "METHODS",
+    "TESTS",
     "VARIANTS",
     "Camera",
     "Effects",
     "Hit",
     "Light",
     "Material",
+    "MaterialKind",
     "Object",
+    "Param",
+    "ParamError",
+    "Prepared",
+    "Reference",
+    "RenderResult",
     "SampleCache",
     "Scene",
     "SceneError",
+    "Status",
     "Texture",
+    "TextureKind",
     "TraceConfig",
     "any_hit",
     "budget_threshold",
@@ -53,4 +109,5 @@ __all__ = [
     "render_sas",
     "score",
     "ssim",
+    "status_names",
 ]

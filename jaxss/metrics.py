@@ -17,6 +17,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+__all__ = ["PSNR_CAP", "SSIM_SETTINGS", "edge_mask", "flip", "psnr", "score", "ssim", "ssim_map", "ssim_masked"]
+
 SSIM_SETTINGS = {
     "window": "gaussian 11x11",
     "sigma": 1.5,
@@ -49,7 +51,17 @@ def _filter_valid(x):
 
 @jax.jit
 def ssim_map(a, b):
-    """Per-pixel, per-channel SSIM over the valid region: [H - 10, W - 10, 3]."""
+    """Per-pixel, per-channel SSIM map over the valid region (pinned settings, see the module docstring).
+
+    The shapes are not checked here (`ssim` and `ssim_masked` do).
+
+    Args:
+        a: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
+        b: [H, W, 3] display reference, the same shape.
+
+    Returns:
+        [H - 10, W - 10, 3] float32 SSIM values (pixels at least 5 from the border).
+    """
     a = jnp.asarray(a, jnp.float32)
     b = jnp.asarray(b, jnp.float32)
     c1 = (0.01 * 1.0) ** 2
@@ -63,13 +75,39 @@ def ssim_map(a, b):
 
 
 def ssim(a, b) -> float:
-    """Mean SSIM (pinned settings, see module docstring)."""
+    """Mean SSIM of two display images (pinned settings, see the module docstring).
+
+    Args:
+        a: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
+        b: [H, W, 3] display reference, the same shape.
+
+    Returns:
+        The SSIM map averaged over the valid region and the three channels.
+
+    Raises:
+        ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
+    """
     _check(a, b)
     return float(jnp.mean(ssim_map(a, b)))
 
 
 def psnr(a, b, mask=None) -> tuple[float, bool]:
-    """PSNR in dB (data range 1) over all pixels, or over `mask` [H, W]; returns (value, capped)."""
+    """PSNR in dB (data range 1) of two display images, over all pixels or over `mask`.
+
+    The MSE (float64, mean over the channels and the pixels) is floored so that the PSNR is at most `PSNR_CAP`.
+
+    Args:
+        a: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
+        b: [H, W, 3] display reference, the same shape.
+        mask: optional [H, W] bool, the pixels to score.
+
+    Returns:
+        (value, capped): the PSNR in dB, and whether the MSE was floored (value = `PSNR_CAP`); (NaN, False)
+        when `mask` selects no pixel.
+
+    Raises:
+        ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
+    """
     _check(a, b)
     d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
     se = (d * d).mean(axis=-1)
@@ -84,7 +122,15 @@ def psnr(a, b, mask=None) -> tuple[float, bool]:
 
 
 def edge_mask(obj_ids) -> np.ndarray:
-    """Pixels whose ObjectID differs from one of their eight neighbours', dilated by one pixel. [H, W] bool."""
+    """The edge pixels of an ObjectID image: those whose ObjectID differs from one of their eight neighbours'.
+
+    Args:
+        obj_ids: [H, W] ObjectID per pixel; the image border is not an edge (the image is extended beyond it by
+            repeating its border pixels).
+
+    Returns:
+        [H, W] bool: the edge pixels, dilated by one pixel (8-neighbourhood).
+    """
     o = np.asarray(obj_ids)
     h, w = o.shape
     p = np.pad(o, 1, mode="edge")
@@ -102,7 +148,20 @@ def edge_mask(obj_ids) -> np.ndarray:
 
 
 def ssim_masked(a, b, mask) -> float:
-    """Mean of the SSIM map over `mask` pixels inside the valid region (NaN when there are none)."""
+    """Mean SSIM of two display images over the `mask` pixels inside the valid region.
+
+    Args:
+        a: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
+        b: [H, W, 3] display reference, the same shape.
+        mask: [H, W] bool, the pixels to score (pixels fewer than 5 from the border are ignored).
+
+    Returns:
+        The SSIM map, averaged over the three channels, then over the masked pixels of the valid region; NaN
+        when there are none.
+
+    Raises:
+        ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
+    """
     _check(a, b)
     m = np.asarray(mask, bool)[_RADIUS:-_RADIUS, _RADIUS:-_RADIUS]
     if not m.any():
@@ -112,7 +171,15 @@ def ssim_masked(a, b, mask) -> float:
 
 
 def flip(a, b) -> float | None:
-    """Mean FLIP (LDR) through `flip-evaluator` when it is installed, else None."""
+    """Mean FLIP (LDR) of a display image against a display reference, through `flip-evaluator`.
+
+    Args:
+        a: [H, W, 3] display image, the test image.
+        b: [H, W, 3] display reference.
+
+    Returns:
+        The mean FLIP error when `flip-evaluator` is installed, else None.
+    """
     try:
         import flip_evaluator as flip_mod
     except ImportError:
@@ -125,7 +192,21 @@ def flip(a, b) -> float | None:
 
 
 def score(image, reference, obj_ids=None) -> dict:
-    """All metrics of a display image against a display reference (and edge metrics given ObjectIDs)."""
+    """All metrics of a display image against a display reference (and edge metrics given ObjectIDs).
+
+    Args:
+        image: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
+        reference: [H, W, 3] display reference, the same shape.
+        obj_ids: optional [H, W] ObjectID per pixel, for the edge metrics (`edge_mask`).
+
+    Returns:
+        A dict: ``ssim``, ``psnr``, ``psnr_capped``, ``flip`` (None without `flip-evaluator`) and
+        ``ssim_settings`` (`SSIM_SETTINGS`); given `obj_ids` also ``edge_fraction`` (the fraction of edge
+        pixels), ``ssim_edges`` and ``psnr_edges`` (NaN when there are no edge pixels).
+
+    Raises:
+        ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
+    """
     out = {"ssim": ssim(image, reference)}
     out["psnr"], out["psnr_capped"] = psnr(image, reference)
     if obj_ids is not None:

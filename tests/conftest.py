@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from jaxss.tracer import build_geometry
+from jaxss.trace import build_geometry
 
 
 def pytest_configure(config):

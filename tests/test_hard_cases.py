@@ -16,11 +16,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from oracle import closest_hit_f64
 
-from jaxss import primitives as P
+from jaxss import scene as P
 from jaxss.render import prepare
-from jaxss.sas import pass1
+from jaxss.sampling.sas import pass1
 from jaxss.scene import Camera, Light, Material, Object, Scene
-from jaxss.tracer import any_hit, closest_hit
+from jaxss.scene._primitives import _grid_faces
+from jaxss.trace import any_hit, closest_hit
 
 EPS32 = float(np.finfo(np.float32).eps)
 
@@ -120,7 +121,7 @@ def test_grazing_rays_agree_with_float64_outside_a_stated_band():
     rng = np.random.default_rng(3)
     gy, gx = np.mgrid[0:5, 0:5] / 2.0 - 1.0
     v = np.stack([gx.ravel(), gy.ravel(), np.zeros(25)], 1)
-    f = P._grid_faces(4, 4)
+    f = _grid_faces(4, 4)
     n = 20_000
     alpha = rng.uniform(-1e-4, 1e-4, n)
     alpha = np.where(np.abs(alpha) < 1e-7, 1e-7, alpha)
@@ -346,7 +347,7 @@ def test_extreme_scales_keep_objectids_and_have_no_shadow_acne(unit_boxes, scale
 
 def test_coplanar_overlapping_objects_follow_the_tie_rule_and_render_deterministically():
     # Object 0: a quad [-1, 1]^2; object 1: the very same triangles (exact ties); object 2: a larger coplanar
-    # quad [-2, 2]^2 with other triangles (equal 1/t up to rounding). The tie rule (jaxss.camera_tiles): the
+    # quad [-2, 2]^2 with other triangles (equal 1/t up to rounding). The tie rule (jaxss.trace.camera_closest_hit): the
     # lowest index among hits whose float32 1/t share the nearest one's 2**-19 bucket; a near tie across a
     # bucket edge goes to the nearer. So the copy never shows, 0 shows inside [-1, 1]^2 except where 2's
     # 1/t rounds into a higher bucket, 2 shows around it, and two renders are identical bit for bit.
@@ -367,7 +368,7 @@ def test_coplanar_overlapping_objects_follow_the_tie_rule_and_render_determinist
     assert np.array_equal(np.asarray(a.obj), np.asarray(b.obj))
     assert np.array_equal(np.asarray(a.linear), np.asarray(b.linear))
     obj = np.asarray(a.obj)
-    from jaxss.camera import project_points
+    from jaxss.trace import project_points
 
     ys, xs = np.mgrid[0:40, 0:40] + 0.5
 
@@ -416,7 +417,7 @@ def _glass_scene(depth: int) -> Scene:
 def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
     # Rays that exhaust the depth limit contribute black, so a deeper limit can only add light; every colour
     # is finite and non-negative, through nested spheres, touching boxes and total internal reflection.
-    from jaxss.render import render_grid
+    from jaxss.sampling import render_grid
 
     imgs, rays = {}, {}
     for depth in (0, 1, 2):
@@ -439,7 +440,7 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
 
 def test_total_internal_reflection_inside_glass_is_finite_and_reflects():
     # From inside a glass slab, rays beyond the critical angle (41.8 degrees at ior 1.5) are reflected whole.
-    from jaxss.shading import _fresnel_refract
+    from jaxss.render._shading import _fresnel_refract
 
     theta = np.radians(np.array([0.0, 30.0, 41.0, 41.9, 60.0, 89.9999]))
     d = jnp.asarray(np.stack([np.sin(theta), np.zeros_like(theta), -np.cos(theta)], 1), jnp.float32)
@@ -458,9 +459,8 @@ def test_total_internal_reflection_inside_glass_is_finite_and_reflects():
 
 @pytest.mark.parametrize("measure", ["max_channel", "luminance", "delta_e2000"])
 def test_colour_test_on_black_near_black_and_saturated(measure):
-    from jaxss.color import display
-    from jaxss.color_measures import COLOR_MEASURES
-    from jaxss.sas import Pass1, enabled_mask, flag_quadrants
+    from jaxss.render import display
+    from jaxss.sampling.sas import COLOR_MEASURES, Pass1, enabled_mask, flag_quadrants
 
     # four 4x4 blocks: black | near-black (1e-7) / saturated 50 | saturated 5 (same display: white)
     lin = np.zeros((8, 8, 3), np.float32)
@@ -470,7 +470,7 @@ def test_colour_test_on_black_near_black_and_saturated(measure):
     lin = jnp.asarray(lin)
     z = jnp.zeros((8, 8), jnp.int32)
     p1 = Pass1(lin, display(lin), z, z, z - 1, z - 1, jnp.zeros((8, 8), bool), jnp.zeros((8, 8, 3)), jnp.zeros(4))
-    tau = COLOR_MEASURES[measure][1]
+    tau = COLOR_MEASURES[measure].default_tau
     flags, tests = flag_quadrants(
         p1, jnp.float32(tau), jnp.float32(0.5), jnp.asarray(enabled_mask("color")), measure=measure
     )
@@ -480,4 +480,4 @@ def test_colour_test_on_black_near_black_and_saturated(measure):
     white = np.zeros((8, 8), bool)
     white[4:] = True
     assert np.array_equal(f, _near_change(white)), f"{measure}: flags\n{f.astype(int)}"
-    assert np.all(np.isfinite(np.asarray(COLOR_MEASURES[measure][0](p1.display, p1.display[::-1]))))
+    assert np.all(np.isfinite(np.asarray(COLOR_MEASURES[measure].fn(p1.display, p1.display[::-1]))))

@@ -1,0 +1,237 @@
+"""The `jaxss` subcommands: render, compare, sweep, report and demo.
+
+Bad input ends with a `ValueError` (or `SceneError`) whose message names the option, file, key or value; the
+parser in `jaxss.cli._main` prints it as one line. Outputs are written to a temporary name and renamed, so
+nothing is left half-written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+
+from jaxss import metrics
+from jaxss.cli._demo import PAPER_STUDY, run_demo
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare, to_uint8
+from jaxss.sampling import ParamError, get_method, reference, render_method
+from jaxss.sampling.sas import budget_threshold, budget_threshold_time
+from jaxss.scene import BUILTIN_SCENES, get_scene, list_builtins
+from jaxss.study import sweep, write_maps, write_report
+
+
+def _positive_int(name):
+    def parse(text):
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}") from None
+        if v <= 0:
+            raise argparse.ArgumentTypeError(f"{name} must be a positive integer, got {text!r}")
+        return v
+
+    return parse
+
+
+def _render_record(name, prep, result, method: dict) -> dict:
+    return {
+        "scene": name,
+        "method": method,
+        "width": prep.width,
+        "height": prep.height,
+        "rays": result.rays,
+        "rays_per_pixel": result.rays_per_pixel,
+        "compile_seconds": result.compile_seconds,
+        "run_seconds": result.run_seconds,
+        "stage_seconds": result.stage_seconds,
+        "status": result.status_names,
+        "effects": prep.effects.record(),
+        "scene_stats": {
+            "triangles": prep.host.n_triangles,
+            "bvh_nodes": prep.host.n_nodes,
+            "bvh_depth": prep.host.bvh_depth,
+            "bvh_build_seconds": prep.host.bvh_seconds,
+            "tile_items": prep.tile_stats.n_items,
+            "tile_binning_seconds": prep.tile_stats.seconds,
+        },
+        **provenance.record(),
+    }
+
+
+# Method parameters whose command-line option is not `--` + the name with dashes.
+_DEST = {"normal_angle_deg": "normal_angle"}
+
+
+def flag(param: str) -> str:
+    """The command-line option of a method parameter (``normal_angle_deg`` -> ``--normal-angle``)."""
+    return "--" + _DEST.get(param, param).replace("_", "-")
+
+
+def method_params(args) -> tuple[str, dict]:
+    """The sampling method and its parameters from the command line, checked against the method's schema.
+
+    Every parameter of the method's schema that has an option is taken from the options; the schema checks
+    them before any rendering.
+
+    Args:
+        args: the parsed ``jaxss render`` options.
+
+    Returns:
+        (method name, its parameters).
+
+    Raises:
+        ValueError: a bad option; the message starts with the option (``--spp: ...``).
+    """
+    method = get_method(args.method)
+    params = {p: getattr(args, _DEST.get(p, p)) for p in method.param_names if hasattr(args, _DEST.get(p, p))}
+    try:
+        method.parse(params)
+    except ParamError as exc:
+        raise ValueError(f"{flag(exc.param)}: {exc.problem}") from None
+    if args.method != "sas":
+        return args.method, params
+    chosen = [
+        n
+        for n, v in (
+            ("--tau", args.tau),
+            ("--rays-per-pixel", args.rays_per_pixel),
+            ("--time-per-frame", args.time_per_frame),
+        )
+        if v is not None
+    ]
+    if len(chosen) > 1:
+        raise ValueError(f"{' and '.join(chosen)}: give one of them")
+    if args.time_per_frame is not None and not args.time_per_frame > 0:
+        raise ValueError(
+            f"--time-per-frame: the budget must be a positive number of seconds, got {args.time_per_frame}"
+        )
+    if args.rays_per_pixel is not None and not args.rays_per_pixel >= 1:
+        raise ValueError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
+    return "sas", params
+
+
+def cmd_render(args) -> int:
+    """``jaxss render``: one image, its record (.json), arrays (.npz) and, for SAS, flag and density maps."""
+    if args.list:
+        for name in list_builtins():
+            print(f"{name:10s} {BUILTIN_SCENES[name]}")
+        return 0
+    if args.scene is None:
+        raise ValueError("render: name a scene (a built-in, see --list, or a .toml file)")
+    method, params = method_params(args)  # validates before any work
+    out = Path(args.out)
+    if out.suffix.lower() != ".png":
+        raise ValueError(f"--out: expected a .png path, got {args.out!r}")
+    scene = get_scene(args.scene)
+    prep = prepare(scene, args.width, args.height)
+    budget = None
+    if method == "sas" and args.rays_per_pixel is not None:
+        rb = budget_threshold(prep, args.rays_per_pixel, params["variant"], params["measure"])
+        if not rb.reachable:
+            raise ValueError(
+                f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
+                f"threshold ({rb.floor:.3f})"
+            )
+        params["tau"] = rb.tau
+        budget = {"rays_per_pixel_budget": args.rays_per_pixel, **rb._asdict()}
+    if method == "sas" and args.time_per_frame is not None:
+        tb = budget_threshold_time(
+            prep, args.time_per_frame, params["variant"], params["measure"], repeats=max(args.repeats, 1)
+        )
+        if not tb.reachable:
+            raise ValueError(
+                f"--time-per-frame: {args.time_per_frame} s is below what the {params['variant']} variant takes at "
+                f"any threshold ({tb.seconds:.3f} s per frame here)"
+            )
+        params["tau"] = tb.tau
+        budget = {"seconds_per_frame_budget": args.time_per_frame, **tb._asdict()}
+        budget["runs"] = [r._asdict() for r in tb.runs]  # every real run of the search: tau, blocks, seconds
+    result = render_method(prep, method, repeats=args.repeats, **params)
+    rec = _render_record(args.scene, prep, result, result.method)
+    rec["stage_seconds"] = result.stage_seconds
+    if budget is not None:
+        rec["budget"] = budget
+    rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
+    atomic.write_png(out, to_uint8(result.image))
+    atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
+    if method == "sas":
+        rec["maps"] = [p.name for p in write_maps(out, result)]
+    atomic.write_json(out.with_suffix(".json"), rec)
+    r = result.rays
+    print(
+        f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
+        f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
+        f"{r['refraction']} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | status "
+        f"{', '.join(result.status_names) or 'ok'} | {rec['device']}"
+    )
+    return 0
+
+
+def _describe(method: dict) -> str:
+    if method["name"] == "sas":
+        return f"sas {method['variant']} tau {method['tau']:g} ({method['measure']})"
+    return f"{method['name']} {method['spp']} spp"
+
+
+def cmd_compare(args) -> int:
+    """``jaxss compare``: score a rendered image against its scene's cached reference."""
+    img_path = Path(args.image)
+    if not img_path.exists():
+        raise ValueError(f"{img_path}: no such image")
+    rec_path = img_path.with_suffix(".json")
+    rec = {}
+    if rec_path.exists():
+        try:
+            rec = json.loads(rec_path.read_text())
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"{rec_path}: not a valid render record ({exc})") from None
+    scene_name = args.scene or rec.get("scene")
+    if scene_name is None:
+        raise ValueError(f"{img_path}: no record beside it names the scene; pass --scene")
+    npz = img_path.with_suffix(".npz")
+    if npz.exists():
+        with np.load(npz) as z:
+            image = z["image"]
+    else:
+        from PIL import Image
+
+        image = np.asarray(Image.open(img_path).convert("RGB"), np.float32) / 255.0
+    h, w = image.shape[:2]
+    prep = prepare(get_scene(scene_name), w, h)
+    ref = reference(prep, spp=args.ref_spp)
+    m = metrics.score(image, ref.image, ref.obj)
+    m.update({"image": str(img_path), "scene": scene_name, "reference": str(ref.path), "reference_spp": args.ref_spp})
+    out = img_path.with_name(img_path.stem + ".metrics.json")
+    atomic.write_json(out, m)
+    flip = "n/a (flip-evaluator not installed)" if m["flip"] is None else f"{m['flip']:.4f}"
+    print(
+        f"{img_path}: SSIM {m['ssim']:.4f} (edges {m['ssim_edges']:.4f}) | PSNR {m['psnr']:.2f} dB "
+        f"(edges {m['psnr_edges']:.2f}) | FLIP {flip} | vs {ref.path.name} -> {out}"
+    )
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    """``jaxss sweep``: run a study config (resumable)."""
+    results = sweep(args.config, args.out, smoke=args.smoke, progress=not args.quiet)
+    print(f"wrote {results}")
+    return 0
+
+
+def cmd_report(args) -> int:
+    """``jaxss report``: figures and report.md from a sweep's rows."""
+    path = write_report(args.results, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+def cmd_demo(args) -> int:
+    """``jaxss demo``: the main job (see `jaxss.cli.run_demo`)."""
+    study = None if args.no_study else Path(args.study) if args.study else PAPER_STUDY
+    report = run_demo(Path(args.out), args.scene, args.size, args.repeats, args.ref_spp, study)
+    print(report.read_text())
+    print(f"wrote {report}")
+    return 0

@@ -1,0 +1,113 @@
+"""The main job of the quick start: the default scene rendered with SAS, beside the 1- and 16-spp grids.
+
+Writes the SAS image with its flag and density maps, the grid images, and `report.md` with rays, time per
+frame and SSIM / PSNR against the scene's reference (jittered, cached on disk after the first run).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from jaxss import metrics
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare, to_uint8
+from jaxss.sampling import reference, render_method
+from jaxss.scene import DEFAULT_SCENE, get_scene
+from jaxss.study import sweep, write_maps, write_report
+
+PAPER_STUDY = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "paper.toml"
+
+
+def run_demo(
+    out: Path,
+    scene_name: str = DEFAULT_SCENE,
+    size: int = 256,
+    repeats: int = 3,
+    ref_spp: int = 256,
+    study: Path | None = PAPER_STUDY,
+) -> Path:
+    """The main job: render the demo images and `report.md`; then the smoke `study` on the scene and its report.
+
+    Args:
+        out: the output folder.
+        scene_name: a built-in scene or a scene file.
+        size: width and height in pixels.
+        repeats: timed frames per method after the warm-up.
+        ref_spp: the reference's samples per pixel.
+        study: a study config whose smoke mode runs on the scene (None: none).
+
+    Returns:
+        The path of ``report.md``.
+
+    Raises:
+        ValueError: the study config is missing.
+        SceneError: an unknown or invalid scene.
+    """
+    out = Path(out)
+    if study is not None and not Path(study).exists():
+        raise ValueError(f"{study}: the study config is missing (the demo runs its smoke mode)")
+    scene = get_scene(scene_name)
+    prep = prepare(scene, size, size)
+    ref = reference(prep, spp=ref_spp)
+    runs = [
+        ("grid 1 spp", "grid", {"spp": 1}),
+        ("grid 16 spp", "grid", {"spp": 16}),
+        ("SAS both (default tau)", "sas", {"variant": "both"}),
+        ("SAS features (default tau)", "sas", {"variant": "features"}),
+    ]
+    rows = []
+    for label, method, params in runs:
+        res = render_method(prep, method, repeats=repeats, **params)
+        stem = f"{scene_name}_{method}" + (f"{params['spp']}" if method == "grid" else f"_{params['variant']}")
+        path = out / f"{stem}.png"
+        atomic.write_png(path, to_uint8(res.image))
+        maps = [p.name for p in write_maps(path, res)] if method == "sas" else []
+        score = metrics.score(res.image, ref.image, ref.obj)
+        rows.append((label, res, path.name, maps, score))
+    t16 = rows[1][1].run_seconds
+    r16 = rows[1][1].rays_per_pixel
+    lines = [
+        f"# jaxss demo: `{scene_name}` at {size}x{size}",
+        "",
+        provenance.banner(),
+        "",
+        f"Scene: {prep.host.n_triangles} triangles; effects: shadows {list(prep.effects.shadows)}, reflection "
+        f"{prep.effects.reflection}, refraction {prep.effects.refraction}, depth {prep.effects.depth}. "
+        "Status: the tracer's status bits over every ray of the frame (ok: every ray answered exactly). "
+        f"Reference: jittered {ref_spp} spp ({'cached' if ref.cached else 'rendered now'}). "
+        f"Times: median of {repeats} frames after a warm-up, compile apart.",
+        "",
+        "| method | rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges | PSNR dB "
+        "| status | image |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for label, res, name, _maps, sc in rows:
+        lines.append(
+            f"| {label} | {res.rays_per_pixel:.2f} | {100 * res.rays_per_pixel / r16:.1f} | {res.run_seconds:.3f} | "
+            f"{100 * res.run_seconds / t16:.1f} | {sc['ssim']:.4f} | {sc['ssim_edges']:.4f} | {sc['psnr']:.2f} | "
+            f"{', '.join(res.status_names) or 'ok'} | ![]({name}) |"
+        )
+    lines += ["", "SAS stage times (s, median):", ""]
+    for label, res, _, maps, _ in rows:
+        if res.method["name"] == "sas":
+            st = ", ".join(f"{k} {v:.4f}" for k, v in res.stage_seconds.items())
+            lines.append(
+                f"- {label}: {st}; flagged quadrants {res.extra['flagged_fraction'] * 100:.1f}%; maps: "
+                + ", ".join(f"![]({m})" for m in maps)
+            )
+    if study is not None:
+        results = sweep(study, out / "study", smoke=True, scenes=[scene_name])
+        study_report = write_report(results)
+        lines += [
+            "",
+            f"## The smoke `{Path(study).stem}` study on `{scene_name}`",
+            "",
+            f"Every method and SAS variant of `{study.name}` in its smoke mode (tiny images, seconds): "
+            f"rows in `{results.relative_to(out)}`, report in [{study_report.relative_to(out)}]"
+            f"({study_report.relative_to(out)}). The full study: `jaxss sweep {os.path.relpath(study)}`, then "
+            f"`jaxss report out/studies/{Path(study).stem}`.",
+        ]
+    report = out / "report.md"
+    atomic.write_text(report, "\n".join(lines) + "\n")
+    return report

@@ -1,0 +1,95 @@
+"""The `jaxss` command line: the parser and `main`.
+
+Bad input ends with one line on stderr naming the problem and exit status 2, never a traceback, and leaves no
+half-written file behind.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from jaxss.cli._commands import (
+    _positive_int,
+    cmd_compare,
+    cmd_demo,
+    cmd_render,
+    cmd_report,
+    cmd_sweep,
+)
+from jaxss.sampling import METHODS
+from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_NORMAL_ANGLE_DEG, VARIANTS
+from jaxss.scene import DEFAULT_SCENE, SceneError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``jaxss`` and its subcommands."""
+    p = argparse.ArgumentParser(prog="jaxss", description="Selective and adaptive supersampling experiments")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("render", help="render a scene to a PNG (and a JSON record beside it)")
+    r.add_argument("scene", nargs="?", help="a built-in scene name or a scene .toml file")
+    r.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
+    r.add_argument("--method", choices=list(METHODS), default="grid", help="sampling method")
+    r.add_argument("--spp", type=_positive_int("--spp"), default=1, help="samples per pixel (a perfect square)")
+    r.add_argument("--seed", type=int, default=0, help="jitter seed (jittered; sas with --jitter)")
+    r.add_argument("--variant", default="both", help=f"sas: {', '.join(VARIANTS)}")
+    r.add_argument("--tau", type=float, default=None, help="sas: colour threshold (default: the measure's)")
+    r.add_argument("--measure", default="max_channel", choices=list(COLOR_MEASURES), help="sas: colour measure")
+    r.add_argument(
+        "--normal-angle", type=float, default=DEFAULT_NORMAL_ANGLE_DEG, help="sas features: normal test angle, degrees"
+    )
+    r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
+    r.add_argument(
+        "--rays-per-pixel", type=float, default=None, help="sas: pick the smallest tau within this budget (no tracing)"
+    )
+    r.add_argument(
+        "--time-per-frame",
+        type=float,
+        default=None,
+        help="sas: pick the smallest tau whose measured frame time fits this many seconds (real timed runs)",
+    )
+    r.add_argument("--width", type=_positive_int("--width"), default=256)
+    r.add_argument("--height", type=_positive_int("--height"), default=256)
+    r.add_argument("--out", default="out/render.png", help="PNG path; the record goes to the same name .json")
+    r.add_argument("--repeats", type=_positive_int("--repeats"), default=1, help="timed runs after warm-up")
+    r.set_defaults(func=cmd_render)
+    c = sub.add_parser("compare", help="score a rendered image against its scene's reference")
+    c.add_argument("image", help="a PNG written by `jaxss render` (its .json and .npz are read when present)")
+    c.add_argument("--scene", default=None, help="the scene, when no record lies beside the image")
+    c.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
+    c.set_defaults(func=cmd_compare)
+    w = sub.add_parser("sweep", help="run a study config: one JSONL row per run, resumable")
+    w.add_argument("config", help="a study config, e.g. experiments/configs/paper.toml")
+    w.add_argument("--smoke", action="store_true", help="the config's smoke mode (seconds)")
+    w.add_argument("--out", default=None, help="results folder (default out/studies/NAME[-smoke])")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(func=cmd_sweep)
+    rp = sub.add_parser("report", help="figures and a Markdown report (SSIM against time and rays) from sweep rows")
+    rp.add_argument("results", help="a results.jsonl written by `jaxss sweep`, or its folder")
+    rp.add_argument("--out", default=None, help="report folder (default: report/ beside the results)")
+    rp.set_defaults(func=cmd_report)
+    d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
+    d.add_argument("--out", default="out/demo")
+    d.add_argument("--scene", default=DEFAULT_SCENE)
+    d.add_argument("--size", type=_positive_int("--size"), default=256)
+    d.add_argument("--repeats", type=_positive_int("--repeats"), default=3)
+    d.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
+    d.add_argument("--study", default=None, help="study config whose smoke mode runs on the scene (default: paper)")
+    d.add_argument("--no-study", action="store_true", help="skip the smoke study")
+    d.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None) -> int:
+    """Run ``jaxss`` with `argv` (default: the process's arguments); returns the exit status (2: bad input)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (SceneError, ValueError, OSError) as exc:
+        print(f"jaxss: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

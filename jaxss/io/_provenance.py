@@ -1,0 +1,48 @@
+"""Where a number came from: device, JAX version and commit, for every record and benchmark line."""
+
+from __future__ import annotations
+
+import functools
+import platform
+import subprocess
+from pathlib import Path
+
+import jax
+
+
+@functools.cache
+def commit() -> str:
+    """The git commit of the jaxss source tree (with '+dirty' when it has local changes), or 'unknown'."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(
+            ["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10
+        )
+        if sha.returncode != 0:
+            return "unknown"
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        return sha.stdout.strip() + ("+dirty" if dirty.stdout.strip() else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def device() -> str:
+    d = jax.devices()[0]
+    kind = getattr(d, "device_kind", d.platform)
+    cpu = platform.processor() or platform.machine()
+    return f"{d.platform}:{kind}" + (f" ({cpu})" if d.platform == "cpu" else "")
+
+
+def record() -> dict:
+    return {"device": device(), "jax": jax.__version__, "commit": commit()}
+
+
+def banner() -> str:
+    r = record()
+    return f"device {r['device']} | jax {r['jax']} | commit {r['commit']}"

@@ -1,0 +1,67 @@
+"""A scene made ready for one camera and resolution: compiled to the device and binned into screen tiles.
+
+This module owns the host work done once per (scene, resolution): `compile_scene` (BVH, device tables,
+`Effects`) and the camera's screen-tile binning. Every render, sampling method and study takes a `Prepared`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from jaxss.render._compile import DeviceScene, HostScene, compile_scene
+from jaxss.render._effects import Effects
+from jaxss.scene import Scene, SceneError
+from jaxss.trace import CameraFrame, CameraTiles, TileStats, TraceConfig, build_camera_tiles, camera_frame
+
+
+class Prepared(NamedTuple):
+    """A scene made ready for one camera and resolution (host work done once)."""
+
+    scene: Scene
+    dev: DeviceScene
+    effects: Effects
+    host: HostScene
+    tiles: CameraTiles
+    tile_stats: TileStats
+    tile_start: np.ndarray  # [NT + 1] host copy of tiles.tile_start, for pair-capacity planning
+    frame: CameraFrame
+    width: int
+    height: int
+
+
+def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceConfig()) -> Prepared:
+    """Compile `scene` for the device and bin its triangles into the camera's screen tiles at `width` x `height`.
+
+    Args:
+        scene: the host scene (at least one triangle).
+        width: image width in pixels (> 0).
+        height: image height in pixels (> 0).
+        trace: static traversal settings the BVH is built for.
+
+    Returns:
+        The `Prepared` scene; its `effects` say which effects every program compiled for it contains.
+
+    Raises:
+        ValueError: a resolution that is not two positive integers.
+        SceneError: a scene without triangles.
+    """
+    if not (isinstance(width, int) and isinstance(height, int)) or width <= 0 or height <= 0:
+        raise ValueError(f"resolution: width and height must be positive integers, got {width} x {height}")
+    if scene.n_triangles == 0:
+        raise SceneError(f"{scene.source or scene.name}: the scene is empty (no triangles): nothing to render")
+    dev, effects, host = compile_scene(scene, trace)
+    tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, width, height)
+    return Prepared(
+        scene,
+        dev,
+        effects,
+        host,
+        tiles,
+        stats,
+        np.asarray(tiles.tile_start),
+        camera_frame(scene.camera, width, height),
+        width,
+        height,
+    )

@@ -1,0 +1,223 @@
+"""Samples -> pixels: camera rays through the tile path, shaded, box-filtered, counted and timed.
+
+This module owns turning image-plane sample positions into pixels: camera rays through the screen-tile fast
+path, shading, the box filter, ray counts by kind, and compile/run timing (SPEC section 5). Sampling
+*patterns* (grid, jittered, adaptive) live with the sampling methods; this module knows nothing of them, nor
+of metrics.
+"""
+
+from __future__ import annotations
+
+import time
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.render._color import display
+from jaxss.render._compile import DeviceScene
+from jaxss.render._effects import Effects
+from jaxss.render._prepare import Prepared
+from jaxss.render._result import RAY_KINDS, RenderResult
+from jaxss.render._shading import ShadeConfig, shade
+from jaxss.trace import (
+    CameraFrame,
+    CameraTiles,
+    camera_closest_hit,
+    image_blocks,
+    mask_hits,
+    plan_pair_capacity,
+    ray_directions,
+    real_dtype,
+)
+
+
+def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_capacity, config, block_valid=None):
+    """Camera rays through `xy`, traced on the tile path and shaded (call inside `jit`).
+
+    Args:
+        dev: the scene's device arrays (`DeviceScene`).
+        tiles: the camera's `CameraTiles`.
+        frame: the camera's `CameraFrame`.
+        xy: [B, R, 2] image-plane positions in pixels, block b inside tile `block_tile[b]`.
+        block_tile: [B] the tile of each block.
+        keep: [B, R] bool; rays where it is False are computed (fixed shapes) but treated as misses, so they
+            spawn no shadow or secondary rays.
+        effects: the static `Effects`.
+        pair_capacity: static (block, item) pair capacity (`jaxss.trace.plan_pair_capacity`).
+        config: static `ShadeConfig`.
+        block_valid: optional [B] bool; padding blocks (False) get no work items.
+
+    Returns:
+        The flat `ShadeResult` over B * R rays.
+    """
+    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity, block_valid=block_valid)
+    hit = mask_hits(hit, keep)
+    flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
+    d = ray_directions(frame, xy).reshape(-1, 3)
+    o = jnp.broadcast_to(frame.origin, d.shape)
+    return shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+
+
+@partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "n_pixels"))
+def trace_blocks(
+    dev: DeviceScene,
+    tiles: CameraTiles,
+    frame: CameraFrame,
+    xy,
+    block_tile,
+    pixel,
+    *,
+    effects: Effects,
+    pair_capacity: int,
+    config: ShadeConfig,
+    n_pixels: int,
+):
+    """Shade blocks of camera samples and sum them per pixel.
+
+    Args:
+        dev, tiles, frame, xy, block_tile: as for `shade_camera_blocks` (xy [B, 64, 2], block_tile [B]).
+        pixel: [B, 64] the pixel (y * W + x) of each sample, or -1 for positions outside the image: those
+            are traced (fixed shapes) but neither shaded further, summed nor counted.
+        effects, pair_capacity, config: static, as for `shade_camera_blocks`.
+        n_pixels: static W * H.
+
+    Returns:
+        (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], `RayCounts`, OR of `Status` bits).
+    """
+    # clamped positions outside the image get no secondary or shadow rays
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
+    pix = pixel.reshape(-1)
+    keep = pix >= 0
+    idx = jnp.where(keep, pix, n_pixels)
+    sums = jnp.zeros((n_pixels + 1, 3), res.rgb.dtype).at[idx].add(res.rgb)[:n_pixels]
+    counts = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
+    n_valid = jnp.sum(keep, dtype=jnp.int32)
+    rays = res.counts._replace(primary=n_valid)
+    status = jnp.max(jnp.where(keep, res.status, 0))
+    return sums, counts, rays, status
+
+
+def time_runs(fn, repeats: int):
+    """Call `fn` once (warm-up, compile), then `repeats` timed times, waiting for device results each time.
+
+    Args:
+        fn: a function of no arguments returning device arrays (any pytree).
+        repeats: timed calls after the warm-up (0: warm-up only).
+
+    Returns:
+        (the last call's output, list of seconds of each timed call).
+    """
+    out = fn()
+    jax.block_until_ready(out)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        jax.block_until_ready(out)
+        times.append(time.perf_counter() - t0)
+    return out, times
+
+
+def render_samples(
+    prep: Prepared,
+    offsets,
+    *,
+    n_samples: int | None = None,
+    config: ShadeConfig = ShadeConfig(),
+    samples_per_call: int = 4,
+    repeats: int = 1,
+) -> RenderResult:
+    """Render with `n_samples` samples per pixel and a box filter (the mean of the samples).
+
+    Samples are traced `samples_per_call` at a time through one compiled program, which bounds memory.
+    Timing: the first pass over all samples is compile + warm-up; then `repeats` timed passes, median reported.
+
+    Args:
+        prep: the prepared scene.
+        offsets: sub-pixel positions in [0, 1)^2: an array [S, 2] shared by all pixels, an array [H * W, S, 2]
+            per pixel, or a function of an index array [k] of sample numbers returning either form for those
+            samples (so large sample counts never hold all positions at once; then `n_samples` is required).
+        n_samples: S, when `offsets` is a function.
+        config: static shading settings.
+        samples_per_call: samples per pixel traced by one call of the compiled program.
+        repeats: timed passes after the warm-up (0: none; `run_seconds` is then NaN).
+
+    Returns:
+        A `RenderResult` with ``method={}`` (the sampling methods fill it in), density S everywhere.
+
+    Raises:
+        ValueError: `offsets` is a function and `n_samples` is missing.
+    """
+    w, h = prep.width, prep.height
+    if callable(offsets):
+        if n_samples is None:
+            raise ValueError("n_samples: required when offsets is a function")
+        offsets_fn = offsets
+        s = int(n_samples)
+    else:
+        arr = np.asarray(offsets, real_dtype())
+        s = arr.shape[-2] if arr.ndim == 3 else arr.reshape(-1, 2).shape[0]
+
+        def offsets_fn(idx):
+            return arr[:, idx] if arr.ndim == 3 else arr.reshape(-1, 2)[idx]
+
+    chunk = max(1, min(samples_per_call, s))
+    starts = list(range(0, s, chunk))
+
+    def group(i0):
+        idx = np.arange(i0, i0 + chunk)
+        nr = int(min(chunk, s - i0))
+        idx = np.where(idx < s, idx, i0)  # pad the last group with repeats of its first sample, masked below
+        xy, bt, pix = image_blocks(w, h, offsets_fn(idx))
+        if nr < chunk:
+            which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
+            pix = np.where((which < nr)[:, None], pix, -1)
+        return xy, bt, pix
+
+    # Every group has the same tiles, so the same pair count: one capacity for all calls.
+    _, bt0_np, _ = image_blocks(w, h, np.zeros((chunk, 2), real_dtype()))
+    cap = plan_pair_capacity(prep.tile_start, bt0_np)
+    kw = dict(effects=prep.effects, pair_capacity=cap, config=config, n_pixels=w * h)
+
+    # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
+    # (references), which bounds memory.
+    cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in starts} if s <= 64 else None
+
+    def run_all():
+        outs = []
+        for i0 in starts:
+            xy, bt, pix = cached[i0] if cached is not None else group(i0)
+            outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw))
+        return outs
+
+    t0 = time.perf_counter()
+    xy0, bt0, pix0 = group(0)
+    trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **kw).compile()
+    compile_s = time.perf_counter() - t0
+    outs, times = time_runs(run_all, repeats)
+    sums = sum(o[0] for o in outs)
+    cnt = sum(o[1] for o in outs)
+    lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
+    rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in RAY_KINDS}
+    rays["total"] = sum(rays.values())
+    status = 0
+    for o in outs:
+        status |= int(o[3])
+    img = np.asarray(display(jnp.asarray(lin)))
+    run_s = float(np.median(times)) if times else float("nan")
+    return RenderResult(
+        method={},
+        linear=lin,
+        image=img,
+        rays=rays,
+        rays_per_pixel=rays["primary"] / (w * h),
+        density=np.full((h, w), s, np.int32),
+        compile_seconds=compile_s,
+        run_seconds=run_s,
+        run_seconds_all=times,
+        stage_seconds={"frame": run_s},
+        status=status,
+        extra={"pair_capacity": cap, "samples_per_call": chunk},
+    )

@@ -1,0 +1,383 @@
+"""Whitted-style shading: direct light with shadow rays, mirror reflection, dielectric refraction.
+
+This module owns what a hit looks like: materials, textures, lights and the secondary-ray tree. It asks the
+tracer for hits and knows nothing of cameras, pixels or sampling methods. Which effects are compiled is
+decided by the static `Effects` derived from the scene (`jaxss.render.derive_effects`): with no reflecting or refracting
+material there is no secondary-ray traversal in the program; with no shadow-casting light there is no
+shadow-ray traversal.
+
+The ray tree is unrolled level by level with fixed shapes. Level k holds up to `max_streams` ray streams per
+sample (a stream is one ray per sample with an RGB throughput weight); a glass hit splits a stream into a
+reflected and a refracted one. Where splitting would exceed `max_streams`, each stream follows only its
+heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level).
+All streams of a level are traced in one batched query; inactive rays are compacted away by the tracer, so
+only live rays cost traversal. Rays that exhaust the depth contribute nothing (black), as in pbrt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Float, Int
+
+from jaxss.render._compile import DeviceScene
+from jaxss.render._effects import Effects
+from jaxss.scene import MaterialKind, TextureKind
+from jaxss.trace import Hit, TraceConfig, any_hit, closest_hit, offset_origin
+
+# Device codes of the material and texture kinds (plain ints: jnp compares against them).
+_UNLIT, _PHONG, _MIRROR, _GLASS = (int(MaterialKind[k]) for k in ("UNLIT", "PHONG", "MIRROR", "GLASS"))
+_CHECKER, _IMAGE = int(TextureKind.CHECKER), int(TextureKind.IMAGE)
+
+
+@dataclass(frozen=True)
+class ShadeConfig:
+    """Static shading settings."""
+
+    max_streams: int = 4
+    trace: TraceConfig = TraceConfig()
+
+
+class Features(NamedTuple):
+    """Per-sample record of the primary hit, for the feature tests of SAS (SPEC section 4.2)."""
+
+    obj: Int[Array, " N"]  # ObjectID of the primary hit, -1 for background
+    shadow_mask: Int[Array, " N"]  # bit i set when light i is blocked (or faces away) at the primary hit
+    reflect_obj: Int[Array, " N"]  # ObjectID hit by the primary's reflection ray, -1 when none
+    refract_obj: Int[Array, " N"]  # ObjectID hit by the primary's refraction ray, -1 when none
+    textured: Array  # bool: the primary surface has a texture
+    normal: Float[Array, "N 3"]  # shading normal of the primary hit (facing the camera), 0 on background
+
+
+class RayCounts(NamedTuple):
+    """Rays actually traced, by kind (device scalars)."""
+
+    primary: Array
+    shadow: Array
+    reflection: Array
+    refraction: Array
+
+
+def _dot(a, b):
+    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
+
+
+def _normalize(v):
+    n2 = _dot(v, v)
+    ok = n2 > 0
+    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, n2, 1.0)), 0.0)
+    return v * inv[..., None]
+
+
+def _texture(dev: DeviceScene, effects: Effects, mat, uv):
+    """Texel colour (linear RGB) at uv for material indices `mat`; 1 where the material has no texture."""
+    if not effects.textures:
+        return jnp.ones(uv.shape[:-1] + (3,), uv.dtype)
+    kind = dev.tex_kind[mat]
+    st = uv * dev.tex_scale[mat][..., None]
+    parity = (jnp.floor(st[..., 0]) + jnp.floor(st[..., 1])) % 2.0
+    checker = jnp.where((parity < 0.5)[..., None], dev.tex_a[mat], dev.tex_b[mat])
+    out = jnp.where((kind == _CHECKER)[..., None], checker, 1.0)
+    if effects.image_textures:
+        k = dev.tex_index[mat]
+        size = dev.image_size[k].astype(uv.dtype)  # (w, h)
+        fu = st[..., 0] - jnp.floor(st[..., 0])
+        fv = st[..., 1] - jnp.floor(st[..., 1])
+        # UV (0, 0) is the image's bottom-left; row 0 is its top. Bilinear, wrapping, no mip-maps.
+        x = fu * size[..., 0] - 0.5
+        y = (1.0 - fv) * size[..., 1] - 0.5
+        x0 = jnp.floor(x)
+        y0 = jnp.floor(y)
+        ax, ay = (x - x0)[..., None], (y - y0)[..., None]
+        w_i = dev.image_size[k, 0]
+        h_i = dev.image_size[k, 1]
+        xi0 = jnp.mod(x0.astype(jnp.int32), w_i)
+        yi0 = jnp.mod(y0.astype(jnp.int32), h_i)
+        xi1 = jnp.mod(xi0 + 1, w_i)
+        yi1 = jnp.mod(yi0 + 1, h_i)
+        img = dev.images
+        c00, c10 = img[k, yi0, xi0], img[k, yi0, xi1]
+        c01, c11 = img[k, yi1, xi0], img[k, yi1, xi1]
+        texel = (c00 * (1 - ax) + c10 * ax) * (1 - ay) + (c01 * (1 - ax) + c11 * ax) * ay
+        out = jnp.where((kind == _IMAGE)[..., None], texel, out)
+    return out
+
+
+class _Surface(NamedTuple):
+    found: Array
+    point: Array
+    n_geo: Array  # geometric normal facing the incoming ray
+    n_sh: Array  # shading normal facing the incoming ray
+    entering: Array  # the ray arrives on the front (outward) side
+    mat: Array
+    kind: Array
+    diffuse: Array
+    textured: Array
+    magnitude: Array  # [N, 3] per coordinate: max(|vertex coordinate|, triangle extent); scales the offset
+
+
+def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
+    found = hit.tri >= 0
+    tri = jnp.maximum(hit.tri, 0)
+    b0 = (1.0 - hit.b1 - hit.b2)[..., None]
+    # The hit point from barycentrics, not o + t d: its error is then a few ulps of the vertex coordinates,
+    # which is what the origin offset of secondary rays is scaled by (`jaxss.trace.offset_origin`).
+    tv = dev.geom.tri_verts[tri]
+    p = tv[..., 0, :] * b0 + tv[..., 1, :] * hit.b1[..., None] + tv[..., 2, :] * hit.b2[..., None]
+    p = jnp.where(found[..., None], p, o)
+    ng = hit.normal
+    entering = _dot(ng, d) < 0
+    sgn = jnp.where(entering, 1.0, -1.0)[..., None]
+    vn = dev.vnormal[tri]
+    ns = _normalize(vn[..., 0, :] * b0 + vn[..., 1, :] * hit.b1[..., None] + vn[..., 2, :] * hit.b2[..., None])
+    ns = jnp.where((_dot(ns, ns) > 0)[..., None], ns, ng)
+    obj = jnp.maximum(hit.obj, 0)
+    mat = dev.obj_material[obj]
+    kind = jnp.where(found, dev.mat_kind[mat], -1)
+    if effects.textures:
+        uvs = dev.uv[tri]
+        uv = uvs[..., 0, :] * b0 + uvs[..., 1, :] * hit.b1[..., None] + uvs[..., 2, :] * hit.b2[..., None]
+        texel = _texture(dev, effects, mat, uv)
+        textured = found & (dev.tex_kind[mat] != int(TextureKind.NONE))
+    else:
+        texel = 1.0
+        textured = jnp.zeros_like(found)
+    diffuse = dev.mat_color[mat] * texel
+    # The offset must clear the interpolation error (ulps of each coordinate) and the intersection test's own
+    # error for an origin near the plane (ulps of the triangle's extent seen from there).
+    extent = jnp.max(jnp.max(tv, axis=-2) - jnp.min(tv, axis=-2), axis=-1, keepdims=True)
+    mag = jnp.maximum(jnp.max(jnp.abs(tv), axis=-2), extent)
+    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag)
+
+
+def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
+    """Lambert + Blinn-Phong from every light, with shadow rays where the light casts shadows.
+
+    Returns (rgb [N, 3], shadow_mask [N] int, shadow rays traced).
+    """
+    n = d.shape[0]
+    rgb = jnp.zeros((n, 3), d.dtype)
+    mask = jnp.zeros((n,), jnp.int32)
+    if not effects.lit or effects.n_lights == 0:
+        return rgb, mask, jnp.int32(0)
+    lit_here = s.found & ((s.kind == _PHONG) | (s.kind == _MIRROR) | (s.kind == _GLASS))
+    per_light = []
+    for i in range(effects.n_lights):
+        is_point = dev.light_is_point[i]
+        to_light = jnp.where(is_point, dev.light_pos[i] - s.point, -dev.light_dir[i][None, :])
+        dist2 = _dot(to_light, to_light)
+        l_dir = _normalize(to_light)
+        atten = jnp.where(is_point, 1.0 / jnp.where(dist2 > 0, dist2, 1.0), 1.0)
+        cos_l = _dot(s.n_sh, l_dir)
+        cos_g = _dot(s.n_geo, l_dir)
+        facing = lit_here & (cos_l > 0) & (cos_g > 0)
+        per_light.append((l_dir, atten, cos_l, facing, jnp.sqrt(dist2), is_point))
+    # All shadow rays of this level in one batched any-hit query (one traversal loop, not one per light).
+    shadow_lights = [i for i in range(effects.n_lights) if effects.shadows[i]]
+    blocked = {}
+    n_shadow = jnp.int32(0)
+    if shadow_lights:
+        origin = offset_origin(s.point, s.n_geo, s.magnitude)
+        oo, dd, tt, aa = [], [], [], []
+        for i in shadow_lights:
+            l_dir, _, _, facing, dist, is_point = per_light[i]
+            # Point lights: stop just short of the light (relative epsilon); directional: unbounded.
+            tt.append(jnp.where(is_point, dist * (1.0 - 1e-5), jnp.inf))
+            oo.append(origin)
+            dd.append(l_dir)
+            aa.append(facing)
+        act = jnp.concatenate(aa)
+        occ, _ = any_hit(
+            dev.geom, jnp.concatenate(oo), jnp.concatenate(dd), jnp.concatenate(tt), act, config=config.trace
+        )
+        n_shadow = jnp.sum(act, dtype=jnp.int32)
+        for k, i in enumerate(shadow_lights):
+            blocked[i] = occ[k * n : (k + 1) * n]
+    for i in range(effects.n_lights):
+        l_dir, atten, cos_l, facing, _, _ = per_light[i]
+        vis = facing & ~blocked[i] if i in blocked else facing
+        h = _normalize(l_dir - d)
+        cos_h = jnp.maximum(_dot(s.n_sh, h), 0.0)
+        shin = dev.mat_shininess[s.mat]
+        spec = jnp.where(cos_h > 0, jnp.power(jnp.where(cos_h > 0, cos_h, 1.0), shin), 0.0)
+        diff = jnp.where((s.kind == _PHONG)[..., None], s.diffuse * cos_l[..., None], 0.0)
+        c = (diff + dev.mat_specular[s.mat] * spec[..., None]) * (dev.light_color[i] * atten[..., None])
+        rgb = rgb + jnp.where(vis[..., None], c, 0.0)
+        mask = mask | jnp.where(s.found & ~vis, 1 << i, 0)
+    return rgb, mask, n_shadow
+
+
+def _fresnel_refract(d, n, eta):
+    """Dielectric Fresnel reflectance (unpolarised) and refracted direction; n faces the incoming ray.
+
+    eta = n1 / n2. Total internal reflection gives F = 1 and a zero direction. NaN-free (double where).
+    """
+    cos_i = jnp.clip(-_dot(d, n), 0.0, 1.0)
+    sin2_t = eta * eta * (1.0 - cos_i * cos_i)
+    tir = sin2_t >= 1.0
+    cos_t = jnp.sqrt(jnp.where(tir, 0.0, 1.0 - sin2_t))
+    n1, n2 = eta, 1.0  # ratios suffice
+    rs_d = n1 * cos_i + n2 * cos_t
+    rp_d = n2 * cos_i + n1 * cos_t
+    rs = jnp.where(rs_d > 0, (n1 * cos_i - n2 * cos_t) / jnp.where(rs_d > 0, rs_d, 1.0), 1.0)
+    rp = jnp.where(rp_d > 0, (n2 * cos_i - n1 * cos_t) / jnp.where(rp_d > 0, rp_d, 1.0), 1.0)
+    f = jnp.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
+    t_dir = eta[..., None] * d + (eta * cos_i - cos_t)[..., None] * n
+    t_dir = jnp.where(tir[..., None], 0.0, _normalize(t_dir))
+    return jnp.clip(f, 0.0, 1.0), t_dir, tir
+
+
+def reflect(d: Float[Array, "... 3"], n: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
+    """The mirror direction of `d` about the unit normal `n`: d - 2 (d . n) n (same length as `d`)."""
+    return d - 2.0 * _dot(d, n)[..., None] * n
+
+
+class ShadeResult(NamedTuple):
+    """What `shade` returns for N primary rays."""
+
+    rgb: Float[Array, "N 3"]  # linear RGB radiance per sample
+    features: Features
+    counts: RayCounts
+    status: Int[Array, " N"]  # OR of tracer status bits over all rays of the sample
+
+
+def shade(
+    dev: DeviceScene,
+    effects: Effects,
+    origins: Float[Array, "N 3"],
+    directions: Float[Array, "N 3"],
+    primary: Hit,
+    config: ShadeConfig = ShadeConfig(),
+) -> ShadeResult:
+    """Radiance along N primary rays whose closest hits are `primary`: the Whitted ray tree of the module docstring.
+
+    Args:
+        dev: the scene's device arrays.
+        effects: the static effects (which shadow, reflection and refraction queries the program holds).
+        origins: [N, 3] ray origins.
+        directions: [N, 3] unit ray directions.
+        primary: the closest hits of those rays ([N] leaves), from any closest-hit query.
+        config: static shading settings (streams per sample, traversal settings).
+
+    Returns:
+        `ShadeResult`: linear RGB [N, 3], the primary hits' `Features`, `RayCounts` of the rays traced, and the
+        OR of `Status` bits over every ray of each sample [N].
+    """
+    n = origins.shape[0]
+    dt = origins.dtype
+    rgb = jnp.zeros((n, 3), dt)
+    status = primary.status
+    n_shadow = jnp.int32(0)
+    n_refl = jnp.int32(0)
+    n_refr = jnp.int32(0)
+    # Streams of the current level, stacked on a leading axis: [S, N, ...].
+    o = origins[None]
+    d = directions[None]
+    w = jnp.ones((1, n, 3), dt)
+    hits = jax.tree.map(lambda x: x[None], primary)
+    alive = jnp.ones((1, n), bool)
+    feat = None
+    for level in range(effects.depth + 1):
+        k = o.shape[0]
+        flat = lambda x, k=k: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
+        of, df, wf, af = flat(o), flat(d), flat(w), flat(alive)
+        hf = jax.tree.map(flat, hits)
+        s = _surface(dev, effects, of, df, hf)
+        direct, smask, ns = _direct(dev, effects, s, df, config)
+        n_shadow = n_shadow + ns
+        amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
+        unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
+        local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
+        contrib = jnp.where(af[..., None], wf * local, 0.0)
+        rgb = rgb + contrib.reshape(k, n, 3).sum(0)
+        if level == 0:
+            feat = Features(
+                obj=primary.obj,
+                shadow_mask=smask,
+                reflect_obj=jnp.full((n,), -1, jnp.int32),
+                refract_obj=jnp.full((n,), -1, jnp.int32),
+                textured=s.textured,
+                normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
+            )
+        if level == effects.depth:
+            break
+        # Children: reflection (mirror, glass, reflective phong) and refraction (glass).
+        live = af & s.found
+        refl_coef = jnp.where(
+            (s.kind == _MIRROR)[..., None],
+            dev.mat_reflectance[s.mat][..., None] * s.diffuse,
+            jnp.where((s.kind == _PHONG)[..., None], dev.mat_reflectance[s.mat][..., None], 0.0),
+        )
+        r_dir = _normalize(reflect(df, s.n_sh))
+        # Keep the reflected ray above the geometric surface when the shading normal tilts it under.
+        r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
+        children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
+        if effects.refraction:
+            ior = dev.mat_ior[s.mat]
+            eta = jnp.where(s.entering, 1.0 / ior, ior)
+            f, t_dir, _ = _fresnel_refract(df, s.n_sh, eta)
+            glass = s.kind == _GLASS
+            refl_coef = jnp.where(glass[..., None], f[..., None], refl_coef)
+            refr_w = wf * jnp.where(glass[..., None], (1.0 - f)[..., None] * s.diffuse, 0.0)
+            t_ok = glass & (_dot(t_dir, s.n_geo) < 0)
+        refl_w = wf * refl_coef
+        refl_a = live & jnp.any(refl_w > 0, axis=-1)
+        r_org = offset_origin(s.point, s.n_geo, s.magnitude)
+        if effects.refraction:
+            refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
+            t_org = offset_origin(s.point, -s.n_geo, s.magnitude)
+            if 2 * k <= config.max_streams:
+                children_o += [r_org, t_org]
+                children_d += [r_dir, t_dir]
+                children_w += [refl_w, refr_w]
+                children_a += [refl_a, refr_a]
+                kinds += ["reflection", "refraction"]
+            else:
+                # Follow the heavier branch only (see the module docstring).
+                take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
+                children_o.append(jnp.where(take_t[..., None], t_org, r_org))
+                children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
+                children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
+                children_a.append(refl_a | refr_a)
+                kinds.append(("mixed", take_t))
+        else:
+            children_o.append(r_org)
+            children_d.append(r_dir)
+            children_w.append(refl_w)
+            children_a.append(refl_a)
+            kinds.append("reflection")
+        co = jnp.concatenate(children_o)
+        cd = jnp.concatenate(children_d)
+        ca = jnp.concatenate(children_a)
+        h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
+        status = status | jnp.max(h.status.reshape(-1, n), axis=0)
+        m = co.shape[0] // n  # streams of the next level
+        for j, kd in enumerate(kinds):
+            a_j = children_a[j]
+            if kd == "reflection":
+                n_refl = n_refl + jnp.sum(a_j, dtype=jnp.int32)
+            elif kd == "refraction":
+                n_refr = n_refr + jnp.sum(a_j, dtype=jnp.int32)
+            else:
+                take_t = kd[1]
+                n_refr = n_refr + jnp.sum(a_j & take_t, dtype=jnp.int32)
+                n_refl = n_refl + jnp.sum(a_j & ~take_t, dtype=jnp.int32)
+        if level == 0:
+            obj_children = h.obj.reshape(m, n)
+            act_children = ca.reshape(m, n)
+            for j, kd in enumerate(kinds):
+                if kd == "reflection":
+                    feat = feat._replace(reflect_obj=jnp.where(act_children[j], obj_children[j], -1))
+                elif kd == "refraction":
+                    feat = feat._replace(refract_obj=jnp.where(act_children[j], obj_children[j], -1))
+        o = co.reshape(m, n, 3)
+        d = cd.reshape(m, n, 3)
+        w = jnp.concatenate(children_w).reshape(m, n, 3)
+        alive = ca.reshape(m, n)
+        hits = jax.tree.map(lambda x, m=m: x.reshape((m, n) + x.shape[1:]), h)
+    rgb = jnp.maximum(rgb, 0.0)
+    counts = RayCounts(jnp.int32(n), n_shadow, n_refl, n_refr)
+    return ShadeResult(rgb, feat, counts, status)

@@ -1,0 +1,131 @@
+"""References: the jittered sampler at many samples per pixel, cached on disk, and the pixel-centre ObjectIDs.
+
+A reference is keyed by a digest of everything that determines its image (geometry, materials, lights, camera,
+resolution) and by its sampler; it is written atomically, so a cache entry is whole or absent. Its jitter seed
+(`REFERENCE_SEED`) is apart from the seeds methods use, so no method shares its samples.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import sys
+from pathlib import Path
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.io import atomic
+from jaxss.render import Prepared
+from jaxss.sampling._uniform import render_jittered
+from jaxss.trace import camera_closest_hit, image_blocks, plan_pair_capacity
+
+REFERENCE_SPP = 256
+# The reference's jitter seed, apart from the seeds methods use (0, 1, ...), so that no method's samples are
+# the reference's own samples (jittered 16 spp with seed 0 would otherwise share hash values with it).
+REFERENCE_SEED = 0x5EED
+
+
+class Reference(NamedTuple):
+    """A scene's reference image.
+
+    Attributes:
+        image: [H, W, 3] display image.
+        linear: [H, W, 3] linear RGB.
+        obj: [H, W] ObjectID of the pixel-centre camera rays (-1: background), for edge metrics.
+        path: the cache file (written or read).
+        cached: whether it was read from the cache.
+        cache_problem: why an existing cache entry could not be read and was rendered anew (None: no problem).
+    """
+
+    image: np.ndarray
+    linear: np.ndarray
+    obj: np.ndarray
+    path: Path
+    cached: bool
+    cache_problem: str | None = None
+
+
+def cache_dir() -> Path:
+    """The folder references are cached in: ``$JAXSS_CACHE``, else ``~/.cache/jaxss``."""
+    return Path(os.environ.get("JAXSS_CACHE", Path.home() / ".cache" / "jaxss"))
+
+
+def scene_key(prep: Prepared) -> str:
+    """A digest of everything that determines the image: geometry, materials, lights, camera, resolution.
+
+    Args:
+        prep: the prepared scene.
+
+    Returns:
+        16 hex digits.
+    """
+    s = prep.scene
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(prep.host.vertices, np.float64).tobytes())
+    h.update(np.ascontiguousarray(prep.host.faces, np.int64).tobytes())
+    h.update(repr((s.camera, s.lights, s.ambient, s.background, s.max_depth)).encode())
+    for o in s.objects:
+        h.update(repr(o.material).encode())
+        t = o.material.texture
+        if t is not None and t.image is not None:
+            h.update(np.ascontiguousarray(t.image).tobytes())
+        for a in (o.uvs, o.normals):
+            if a is not None:
+                h.update(np.ascontiguousarray(a).tobytes())
+    h.update(f"{prep.width}x{prep.height}".encode())
+    return h.hexdigest()[:16]
+
+
+def reference(
+    prep: Prepared, spp: int = REFERENCE_SPP, seed: int = REFERENCE_SEED, use_cache: bool = True
+) -> Reference:
+    """The scene's reference: the jittered sampler at `spp` samples per pixel, cached on disk.
+
+    An unreadable cache entry is reported on stderr and in `Reference.cache_problem`, then rendered anew and
+    replaced.
+
+    Args:
+        prep: the prepared scene.
+        spp: samples per pixel (a perfect square up to 256).
+        seed: the jitter seed.
+        use_cache: read and write the cache under `cache_dir()` (False: always render, write nothing).
+
+    Returns:
+        The `Reference`.
+    """
+    name = f"ref-{prep.scene.name}-{scene_key(prep)}-{prep.width}x{prep.height}-jittered{spp}-seed{seed}.npz"
+    path = cache_dir() / "references" / name
+    problem = None
+    if use_cache and path.exists():
+        try:
+            with np.load(path) as z:
+                return Reference(z["image"], z["linear"], z["obj"], path, True)
+        except (OSError, ValueError, KeyError) as exc:
+            problem = f"{path}: unreadable cached reference ({type(exc).__name__}: {exc}); rendering it anew"
+            print(f"jaxss: warning: {problem}", file=sys.stderr)
+    r = render_jittered(prep, spp=spp, seed=seed, repeats=0)
+    obj = centre_object_ids(prep)
+    if use_cache:
+        atomic.write_npz(path, image=r.image.astype(np.float32), linear=r.linear.astype(np.float32), obj=obj)
+    return Reference(r.image, r.linear, obj, path, False, problem)
+
+
+def centre_object_ids(prep: Prepared) -> np.ndarray:
+    """The ObjectID of the camera ray through every pixel centre.
+
+    Args:
+        prep: the prepared scene.
+
+    Returns:
+        [H, W] int32, -1 for background.
+    """
+    xy, bt, pix = image_blocks(prep.width, prep.height, np.array([[0.5, 0.5]], np.float32))
+    cap = plan_pair_capacity(prep.tile_start, bt)
+    hit = camera_closest_hit(prep.dev.geom, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    obj = np.full(prep.width * prep.height, -1, np.int32)
+    p = pix.ravel()
+    keep = p >= 0
+    obj[p[keep]] = np.asarray(hit.obj).ravel()[keep]
+    return obj.reshape(prep.height, prep.width)

@@ -1,0 +1,100 @@
+"""The method registry: every sampling method by name, with its parameter schema.
+
+`METHODS` maps a name to a `Method` (its render function and `Param` schema). `render_method` is how studies,
+the command line and notebooks run a method: unknown parameters are errors naming the known ones. A new
+sampling method is a module of this package with a render function returning `jaxss.render.RenderResult` and a
+schema, plus one entry here; nothing below this module imports the registry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from jaxss.render import Prepared, RenderResult
+from jaxss.sampling._params import Param, ParamError, parse_params
+from jaxss.sampling._uniform import GRID_PARAMS, JITTERED_PARAMS, render_grid, render_jittered
+from jaxss.sampling.sas import SAS_PARAMS, render_sas
+
+
+@dataclass(frozen=True)
+class Method:
+    """A sampling method of the registry.
+
+    Attributes:
+        name: its registry name.
+        render: ``render(prep, repeats=..., **params) -> RenderResult``.
+        params: its parameter schema.
+        doc: one line on what it is.
+    """
+
+    name: str
+    render: Callable[..., RenderResult]
+    params: tuple[Param, ...]
+    doc: str
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        """The names of its parameters, in schema order."""
+        return tuple(p.name for p in self.params)
+
+    def param(self, name: str) -> Param:
+        """The schema entry of parameter `name`.
+
+        Raises:
+            ParamError: the method has no such parameter.
+        """
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise ParamError(name, f"unknown parameter of method {self.name!r} (known: {', '.join(self.param_names)})")
+
+    def parse(self, params: dict) -> dict:
+        """`params` validated against the schema, defaults filled in (see `parse_params`)."""
+        return parse_params(self.name, self.params, params)
+
+
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method("grid", render_grid, GRID_PARAMS, "the uniform n x n grid, box filter"),
+        Method("jittered", render_jittered, JITTERED_PARAMS, "one keyed uniform sample per stratum, box filter"),
+        Method("sas", render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)"),
+    )
+}
+
+
+def get_method(name: str) -> Method:
+    """The registry entry of method `name`.
+
+    Args:
+        name: a name from `METHODS`.
+
+    Returns:
+        Its `Method`.
+
+    Raises:
+        ParamError: an unknown method (the message lists the known ones).
+    """
+    if name not in METHODS:
+        raise ParamError("method", f"unknown method {name!r} (known: {', '.join(METHODS)})")
+    return METHODS[name]
+
+
+def render_method(prep: Prepared, name: str, *, repeats: int = 5, **params) -> RenderResult:
+    """Run the sampling method `name` with its parameters.
+
+    Args:
+        prep: the prepared scene.
+        name: a name from `METHODS`.
+        repeats: timed frames after the warm-up (medians reported).
+        **params: the method's parameters (see `METHODS[name].params`); missing ones take their defaults.
+
+    Returns:
+        The method's `RenderResult`.
+
+    Raises:
+        ParamError: an unknown method, an unknown parameter, or a bad value (the message names it).
+    """
+    method = get_method(name)
+    return method.render(prep, repeats=repeats, **method.parse(params))

@@ -1,0 +1,79 @@
+"""Selective and adaptive supersampling (Jin et al., HPG 2009) as fixed-shape stages, one module per stage.
+
+pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`) -> compaction
+(`compact`) -> refinement (`refine`) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the
+registry's method. Beside them: the budget modes (`budget_threshold`, `budget_threshold_time`) and the sample
+cache for cheap threshold sweeps (`SampleCache`). Knows scenes only through `jaxss.render.Prepared`.
+"""
+
+from jaxss.sampling.sas._blend import blend, blend_quadrants
+from jaxss.sampling.sas._budget import RayBudget, TimeBudget, TimeRun, budget_threshold, budget_threshold_time
+from jaxss.sampling.sas._cache import SampleCache
+from jaxss.sampling.sas._compact import Compacted, compact
+from jaxss.sampling.sas._config import (
+    CAPACITY_FRACTIONS,
+    DEFAULT_NORMAL_ANGLE_DEG,
+    QUADS_PER_BLOCK,
+    QUADS_PER_TILE,
+    TESTS,
+    VARIANTS,
+    SASConfig,
+    enabled_mask,
+)
+from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, render_sas, sas_frame
+from jaxss.sampling.sas._measures import (
+    COLOR_MEASURES,
+    LUMINANCE_FLOOR,
+    ColorMeasure,
+    delta_e2000,
+    delta_e2000_lab,
+    lab,
+    luminance,
+    luminance_contrast,
+    max_channel,
+)
+from jaxss.sampling.sas._pass1 import Pass1, pass1
+from jaxss.sampling.sas._quadrants import flag_quadrants
+from jaxss.sampling.sas._refine import RefineCall, Refined, quadrant_ray_positions, refine, refine_plan
+
+__all__ = [
+    "CAPACITY_FRACTIONS",
+    "COLOR_MEASURES",
+    "DEFAULT_NORMAL_ANGLE_DEG",
+    "LUMINANCE_FLOOR",
+    "QUADS_PER_BLOCK",
+    "QUADS_PER_TILE",
+    "SAS_PARAMS",
+    "TESTS",
+    "VARIANTS",
+    "ColorMeasure",
+    "Compacted",
+    "Pass1",
+    "RayBudget",
+    "RefineCall",
+    "Refined",
+    "SASConfig",
+    "SASFrame",
+    "SampleCache",
+    "TimeBudget",
+    "TimeRun",
+    "blend",
+    "blend_quadrants",
+    "budget_threshold",
+    "budget_threshold_time",
+    "compact",
+    "delta_e2000",
+    "delta_e2000_lab",
+    "enabled_mask",
+    "flag_quadrants",
+    "lab",
+    "luminance",
+    "luminance_contrast",
+    "max_channel",
+    "pass1",
+    "quadrant_ray_positions",
+    "refine",
+    "refine_plan",
+    "render_sas",
+    "sas_frame",
+]

@@ -1,0 +1,214 @@
+"""SAS budget modes: the smallest threshold within a rays-per-pixel or a time-per-frame budget."""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.render import Prepared
+from jaxss.sampling._params import parse_params
+from jaxss.sampling.sas._compact import compact
+from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
+from jaxss.sampling.sas._frame import SAS_PARAMS, render_sas
+from jaxss.sampling.sas._measures import COLOR_MEASURES
+from jaxss.sampling.sas._pass1 import pass1
+from jaxss.sampling.sas._quadrants import flag_quadrants
+
+
+class RayBudget(NamedTuple):
+    """The answer of `budget_threshold`.
+
+    Attributes:
+        tau: the smallest threshold found within the budget (the largest useful one when unreachable).
+        rays_per_pixel: the camera rays per pixel a real run at `tau` traces.
+        reachable: whether any threshold fits the budget.
+        floor: rays per pixel at the largest useful threshold (what the tau-independent tests flag).
+    """
+
+    tau: float
+    rays_per_pixel: float
+    reachable: bool
+    floor: float
+
+
+class TimeRun(NamedTuple):
+    """One real run of the time-budget search: threshold, flagged tile blocks, measured seconds per frame."""
+
+    tau: float
+    blocks: int
+    seconds: float
+
+
+class TimeBudget(NamedTuple):
+    """The answer of `budget_threshold_time`.
+
+    Attributes:
+        tau: the smallest measured threshold within the budget (the largest useful one when unreachable).
+        seconds: its measured time per frame.
+        predicted_seconds: what the fitted line predicted for it.
+        reachable: whether any threshold fits the budget.
+        runs: every real run the search made, in order.
+    """
+
+    tau: float
+    seconds: float
+    predicted_seconds: float
+    reachable: bool
+    runs: list[TimeRun]
+
+
+def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: float):
+    """Pass 1 once; returns tau -> flags [H, W, 4] (the quadrant tests only, no ray traced)."""
+    parse_params("sas", SAS_PARAMS, dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg))
+    enabled = jnp.asarray(enabled_mask(variant))
+    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
+    p1 = pass1(prep, SASConfig(measure=measure))
+
+    def flags_at(tau):
+        return flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
+
+    return flags_at
+
+
+def budget_threshold(
+    prep: Prepared,
+    rays_per_pixel: float,
+    variant: str = "both",
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    tau_max: float | None = None,
+    iterations: int = 40,
+) -> RayBudget:
+    """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
+
+    Flags are cheap to count: pass 1 runs once, then a bisection over tau runs only the quadrant tests (no
+    candidate threshold traces a ray). Rays per pixel fall as tau grows (the colour test is monotone); the
+    tests that do not depend on tau set a floor.
+
+    Args:
+        prep: the prepared scene.
+        rays_per_pixel: the budget of camera rays per pixel (>= 1).
+        variant, measure, normal_angle_deg: the SAS setting (see `SAS_PARAMS`).
+        tau_max: the upper end of the search (default: the measure's `tau_max`).
+        iterations: bisection steps.
+
+    Returns:
+        `RayBudget`.
+
+    Raises:
+        ValueError: a budget below 1 ray per pixel.
+    """
+    if not rays_per_pixel >= 1.0:
+        raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
+    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
+    n_pix = prep.width * prep.height
+
+    def rpp(tau):
+        return 1.0 + 4.0 * int(jnp.sum(flags_at(tau))) / n_pix
+
+    hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
+    floor = rpp(hi)
+    if floor > rays_per_pixel:
+        return RayBudget(hi, floor, False, floor)
+    lo_rpp = rpp(0.0)
+    if lo_rpp <= rays_per_pixel:
+        return RayBudget(0.0, lo_rpp, True, floor)
+    lo = 0.0
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if rpp(mid) <= rays_per_pixel:
+            hi = mid
+        else:
+            lo = mid
+    return RayBudget(hi, rpp(hi), True, floor)
+
+
+def budget_threshold_time(
+    prep: Prepared,
+    seconds_per_frame: float,
+    variant: str = "both",
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    repeats: int = 3,
+    rounds: int = 4,
+    tau_max: float | None = None,
+    timer=None,
+) -> TimeBudget:
+    """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
+
+    Times are not predictable from flags alone, so they come from real adaptive runs; flags still need no
+    tracing. The frame time is modelled as a line in the number of flagged tile blocks (the refinement's
+    cost), fitted to real runs: one at the largest threshold (the floor), one half-way in blocks. A
+    bisection over tau then finds the smallest threshold whose block count the line puts within the budget,
+    and a real run checks it; a run over the budget becomes one more point of the fit and the search
+    repeats, at most `rounds` times.
+
+    Args:
+        prep: the prepared scene.
+        seconds_per_frame: the budget (> 0).
+        variant, measure, normal_angle_deg: the SAS setting (see `SAS_PARAMS`).
+        repeats: timed frames of each real run (median).
+        rounds: at most this many fitted guesses after the first two runs.
+        tau_max: the upper end of the search (default: the measure's `tau_max`).
+        timer: `timer(tau) -> seconds` replaces the real run (for tests).
+
+    Returns:
+        `TimeBudget`; its `seconds` are measured, never predicted.
+
+    Raises:
+        ValueError: a budget that is not a positive time, or `rounds` < 1.
+    """
+    if not seconds_per_frame > 0:
+        raise ValueError(f"seconds_per_frame: the budget must be a positive time, got {seconds_per_frame!r}")
+    if rounds < 1:
+        raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
+    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
+
+    def blocks(tau):
+        return int(compact(prep, flags_at(tau)).n_blocks)
+
+    if timer is None:
+
+        def timer(tau):
+            return render_sas(
+                prep, variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, repeats=repeats
+            ).run_seconds
+
+    hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
+    runs = [TimeRun(hi, blocks(hi), timer(hi))]
+    if runs[0].seconds > seconds_per_frame:
+        return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs)
+    b0 = blocks(0.0)
+
+    def smallest_tau(max_blocks):
+        """Smallest tau (by bisection) with at most `max_blocks` flagged blocks."""
+        if b0 <= max_blocks:
+            return 0.0
+        lo, up = 0.0, hi
+        for _ in range(30):
+            mid = 0.5 * (lo + up)
+            lo, up = (lo, mid) if blocks(mid) <= max_blocks else (mid, up)
+        return up
+
+    if b0 > runs[0].blocks:
+        mid = smallest_tau(0.5 * (runs[0].blocks + b0))
+        runs.append(TimeRun(mid, blocks(mid), timer(mid)))
+    for _ in range(rounds):
+        b = np.array([r.blocks for r in runs], float)
+        t = np.array([r.seconds for r in runs], float)
+        if np.ptp(b) > 0:
+            slope, icpt = np.polyfit(b, t, 1)
+            slope = max(slope, 1e-12)
+        else:
+            slope, icpt = 1e-12, t.mean()
+        tau = smallest_tau((seconds_per_frame - icpt) / slope)
+        if any(r.tau == tau for r in runs):  # measured already
+            break
+        runs.append(TimeRun(tau, blocks(tau), timer(tau)))
+        if runs[-1].seconds <= seconds_per_frame:
+            break
+    # the smallest measured threshold within the budget (the floor is, so there is one)
+    best = min((r for r in runs if r.seconds <= seconds_per_frame), key=lambda r: r.tau)
+    return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs)

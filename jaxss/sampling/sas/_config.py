@@ -1,0 +1,64 @@
+"""SAS settings: the quadrant tests, the variants, the static `SASConfig`, and the block layout constants."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from jaxss.render import ShadeConfig
+from jaxss.sampling.sas._measures import COLOR_MEASURES
+from jaxss.trace import RAYS_PER_BLOCK, TILE
+
+TESTS = ("geometry", "color", "shadow", "reflection", "refraction", "texture", "normal")
+VARIANTS = {
+    "geometry": ("geometry",),
+    "color": ("color",),
+    "both": ("geometry", "color"),
+    "features": TESTS,
+}
+QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4
+QUADS_PER_TILE = TILE * TILE * 4
+DEFAULT_NORMAL_ANGLE_DEG = 30.0
+# Refinement capacities, as fractions of the blocks that would hold every quadrant: a call traces one
+# capacity's worth of blocks; the smallest capacity that holds the flagged blocks is used, and above the
+# largest the refinement takes several calls of the largest. Steps of 2 keep the padding below half a call;
+# the largest is one sample per pixel's worth of rays, so all flags take 16 calls.
+CAPACITY_FRACTIONS = (1 / 128, 1 / 64, 1 / 32, 1 / 16)
+
+
+@dataclass(frozen=True)
+class SASConfig:
+    """Static SAS settings (part of the compiled programs)."""
+
+    measure: str = "max_channel"
+    jitter: bool = False  # jitter the four rays inside their 1/4-pixel cells
+    seed: int = 0
+    capacity_fractions: tuple[float, ...] = CAPACITY_FRACTIONS
+    shade: ShadeConfig = ShadeConfig()
+
+    def __post_init__(self):
+        if self.measure not in COLOR_MEASURES:
+            raise ValueError(f"measure: unknown colour measure {self.measure!r} (known: {', '.join(COLOR_MEASURES)})")
+
+
+def enabled_mask(variant: str, tests: tuple[str, ...] | None = None) -> np.ndarray:
+    """The enabled tests as a bool [7] array over `TESTS` (the traced input of `flag_quadrants`).
+
+    Args:
+        variant: a name from `VARIANTS`.
+        tests: names from `TESTS` that replace the variant's tests (None: the variant's).
+
+    Returns:
+        bool [7].
+
+    Raises:
+        ValueError: an unknown variant or test (the message starts with ``variant`` or ``tests``).
+    """
+    if variant not in VARIANTS:
+        raise ValueError(f"variant: unknown variant {variant!r} (known: {', '.join(VARIANTS)})")
+    names = VARIANTS[variant] if tests is None else tests
+    for t in names:
+        if t not in TESTS:
+            raise ValueError(f"tests: unknown test {t!r} (known: {', '.join(TESTS)})")
+    return np.array([t in names for t in TESTS])

@@ -1,0 +1,204 @@
+"""Selective and adaptive supersampling (Jin et al., HPG 2009) as fixed-shape stages (SPEC section 4.2).
+
+Stages, each one jitted program with fixed shapes:
+  1. `pass1`: one camera ray per pixel centre: shaded colour, ObjectID and the feature record.
+  2. `flag_quadrants`: each pixel quadrant against its three neighbours: the geometry test (ObjectIDs), the
+     colour test (a measure of `COLOR_MEASURES` against tau) and the feature tests (shadow masks,
+     reflection/refraction ObjectIDs, texture flags, normal angle). Thresholds and the enabled tests are
+     traced inputs: changing them does not recompile.
+  3. `compact`: flagged quadrants, in tile order, into blocks of 16 quadrants (64 rays) within one screen
+     tile, so the refinement rays use the camera tile fast path.
+  4. `refine`: four rays per flagged quadrant at the quadrant centre +- 1/8 (the 4 x 4 grid), shaded, for a
+     fixed capacity of blocks per call; more blocks than the capacity take more calls, none is dropped.
+  5. `blend`: a flagged quadrant takes the mean of its four rays, an unflagged one the centre colour; the
+     pixel is the mean of its quadrants (in linear RGB). No flag gives the 1-spp grid, all flags the 16-spp grid.
+
+Only the refinement traces extra rays, and its cost follows the number of blocks, i.e. of flagged quadrants.
+Each stage has its own module in this package; this one runs them as one frame (`sas_frame`) and as the
+registry's method (`render_sas`, with its parameter schema `SAS_PARAMS`). The package knows scenes only through
+`jaxss.render.Prepared`, and nothing of metrics.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.render import RAY_KINDS, Prepared, RenderResult
+from jaxss.sampling._params import Param, parse_params
+from jaxss.sampling.sas._blend import blend
+from jaxss.sampling.sas._compact import Compacted, compact
+from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, VARIANTS, SASConfig, enabled_mask
+from jaxss.sampling.sas._measures import COLOR_MEASURES
+from jaxss.sampling.sas._pass1 import Pass1, pass1
+from jaxss.sampling.sas._quadrants import flag_quadrants
+from jaxss.sampling.sas._refine import refine, refine_plan
+
+SAS_PARAMS = (
+    Param("variant", str, "both", "which quadrant tests run (see VARIANTS)", choices=tuple(VARIANTS)),
+    Param("tau", float, None, "colour threshold of the measure (None: the measure's default)", low=0.0, nullable=True),
+    Param("measure", str, "max_channel", "colour measure of the colour test", choices=tuple(COLOR_MEASURES)),
+    Param(
+        "normal_angle_deg",
+        float,
+        DEFAULT_NORMAL_ANGLE_DEG,
+        "normal test: angle between neighbours, degrees",
+        low=0.0,
+        high=180.0,
+    ),
+    Param(
+        "tests",
+        tuple,
+        None,
+        "tests that replace the variant's (names from TESTS; None: the variant's)",
+        choices=TESTS,
+        nullable=True,
+    ),
+    Param("jitter", bool, False, "jitter the four extra rays inside their 1/4-pixel cells"),
+    Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys)"),
+)
+
+
+class SASFrame(NamedTuple):
+    """One SAS frame, every stage's output, and each stage's wall time."""
+
+    p1: Pass1
+    flags: jax.Array  # [H, W, 4] bool
+    tests: jax.Array  # [7, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
+    comp: Compacted
+    rays2: jax.Array  # [4] refinement rays: primary, shadow, reflection, refraction
+    linear: jax.Array  # [H, W, 3]
+    display: jax.Array  # [H, W, 3]
+    status: int  # OR of `jaxss.trace.Status` bits over pass 1's and the refinement's rays
+    times: dict  # seconds: pass1, tests, compaction, refinement, blend, frame
+
+
+def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None) -> SASFrame:
+    """One SAS frame, stage by stage, with per-stage wall times (each stage waits for its result).
+
+    Args:
+        prep: the prepared scene.
+        tau: the colour threshold.
+        normal_cos: the cosine of the normal-angle threshold.
+        enabled: bool [7] over `TESTS`.
+        config: static SAS settings.
+        flags_override: [H, W, 4] flags to refine instead of the tests' (tests and timing of stages).
+
+    Returns:
+        The `SASFrame`.
+    """
+    times = {}
+    t = time.perf_counter()
+    p1 = jax.block_until_ready(pass1(prep, config))
+    times["pass1"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if flags_override is None:
+        flags, tests = jax.block_until_ready(
+            flag_quadrants(p1, jnp.float32(tau), jnp.float32(normal_cos), jnp.asarray(enabled), measure=config.measure)
+        )
+    else:
+        flags = jnp.asarray(flags_override)
+        tests = flags[None]
+    times["tests"] = time.perf_counter() - t
+    t = time.perf_counter()
+    comp = jax.block_until_ready(compact(prep, flags))
+    times["compaction"] = time.perf_counter() - t
+    t = time.perf_counter()
+    refined = refine(prep, comp, config)
+    jax.block_until_ready(refined.blocks)
+    times["refinement"] = time.perf_counter() - t
+    t = time.perf_counter()
+    lin, disp = jax.block_until_ready(blend(p1, refined.blocks))
+    times["blend"] = time.perf_counter() - t
+    times["frame"] = sum(times.values())
+    status = int(p1.status) | refined.status
+    return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times)
+
+
+def render_sas(
+    prep: Prepared,
+    variant: str = "both",
+    tau: float | None = None,
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    tests: tuple[str, ...] | None = None,
+    jitter: bool = False,
+    seed: int = 0,
+    repeats: int = 5,
+    config: SASConfig | None = None,
+    flags_override=None,
+) -> RenderResult:
+    """Render with selective and adaptive supersampling: a warm-up frame, then `repeats` timed frames.
+
+    Args:
+        prep: the prepared scene.
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed: the method's parameters (`SAS_PARAMS`).
+        repeats: timed frames after the warm-up (medians reported; 0: none, times are then NaN).
+        config: static settings that replace `measure`, `jitter` and `seed` (capacities, shading).
+        flags_override: [H, W, 4] flags to refine instead of the tests' (for tests and benchmarks).
+
+    Returns:
+        `RenderResult` with per-stage times, the flag and per-test maps, and the flagged fraction.
+
+    Raises:
+        ParamError: a parameter of the wrong type or out of range.
+    """
+    given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
+    given.update(jitter=jitter, seed=seed)
+    p = parse_params("sas", SAS_PARAMS, given)
+    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"])
+    tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
+    enabled = enabled_mask(p["variant"], p["tests"])
+    normal_cos = float(np.cos(np.radians(p["normal_angle_deg"])))
+    t0 = time.perf_counter()
+    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override)
+    first = time.perf_counter() - t0
+    runs = [sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override).times for _ in range(repeats)]
+    if runs:
+        stage = {k: float(np.median([r[k] for r in runs])) for k in out.times}
+        compile_s = max(0.0, first - stage["frame"])
+    else:  # nothing timed: the warm-up frame holds compile time, so it is no frame time
+        stage = {k: float("nan") for k in out.times}
+        compile_s = first
+    h, w = prep.height, prep.width
+    flags = np.asarray(out.flags)
+    n_flag = int(flags.sum())
+    r1 = np.asarray(out.p1.rays)
+    r2 = np.asarray(out.rays2)
+    rays = {k: int(r1[i] + r2[i]) for i, k in enumerate(RAY_KINDS)}
+    rays["total"] = sum(rays.values())
+    if rays["primary"] != h * w + 4 * n_flag:
+        raise RuntimeError(f"SAS traced {rays['primary']} camera rays for {n_flag} flagged quadrants")
+    density = 1 + 4 * flags.sum(axis=-1).astype(np.int32)
+    return RenderResult(
+        method={
+            "name": "sas",
+            "variant": p["variant"],
+            "tau": float(tau),
+            "measure": cfg.measure,
+            "normal_angle_deg": p["normal_angle_deg"],
+            "tests": [t for t, e in zip(TESTS, enabled, strict=True) if e],
+            "jitter": cfg.jitter,
+            "seed": cfg.seed,
+        },
+        linear=np.asarray(out.linear),
+        image=np.asarray(out.display),
+        rays=rays,
+        rays_per_pixel=rays["primary"] / (h * w),
+        density=density,
+        compile_seconds=compile_s,
+        run_seconds=stage["frame"],
+        run_seconds_all=[r["frame"] for r in runs],
+        stage_seconds=stage,
+        status=int(out.status),
+        maps={"flags": flags, "tests": np.asarray(out.tests), "obj": np.asarray(out.p1.obj)},
+        extra={
+            "flagged_quadrants": n_flag,
+            "flagged_fraction": n_flag / (4 * h * w),
+            "refine_calls": len(refine_plan(prep, out.comp, cfg)),
+        },
+    )

@@ -1,0 +1,93 @@
+"""SAS stage 1, pass 1: one camera ray per pixel centre, shaded, with its ObjectID and feature record."""
+
+from __future__ import annotations
+
+import functools
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jaxtyping import Array, Bool, Float, Int
+
+from jaxss.render import Prepared, display, shade_camera_blocks
+from jaxss.sampling.sas._config import SASConfig
+from jaxss.trace import image_blocks, plan_pair_capacity, real_dtype
+
+
+class Pass1(NamedTuple):
+    """Per-pixel record of the centre rays: what the quadrant tests compare."""
+
+    linear: Float[Array, "H W 3"]
+    display: Float[Array, "H W 3"]
+    obj: Int[Array, "H W"]  # ObjectID, -1 for background
+    shadow_mask: Int[Array, "H W"]  # bit i: light i blocked or facing away
+    reflect_obj: Int[Array, "H W"]  # ObjectID seen in the mirror direction, -1 when none
+    refract_obj: Int[Array, "H W"]  # ObjectID seen through the surface, -1 when none
+    textured: Bool[Array, "H W"]
+    normal: Float[Array, "H W 3"]  # shading normal facing the camera, 0 on background
+    rays: Int[Array, " 4"]  # rays traced: primary, shadow, reflection, refraction
+    status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
+
+
+@partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "width", "height"))
+def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, config, width, height):
+    n = width * height
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
+    pix = pixel.reshape(-1)
+    idx = jnp.where(pix >= 0, pix, n)
+
+    def img(v, fill):
+        out = jnp.full((n + 1,) + v.shape[1:], fill, v.dtype).at[idx].set(v)[:n]
+        return out.reshape((height, width) + v.shape[1:])
+
+    lin = img(res.rgb, 0.0)
+    f = res.features
+    c = res.counts
+    rays = jnp.stack([jnp.sum(pix >= 0, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
+    return Pass1(
+        lin,
+        display(lin),
+        img(f.obj, -1),
+        img(f.shadow_mask, 0),
+        img(f.reflect_obj, -1),
+        img(f.refract_obj, -1),
+        img(f.textured, False),
+        img(f.normal, 0.0),
+        rays,
+        jnp.max(jnp.where(pix >= 0, res.status, 0)),
+    )
+
+
+def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
+    """SAS stage 1: trace and shade one camera ray per pixel centre.
+
+    Args:
+        prep: the prepared scene.
+        config: static SAS settings (only `config.shade` matters here).
+
+    Returns:
+        The `Pass1` record ([H, W] leading axes, device arrays).
+    """
+    xy, bt, pix = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name)
+    cap = plan_pair_capacity(prep.tile_start, np.asarray(bt))
+    return _pass1(
+        prep.dev,
+        prep.tiles,
+        prep.frame,
+        xy,
+        bt,
+        pix,
+        effects=prep.effects,
+        pair_capacity=cap,
+        config=config.shade,
+        width=prep.width,
+        height=prep.height,
+    )
+
+
+@functools.lru_cache(maxsize=16)
+def _centre_blocks(width: int, height: int, dtype: str):
+    """The pixel-centre ray blocks of a resolution, on the device (kept: every frame reuses them)."""
+    return tuple(jnp.asarray(a) for a in image_blocks(width, height, np.array([[0.5, 0.5]])))

@@ -1,0 +1,47 @@
+"""Studies: configs as data, sweeps that write one row per run, reports drawn from the rows, and result maps.
+
+A study config (`experiments/configs/*.toml`) is validated against the method registry and expanded into flat
+runs (`load_config`, `expand`); `sweep` renders and scores each run against the scene's reference and writes
+one JSONL row per run, resumably; `write_report` draws what accuracy costs in time from the rows alone. This
+package knows methods and metrics through their registries; it knows nothing of rays.
+"""
+
+from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
+from jaxss.study._maps import write_maps
+from jaxss.study._plots import error_map, plot_maps, plot_tradeoff
+from jaxss.study._report import write_report
+from jaxss.study._rows import (
+    MATCH_TOLERANCE,
+    VARIANT_ORDER,
+    ReportError,
+    cheapest_matches,
+    label,
+    pareto,
+    row_status,
+)
+from jaxss.study._sweep import execute, read_rows, sweep
+
+__all__ = [
+    "MATCH_TOLERANCE",
+    "VARIANT_ORDER",
+    "ConfigError",
+    "ReportError",
+    "cheapest_matches",
+    "check_scenes",
+    "error_map",
+    "execute",
+    "expand",
+    "label",
+    "load_config",
+    "method_keys",
+    "pareto",
+    "plot_maps",
+    "plot_tradeoff",
+    "read_rows",
+    "row_status",
+    "run_hash",
+    "sweep",
+    "uses_tau",
+    "write_maps",
+    "write_report",
+]

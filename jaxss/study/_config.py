@@ -1,0 +1,190 @@
+"""Study configs: experiments as data, validated against the method registry and expanded into flat runs.
+
+A config (TOML, see `experiments/configs/`) says what is fixed (`[fixed]`: resolution, repeats, reference
+samples, seeds, colour measure), what is under study (`[study]`: scenes and a list of methods, each with lists
+of parameter values to cross) and a `[smoke]` table of overrides that makes the whole study run in seconds.
+`expand` turns it into a list of flat dicts, one per run. Method parameter names and values are checked
+against each method's schema in `jaxss.sampling.METHODS`, the one place they are declared.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import tomllib
+from pathlib import Path
+
+from jaxss.sampling import METHODS, ParamError
+from jaxss.sampling.sas import VARIANTS
+from jaxss.scene import BUILTIN_SCENES
+
+_TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
+_FIXED_KEYS = {"width", "height", "repeats", "ref_spp", "seeds", "measure"}
+_SMOKE_KEYS = _FIXED_KEYS | {"scenes", "tau", "spp"}
+# Seeds come from `fixed.seeds` (crossed with every method that has a seed), not from a method's own table.
+_NOT_SWEPT = {"seed"}
+
+
+class ConfigError(ValueError):
+    """A study config is invalid; the message names the file and the key."""
+
+
+def load_config(path) -> dict:
+    """Read and validate a study config.
+
+    Args:
+        path: the TOML file.
+
+    Returns:
+        The config as a dict, with ``_path`` added.
+
+    Raises:
+        ConfigError: unreadable or invalid TOML, an unknown or missing key, a bad value (the message names the
+            file and the key).
+    """
+    path = Path(path)
+    try:
+        cfg = tomllib.loads(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such config file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read config ({exc})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    _validate(cfg, path)
+    cfg["_path"] = str(path)
+    return cfg
+
+
+def method_keys(name: str) -> list[str]:
+    """The keys a ``[[study.methods]]`` table of method `name` may hold: ``name`` and its swept parameters."""
+    return ["name"] + [k for k in METHODS[name].param_names if k not in _NOT_SWEPT]
+
+
+def check_scenes(scenes, key: str, where: str = ""):
+    """Raise `ConfigError` unless every entry is a built-in scene name or a ``.toml`` path."""
+    for s in scenes:
+        if s not in BUILTIN_SCENES and not str(s).endswith(".toml"):
+            raise ConfigError(f"{where}{key}: unknown scene {s!r} (known: {', '.join(BUILTIN_SCENES)})")
+
+
+def _validate(cfg: dict, path: Path):
+    def err(key, msg):
+        return ConfigError(f"{path}: {key}: {msg}")
+
+    for k in cfg:
+        if k not in _TOP_KEYS:
+            raise err(k, f"unknown key (known: {', '.join(sorted(_TOP_KEYS))})")
+    for k in ("name", "fixed", "study"):
+        if k not in cfg:
+            raise err(k, "missing")
+    for k in cfg["fixed"]:
+        if k not in _FIXED_KEYS:
+            raise err(f"fixed.{k}", f"unknown key (known: {', '.join(sorted(_FIXED_KEYS))})")
+    for k in cfg.get("smoke", {}):
+        if k not in _SMOKE_KEYS:
+            raise err(f"smoke.{k}", f"unknown key (known: {', '.join(sorted(_SMOKE_KEYS))})")
+    for table in ("fixed", "smoke"):
+        t = cfg.get(table, {})
+        for k in ("width", "height", "repeats", "ref_spp"):
+            if k in t and (not isinstance(t[k], int) or isinstance(t[k], bool) or t[k] < (0 if k == "repeats" else 1)):
+                raise err(f"{table}.{k}", f"expected a positive integer, got {t[k]!r}")
+        for k in ("width", "height"):
+            if k in t and t[k] < 16:
+                raise err(f"{table}.{k}", f"must be at least 16 (SSIM uses an 11 x 11 window), got {t[k]!r}")
+        if "measure" in t:
+            try:
+                METHODS["sas"].param("measure").parse(t["measure"])
+            except ParamError as exc:
+                raise err(f"{table}.measure", exc.problem) from None
+    study = cfg["study"]
+    scenes = study.get("scenes")
+    if not isinstance(scenes, list) or not scenes:
+        raise err("study.scenes", "expected a non-empty list of scene names")
+    check_scenes(scenes + cfg.get("smoke", {}).get("scenes", []), "study.scenes", f"{path}: ")
+    methods = study.get("methods")
+    if not isinstance(methods, list) or not methods:
+        raise err("study.methods", "expected a non-empty list of [[study.methods]] tables")
+    for i, m in enumerate(methods):
+        name = m.get("name")
+        if name not in METHODS:
+            raise err(f"study.methods[{i}].name", f"unknown method {name!r} (known: {', '.join(METHODS)})")
+        keys = method_keys(name)
+        for k, v in m.items():
+            if k not in keys:
+                hint = "; seeds come from fixed.seeds" if k in _NOT_SWEPT else ""
+                raise err(f"study.methods[{i}].{k}", f"unknown key for {name} (known: {', '.join(keys)}){hint}")
+            if k == "name":
+                continue
+            if not isinstance(v, list):
+                raise err(f"study.methods[{i}].{k}", f"expected a list of values, got {v!r}")
+            for x in v:
+                try:
+                    METHODS[name].param(k).parse(x)
+                except ParamError as exc:
+                    raise err(f"study.methods[{i}].{k}", exc.problem) from None
+
+
+def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> list[dict]:
+    """The runs of a study as flat dicts (scene, method and its parameters, resolution, seed, ...).
+
+    Args:
+        cfg: a config from `load_config`.
+        smoke: apply the config's ``[smoke]`` overrides.
+        scenes: scene names that replace the study's (or the smoke mode's).
+
+    Returns:
+        One dict per distinct run (a setting whose parameter plays no part runs once).
+    """
+    fixed = dict(cfg["fixed"])
+    study = cfg["study"]
+    over = cfg.get("smoke", {}) if smoke else {}
+    fixed.update({k: v for k, v in over.items() if k in _FIXED_KEYS})
+    scenes = scenes or over.get("scenes", study["scenes"])
+    runs = []
+    for scene in scenes:
+        for m in study["methods"]:
+            axes = {k: v for k, v in m.items() if k != "name"}
+            if smoke and "tau" in axes and "tau" in over:
+                axes["tau"] = over["tau"]
+            if smoke and "spp" in axes and "spp" in over:
+                axes["spp"] = over["spp"]
+            keys = sorted(axes)
+            for seed in fixed.get("seeds", [0]):
+                for values in itertools.product(*(axes[k] for k in keys)):
+                    run = {
+                        "study": cfg["name"],
+                        "scene": scene,
+                        "method": m["name"],
+                        **dict(zip(keys, values, strict=True)),
+                    }
+                    if m["name"] == "sas":
+                        run.setdefault("measure", fixed.get("measure", "max_channel"))
+                        if "tau" in run and not uses_tau(run):
+                            run["tau"] = None  # the threshold does nothing here: one run, not one per tau
+                            run.pop("measure")
+                    if "seed" in METHODS[m["name"]].param_names:
+                        run["seed"] = seed
+                    run.update({k: fixed[k] for k in ("width", "height", "repeats", "ref_spp") if k in fixed})
+                    run["smoke"] = smoke
+                    runs.append(run)
+    # runs that do not depend on the seed (the grid): keep one of each
+    seen, out = set(), []
+    for r in runs:
+        h = run_hash(r)
+        if h not in seen:
+            seen.add(h)
+            out.append(r)
+    return out
+
+
+def uses_tau(run: dict) -> bool:
+    """Whether an SAS run's colour threshold plays a part: its tests (or its variant's) include the colour test."""
+    tests = run.get("tests") or VARIANTS.get(run.get("variant", "both"), ("color",))
+    return "color" in tests
+
+
+def run_hash(run: dict) -> str:
+    """A run's key: 16 hex digits of the SHA-256 of its sorted JSON."""
+    return hashlib.sha256(json.dumps(run, sort_keys=True).encode()).hexdigest()[:16]

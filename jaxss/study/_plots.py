@@ -1,0 +1,186 @@
+"""Figures drawn from sweep rows: SSIM against time and rays, and the image, map and error-map panels."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from jaxss.io import atomic
+from jaxss.study._rows import MATCH_TOLERANCE, _variant_key, label, pareto
+
+
+def _series(rows):
+    """Plot series: (name, rows sorted by rays per pixel, style)."""
+    out = []
+    for m, style in (
+        ("grid", dict(color="k", marker="s", ls="-")),
+        ("jittered", dict(color="0.5", marker="D", ls="--")),
+    ):
+        rs = sorted((r for r in rows if r["run"]["method"] == m), key=lambda r: r["run"]["spp"])
+        if rs:
+            out.append((f"{m} (uniform)", rs, style))
+    sas = [r for r in rows if r["run"]["method"] == "sas"]
+    colours = {"geometry": "tab:blue", "color": "tab:orange", "both": "tab:green", "features": "tab:red"}
+    groups = sorted(
+        {(r["run"]["variant"], r["run"].get("measure") or "max_channel") for r in sas},
+        key=lambda g: (_variant_key(g[0]), g[1]),
+    )
+    for v, meas in groups:
+        rs = sorted(
+            (r for r in sas if r["run"]["variant"] == v and (r["run"].get("measure") or "max_channel") == meas),
+            key=lambda r: r["rays_per_pixel"],
+        )
+        name = f"SAS {v}" + (f" ({meas})" if meas != "max_channel" else "")
+        out.append((name, rs, dict(color=colours.get(v), marker="o", ls="-", ms=4)))
+    return out
+
+
+def _savefig(fig, path: Path):
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    atomic.write_bytes(path, buf.getvalue())
+
+
+def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
+    """Plot SSIM against time per frame and against rays per pixel, with the Pareto front of each.
+
+    Args:
+        rows: result rows of one scene and resolution (at least one).
+        title: the figure's title.
+        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+
+    Returns:
+        The matplotlib figure (closed once written to `path`).
+    """
+    import matplotlib
+    import matplotlib.ticker
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, key, xlabel in (
+        (axes[0], "run_seconds", "time per frame (s, median, log scale)"),
+        (axes[1], "rays_per_pixel", "camera rays per pixel (log scale)"),
+    ):
+        for name, rs, style in _series(rows):
+            ax.plot([r[key] for r in rs], [r["ssim"] for r in rs], label=name, **style)
+        pts = [(r[key], r["ssim"]) for r in rows]
+        front = pareto(pts)
+        ax.step([pts[i][0] for i in front], [pts[i][1] for i in front], where="post", color="purple", lw=1, alpha=0.6)
+        ax.scatter(
+            [pts[i][0] for i in front],
+            [pts[i][1] for i in front],
+            s=90,
+            facecolors="none",
+            edgecolors="purple",
+            label="Pareto front",
+            zorder=5,
+        )
+        g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
+        if g16:
+            ax.axhline(
+                g16[0]["ssim"] - MATCH_TOLERANCE,
+                color="k",
+                lw=0.8,
+                ls=":",
+                label=f"16-spp grid SSIM - {MATCH_TOLERANCE}",
+            )
+        ax.set_xscale("log")
+        ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("SSIM vs reference")
+        ax.grid(alpha=0.3)
+    lo = min(r["ssim"] for r in rows)
+    for ax in axes:
+        ax.set_ylim(max(lo - 0.01 * (1 - lo + 1e-3), 0), 1.0 + 0.05 * (1 - lo + 1e-3))
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(title)
+    if path is not None:
+        _savefig(fig, path)
+    return fig
+
+
+def _read_png(path: Path) -> np.ndarray:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return np.asarray(im.convert("RGB"), np.float32) / 255.0
+
+
+def error_map(image: np.ndarray, ref: np.ndarray, gain: float = 4.0) -> np.ndarray:
+    """Per-pixel error |image - ref| (mean over RGB, display values), times `gain`, as a magma RGB image.
+
+    Args:
+        image: [H, W, 3] display image (in [0, 1]).
+        ref: [H, W, 3] display reference.
+        gain: the factor applied to the error before it is clipped to [0, 1] and coloured.
+
+    Returns:
+        [H, W, 3] float RGB in [0, 1].
+    """
+    from matplotlib import colormaps
+
+    err = np.abs(np.asarray(image, np.float32) - np.asarray(ref, np.float32)).mean(axis=-1)
+    return colormaps["magma"](np.clip(err * gain, 0.0, 1.0))[..., :3]
+
+
+def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path | None = None):
+    """Plot the reference, the chosen SAS image with its flag and density maps, and error maps, in one row.
+
+    The SAS image is `match['best']`, or else the SAS row of highest SSIM; the error maps (gain 4) are of it
+    and of the 1- and 16-spp grids against the reference. Panels whose images are missing are left out.
+
+    Args:
+        base: the folder the rows' image paths are relative to.
+        rows: result rows of one scene and resolution.
+        match: the answer of `cheapest_matches` for `rows`.
+        title: the figure's title.
+        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+
+    Returns:
+        The matplotlib figure (closed once written to `path`), or None when there is no panel to draw.
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sas = match["best"] or max((r for r in rows if r["run"]["method"] == "sas"), key=lambda r: r["ssim"], default=None)
+    ref_rel = next((r.get("reference_image") for r in rows if r.get("reference_image")), None)
+    panels = []
+    ref = _read_png(base / ref_rel) if ref_rel and (base / ref_rel).exists() else None
+    if ref is not None:
+        panels.append(("reference", ref))
+    if sas is not None and (base / sas["image"]).exists():
+        img = _read_png(base / sas["image"])
+        panels.append((label(sas["run"]), img))
+        for m in sas.get("maps", []):
+            if (base / m).exists():
+                panels.append(
+                    ("flagged quadrants" if m.endswith("_flags.png") else "rays per pixel (1-17)", _read_png(base / m))
+                )
+        if ref is not None:
+            panels.append((f"error x4: {label(sas['run'])}", error_map(img, ref)))
+    for spp in (1, 16):
+        g = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
+        if g and ref is not None and (base / g[0]["image"]).exists():
+            panels.append((f"error x4: grid {spp} spp", error_map(_read_png(base / g[0]["image"]), ref)))
+    if not panels:
+        return None
+    fig, axes = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.9))
+    for ax, (name, im) in zip(np.atleast_1d(axes), panels, strict=True):
+        ax.imshow(im, interpolation="nearest")
+        ax.set_title(name, fontsize=7)
+        ax.axis("off")
+    fig.suptitle(title, fontsize=9)
+    if path is not None:
+        _savefig(fig, path)
+    return fig

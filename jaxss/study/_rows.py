@@ -1,0 +1,120 @@
+"""Reading sweep rows for reports: validation, labels, status names, the Pareto front and the matches."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from jaxss.study._sweep import read_rows
+from jaxss.trace import status_names
+
+MATCH_TOLERANCE = 0.005
+VARIANT_ORDER = ("geometry", "color", "both", "features")
+
+
+class ReportError(ValueError):
+    """The results cannot be reported (missing file, no usable rows); the message names the file."""
+
+
+def _rows(results: Path) -> tuple[list[dict], list[str]]:
+    if results.is_dir():
+        results = results / "results.jsonl"
+    if not results.exists():
+        raise ReportError(f"{results}: no such results file")
+    rows, problems = read_rows(results)
+    good = []
+    for r in rows:
+        run = r.get("run")
+        if not (
+            isinstance(run, dict)
+            and all(k in run for k in ("scene", "method", "width", "height"))
+            and all(isinstance(r.get(k), (int, float)) for k in ("ssim", "run_seconds", "rays_per_pixel"))
+        ):
+            problems.append(f"{results}: row {r.get('hash')} lacks the run, SSIM, time or rays; skipped")
+            continue
+        if not (np.isfinite(r["run_seconds"]) and r["run_seconds"] > 0):
+            problems.append(f"{results}: row {r.get('hash')} has no measured time (repeats = 0?); skipped")
+            continue
+        good.append(r)
+    if not good:
+        raise ReportError(f"{results}: no result rows to report")
+    return good, problems
+
+
+def row_status(row: dict) -> list[str]:
+    """The status names of a row (rows written before names were recorded hold the status word)."""
+    st = row.get("status") or []
+    return status_names(st) if isinstance(st, int) else [str(x) for x in st]
+
+
+def label(run: dict) -> str:
+    """A short name of a run's setting: ``grid 16 spp``, ``SAS both tau=0.1``, ``SAS geometry``.
+
+    Args:
+        run: a row's ``run`` record: ``method``, and ``spp`` for uniform methods or ``variant`` (with ``tau``
+            and ``measure`` where set) for SAS.
+
+    Returns:
+        The name; a SAS variant without the colour test (``tau`` None) has no threshold in it, and a colour
+        measure other than ``max_channel`` is named in parentheses.
+    """
+    if run["method"] == "sas":
+        if run.get("tau") is None:  # a variant without the colour test: the threshold plays no part
+            return f"SAS {run['variant']}"
+        return f"SAS {run['variant']} tau={run['tau']:g}" + (
+            f" ({run['measure']})" if run.get("measure", "max_channel") != "max_channel" else ""
+        )
+    return f"{run['method']} {run['spp']} spp"
+
+
+def pareto(points: list[tuple[float, float]]) -> list[int]:
+    """Indices of the points (cost, quality) on the Pareto front: those that no other point beats.
+
+    A point beats another when it is cheaper or as cheap, and better or as good, one of them strictly. Of
+    points equal in both, only the one of lowest index is listed.
+
+    Args:
+        points: (cost, quality) pairs, e.g. (seconds per frame, SSIM).
+
+    Returns:
+        The indices of the front, sorted by cost (cheapest first).
+    """
+    idx = sorted(range(len(points)), key=lambda i: (points[i][0], -points[i][1]))
+    front, best = [], -np.inf
+    for i in idx:
+        if points[i][1] > best:
+            front.append(i)
+            best = points[i][1]
+    return front
+
+
+def cheapest_matches(rows: list[dict], tolerance: float = MATCH_TOLERANCE) -> dict:
+    """Per SAS variant, the fastest run whose SSIM is within `tolerance` of the 16-spp grid's (or None).
+
+    Args:
+        rows: result rows of one scene and resolution.
+        tolerance: how far below the 16-spp grid's SSIM a match may lie.
+
+    Returns:
+        {'grid16': row or None, 'variants': {variant: row or None}, 'best': row or None}: the (first) 16-spp
+        grid row; per SAS variant, in `VARIANT_ORDER`, its fastest matching row (least ``run_seconds``); and
+        the fastest of those. Without a 16-spp grid row, 'variants' is empty and 'best' None.
+    """
+    g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
+    grid16 = g16[0] if g16 else None
+    out = {"grid16": grid16, "variants": {}, "best": None}
+    if grid16 is None:
+        return out
+    target = grid16["ssim"] - tolerance
+    sas = [r for r in rows if r["run"]["method"] == "sas"]
+    for v in sorted({r["run"]["variant"] for r in sas}, key=_variant_key):
+        ok = [r for r in sas if r["run"]["variant"] == v and r["ssim"] >= target]
+        out["variants"][v] = min(ok, key=lambda r: r["run_seconds"]) if ok else None
+    found = [r for r in out["variants"].values() if r is not None]
+    out["best"] = min(found, key=lambda r: r["run_seconds"]) if found else None
+    return out
+
+
+def _variant_key(v):
+    return (VARIANT_ORDER.index(v) if v in VARIANT_ORDER else len(VARIANT_ORDER), v)

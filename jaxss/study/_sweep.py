@@ -1,0 +1,188 @@
+"""Sweeps: every run of a study rendered, scored and written as one JSONL row.
+
+`sweep` renders each run of `jaxss.study.expand`, scores it against the
+scene's cached reference and appends a row. Rows are keyed by a hash of the run, so an interrupted sweep
+resumes where it stopped; the results file is rewritten atomically after each row, so a row is there whole
+or not at all. A results file whose lines are corrupt or cut off is reported, its good rows kept.
+
+This module knows methods and metrics through their registries; it knows nothing of rays.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from jaxss import metrics
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare, to_uint8
+from jaxss.sampling import get_method, reference, render_method
+from jaxss.sampling.sas import SampleCache, SASConfig
+from jaxss.scene import get_scene
+from jaxss.study._config import check_scenes, expand, load_config, run_hash
+from jaxss.study._maps import write_maps
+from jaxss.trace import status_names
+
+
+def read_rows(path) -> tuple[list[dict], list[str]]:
+    """The rows of a results file.
+
+    Args:
+        path: a ``results.jsonl``.
+
+    Returns:
+        (rows, problems): the good rows, and one line naming the file and line number for each corrupt or
+        cut-off line (which is skipped). No file: ([], []).
+    """
+    path = Path(path)
+    if not path.exists():
+        return [], []
+    rows, problems = [], []
+    for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            if not isinstance(row, dict) or "hash" not in row:
+                raise ValueError("not a result row")
+            rows.append(row)
+        except (json.JSONDecodeError, ValueError) as exc:
+            problems.append(f"{path}:{i}: skipped a corrupt or cut-off row ({exc})")
+    return rows, problems
+
+
+def _write_rows(path: Path, rows: list[dict]):
+    atomic.write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+
+
+def _progress(done, total, t0, first_done):
+    elapsed = time.perf_counter() - t0
+    new = done - first_done
+    eta = (elapsed / new) * (total - done) if new > 0 else float("nan")
+    width = 30
+    fill = int(width * done / max(total, 1))
+    sys.stderr.write(
+        f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs, {elapsed:6.0f} s elapsed, "
+        f"{'?' if eta != eta else f'{eta:.0f}'} s left   "
+    )
+    sys.stderr.flush()
+
+
+def execute(run: dict, out_dir: Path, cache: dict) -> dict:
+    """Render and score one run; returns its row (without the bookkeeping fields).
+
+    Args:
+        run: one run of `expand`.
+        out_dir: the study's output folder (images, maps and references go beneath it).
+        cache: kept between calls: the prepared scene, its reference and sample caches (one scene at a time).
+
+    Times always come from the real run (its median frame after a warm-up). For SAS, the quality numbers come
+    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene), and the
+    row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
+    """
+    key = (run["scene"], run["width"], run["height"], run["ref_spp"])
+    if cache.get("key") != key:
+        cache.clear()  # one scene at a time in memory
+        prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
+        ref = reference(prep, spp=run["ref_spp"])
+        ref_png = out_dir / "references" / f"{run['scene']}_{run['width']}x{run['height']}.png"
+        if not ref_png.exists():
+            atomic.write_png(ref_png, to_uint8(ref.image))
+        cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
+    prep, ref = cache["prep"], cache["ref"]
+    method = get_method(run["method"])
+    params = {k: run[k] for k in method.param_names if run.get(k) is not None}
+    res = render_method(prep, run["method"], repeats=run["repeats"], **params)
+    image, extra = res.image, {}
+    if run["method"] == "sas":
+        p = method.parse(params)
+        key = ("samples", p["jitter"], p["seed"])  # the cache's samples are those of this jitter and seed
+        if key not in cache:
+            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=p["seed"]))
+        samples = cache[key]
+        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
+        image = cached.image
+        extra = {
+            "quality_from": "sample_cache",
+            "cache_equals_run": bool(
+                np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags)
+            ),
+            "cache_build_seconds": samples.build_seconds,
+        }
+    sc = metrics.score(image, ref.image, ref.obj)
+    img = out_dir / "images" / f"{run_hash(run)}.png"
+    atomic.write_png(img, to_uint8(image))
+    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if run["method"] == "sas" else []
+    return {
+        "compile_seconds": res.compile_seconds,
+        "run_seconds": res.run_seconds,
+        "stage_seconds": res.stage_seconds,
+        "rays_per_pixel": res.rays_per_pixel,
+        "rays": res.rays,
+        "flagged_fraction": res.extra.get("flagged_fraction"),
+        "ssim": sc["ssim"],
+        "psnr": sc["psnr"],
+        "psnr_capped": sc["psnr_capped"],
+        "ssim_edges": sc["ssim_edges"],
+        "psnr_edges": sc["psnr_edges"],
+        "flip": sc["flip"],
+        "ssim_settings": sc["ssim_settings"],
+        "image": str(img.relative_to(out_dir)),
+        "maps": maps,
+        "reference_image": str(cache["ref_png"].relative_to(out_dir)),
+        "status": status_names(res.status),
+        "density_mean": float(np.mean(res.density)),
+        **extra,
+    }
+
+
+def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True, scenes=None) -> Path:
+    """Run every run of a study that has no row yet in ``<out_dir>/results.jsonl``.
+
+    Args:
+        config_path: the study config.
+        out_dir: the output folder (default ``out/studies/NAME`` or ``NAME-smoke``).
+        smoke: the config's smoke mode.
+        progress: show a progress bar with the time left on stderr.
+        scenes: scene names that replace the study's.
+
+    Returns:
+        The path of the results file.
+
+    Raises:
+        ConfigError: an invalid config or scene name.
+    """
+    cfg = load_config(config_path)
+    if scenes:
+        check_scenes(scenes, "scenes")
+    runs = expand(cfg, smoke, scenes)
+    out = Path(out_dir or Path("out") / "studies" / (cfg["name"] + ("-smoke" if smoke else "")))
+    results = out / "results.jsonl"
+    rows, problems = read_rows(results)
+    for p in problems:
+        print(p, file=sys.stderr)
+    done = {r["hash"] for r in rows}
+    todo = [r for r in runs if run_hash(r) not in done]
+    if problems:  # rewrite without the broken lines, keeping every good row
+        _write_rows(results, rows)
+    cache: dict = {}
+    t0 = time.perf_counter()
+    first = len(runs) - len(todo)
+    config_hash = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()[:16]
+    if progress:
+        _progress(first, len(runs), t0, first)
+    for run in todo:
+        row = {"hash": run_hash(run), "config_hash": config_hash, "run": run, **provenance.record()}
+        row.update(execute(run, out, cache))
+        rows.append(row)
+        _write_rows(results, rows)
+        if progress:
+            _progress(len(rows), len(runs), t0, first)
+    if progress:
+        sys.stderr.write("\n")
+    return results

@@ -1,0 +1,71 @@
+"""Ray tracing on the device: BVH build (host), one-ray kernels, BVH traversal, the camera-tile path, status bits.
+
+Host builds, device traces: `build_bvh` and `build_geometry` run in NumPy once per scene; `closest_hit`,
+`any_hit` and `camera_closest_hit` are jitted queries over the flattened arrays. Every query returns `Status`
+bits with its answer. This package knows nothing of materials, shading or sampling methods; it knows scenes
+only through `jaxss.scene.Camera` (camera rays and their screen tiles).
+"""
+
+from jaxss.trace._bvh import BVH, build_bvh
+from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
+from jaxss.trace._geometry import Geometry, Hit, TraceConfig, build_geometry
+from jaxss.trace._intersect import OFFSET_ULPS, RayPre, offset_origin, precompute, safe_inverse, slab, triangle
+from jaxss.trace._pad import MIN_BUCKET, bucket
+from jaxss.trace._precision import real_dtype
+from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, mask_hits
+from jaxss.trace._status import Status, status_names
+from jaxss.trace._tiles import (
+    ITEM,
+    RAYS_PER_BLOCK,
+    TILE,
+    CameraTiles,
+    TileStats,
+    build_camera_tiles,
+    camera_closest_hit,
+    image_blocks,
+    pair_capacity,
+    pairs_needed,
+    plan_pair_capacity,
+)
+from jaxss.trace._traverse import LOOPS_PER_QUERY
+
+__all__ = [
+    "BVH",
+    "ITEM",
+    "LOOPS_PER_QUERY",
+    "MIN_BUCKET",
+    "OFFSET_ULPS",
+    "RAYS_PER_BLOCK",
+    "TILE",
+    "CameraFrame",
+    "CameraTiles",
+    "Geometry",
+    "Hit",
+    "RayPre",
+    "Status",
+    "TileStats",
+    "TraceConfig",
+    "any_hit",
+    "bucket",
+    "build_bvh",
+    "build_camera_tiles",
+    "build_geometry",
+    "camera_closest_hit",
+    "camera_frame",
+    "closest_hit",
+    "closest_hit_bruteforce",
+    "image_blocks",
+    "mask_hits",
+    "offset_origin",
+    "pair_capacity",
+    "pairs_needed",
+    "plan_pair_capacity",
+    "precompute",
+    "project_points",
+    "ray_directions",
+    "real_dtype",
+    "safe_inverse",
+    "slab",
+    "status_names",
+    "triangle",
+]

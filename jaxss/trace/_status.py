@@ -1,0 +1,42 @@
+"""Named status bits: every bounded loop and fixed-capacity stage reports what it could not do as data.
+
+A status word is an int32 OR of `Status` flags, per ray in a `Hit` and OR-ed over a frame in results and
+records. Records show the names (`status_names`), never bare ints. This is the one table of them.
+"""
+
+from __future__ import annotations
+
+import enum
+
+
+class Status(enum.IntFlag):
+    """Status bits of ray queries and the stages built on them (0 = every ray answered exactly).
+
+    STACK_OVERFLOW: a BVH traversal pushed onto a full stack and skipped a subtree (the hit may be wrong).
+    STEP_LIMIT: a BVH traversal stopped at `TraceConfig.max_steps` before it finished (the hit may be wrong).
+    PAIR_OVERFLOW: a camera-tile query needed more (block, item) pairs than its capacity; the rays of the
+        blocks beyond it report no hit (never a wrong one).
+    """
+
+    STACK_OVERFLOW = 1
+    STEP_LIMIT = 2
+    PAIR_OVERFLOW = 4
+
+
+def status_names(word) -> list[str]:
+    """The names of the `Status` bits set in a status word, lower case, in bit order.
+
+    Args:
+        word: a status word (int, or a NumPy/JAX integer scalar).
+
+    Returns:
+        For example ``["stack_overflow", "pair_overflow"]``; ``[]`` for 0.
+
+    Raises:
+        ValueError: `word` has bits set that no `Status` names.
+    """
+    w = int(word)
+    unknown = w & ~sum(s.value for s in Status)
+    if w < 0 or unknown:
+        raise ValueError(f"status: bits {unknown or w:#x} of status word {w} name no Status flag")
+    return [s.name.lower() for s in Status if w & s.value]

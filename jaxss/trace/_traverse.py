@@ -1,0 +1,231 @@
+"""BVH traversal of ray batches: the one-ray loop (the reference) and the wavefront scheduler.
+
+This module owns how rays walk the flattened BVH of `jaxss.trace._geometry`: ordered traversal with a fixed
+stack and a step limit whose overflows are reported as `Status` bits, one step function shared by the plain
+vmapped per-ray loop (`TraceConfig(reference=True)`) and the default wavefront scheduler that refills a pool of
+lanes as rays finish. The public queries are in `jaxss.trace._queries`. It knows nothing of materials, cameras
+or supersampling.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from jaxss.trace import _intersect as ix
+from jaxss.trace._geometry import Geometry, TraceConfig
+from jaxss.trace._status import Status
+
+# While loops in one BVH query (the wavefront's wide phase and its narrow tail phase).
+LOOPS_PER_QUERY = 2
+
+
+class _Lane(NamedTuple):
+    """Traversal state of one ray (one lane)."""
+
+    node: jax.Array  # current node, -1 = finished
+    sp: jax.Array  # stack pointer
+    stack: jax.Array  # [stack_size] far children still to visit
+    best_t: jax.Array  # closest accepted t so far (starts at t_max)
+    best_slot: jax.Array  # slot of the closest hit, -1 = none
+    best_tri: jax.Array  # its triangle index, for the tie rule
+    b1: jax.Array
+    b2: jax.Array
+    status: jax.Array  # `Status` bits
+    steps: jax.Array
+
+
+def _lane_start(geom: Geometry, pre: ix.RayPre, t_max, config: TraceConfig, active=True) -> _Lane:
+    root_hit, _ = ix.slab(pre, geom.root_lo, geom.root_hi, t_max)
+    root_hit = root_hit & active
+    dt = geom.tris.dtype
+    return _Lane(
+        node=jnp.where(root_hit, 0, -1).astype(jnp.int32),
+        sp=jnp.int32(0),
+        stack=jnp.zeros((config.stack_size,), jnp.int32),
+        best_t=jnp.asarray(t_max, dt),
+        best_slot=jnp.int32(-1),
+        best_tri=jnp.int32(0x7FFFFFFF),
+        b1=jnp.zeros((), dt),
+        b2=jnp.zeros((), dt),
+        status=jnp.int32(0),
+        steps=jnp.int32(0),
+    )
+
+
+def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, any_hit: bool) -> _Lane:
+    """One traversal step of one ray: test a leaf's triangles, or the two child boxes of an inner node.
+
+    Ordered traversal with a fixed stack: the nearer child is visited next, the farther one is pushed; a
+    push onto a full stack sets Status.STACK_OVERFLOW (the far child is then skipped, so the answer may be
+    wrong and the caller can tell). Stack reads and writes are one-hot selects, not scatters.
+    """
+    s = config.stack_size
+    row = geom.nodes[jnp.maximum(c.node, 0)]
+    active = c.node >= 0
+    left = row[12].astype(jnp.int32)
+    right = row[13].astype(jnp.int32)
+    is_leaf = left < 0
+    first = row[14].astype(jnp.int32)
+    count = jnp.where(is_leaf & active, row[15].astype(jnp.int32), 0)
+    block = jax.lax.dynamic_slice_in_dim(geom.tris, first, config.max_leaf, axis=0)
+    # All of the leaf's triangles at once, then one reduction. The barrier makes XLA materialise the test
+    # results once; without it the fuser copies the whole triangle test into every consumer.
+    ks = jnp.arange(config.max_leaf)
+    hit, t, b1, b2 = ix.triangle(pre, block[:, 0:3], block[:, 3:6], block[:, 6:9], c.best_t)
+    tri = block[:, 9].astype(jnp.int32)
+    t = jnp.where(hit & (ks < count), t, jnp.inf)
+    t, tri, b1, b2 = jax.lax.optimization_barrier((t, tri, b1, b2))
+    t_leaf = jnp.min(t)
+    tri_leaf = jnp.min(jnp.where(t == t_leaf, tri, 0x7FFFFFFF))
+    pick = (t == t_leaf) & (tri == tri_leaf)
+    better = (t_leaf < c.best_t) | ((t_leaf == c.best_t) & (tri_leaf < c.best_tri) & jnp.isfinite(t_leaf))
+    best_t = jnp.where(better, t_leaf, c.best_t)
+    best_tri = jnp.where(better, tri_leaf, c.best_tri)
+    best_slot = jnp.where(better, first + jnp.argmax(pick).astype(jnp.int32), c.best_slot)
+    bb1 = jnp.where(better, jnp.sum(jnp.where(pick, b1, 0.0)), c.b1)
+    bb2 = jnp.where(better, jnp.sum(jnp.where(pick, b2, 0.0)), c.b2)
+    inner = ~is_leaf & active
+    lc, rc = left, right
+    hl, tl = ix.slab(pre, row[0:3], row[3:6], best_t)
+    hr, tr = ix.slab(pre, row[6:9], row[9:12], best_t)
+    hl = hl & inner
+    hr = hr & inner
+    both = hl & hr
+    l_first = tl <= tr
+    near = jnp.where(both, jnp.where(l_first, lc, rc), jnp.where(hl, lc, rc))
+    far = jnp.where(l_first, rc, lc)
+    push = both & (c.sp < s)
+    overflow = both & (c.sp >= s)
+    slots = jnp.arange(s, dtype=jnp.int32)
+    stack = jnp.where(push & (slots == c.sp), far, c.stack)
+    sp = jnp.where(push, c.sp + 1, c.sp)
+    pop = ~(hl | hr)
+    popped = jnp.sum(jnp.where(slots == sp - 1, stack, 0), dtype=jnp.int32)
+    nxt = jnp.where(pop, jnp.where(sp > 0, popped, -1), near)
+    sp = jnp.where(pop & (sp > 0), sp - 1, sp)
+    if any_hit:
+        nxt = jnp.where(best_slot >= 0, -1, nxt)
+    nxt = jnp.where(c.node >= 0, nxt, -1)
+    status = c.status | jnp.where(overflow, int(Status.STACK_OVERFLOW), 0)
+    return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, bb1, bb2, status, c.steps + (c.node >= 0))
+
+
+def _lane_result(c: _Lane, config: TraceConfig):
+    status = c.status | jnp.where(c.node >= 0, int(Status.STEP_LIMIT), 0)
+    t = jnp.where(c.best_slot >= 0, c.best_t, jnp.inf)
+    return t, c.best_slot, c.b1, c.b2, status, c.steps
+
+
+def _traverse_one(geom: Geometry, o, d, t_max, active, config: TraceConfig, any_hit: bool):
+    """One ray through the BVH with its own loop: the plain per-ray reference kernel (vmapped outward).
+
+    Returns (t, slot, b1, b2, status, steps); slot = -1 on a miss.
+    """
+    pre = ix.precompute(o, d)
+    lane = _lane_start(geom, pre, t_max, config, active)
+    lane = jax.lax.while_loop(
+        lambda c: (c.node >= 0) & (c.steps < config.max_steps),
+        lambda c: _lane_step(geom, pre, c, config, any_hit),
+        lane,
+    )
+    return _lane_result(lane, config)
+
+
+def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig, any_hit: bool):
+    """All rays through the BVH with a fixed pool of lanes that are refilled as their rays finish.
+
+    A vmapped per-ray loop runs every lane for as many iterations as the slowest ray of the whole batch;
+    here each iteration steps `config.lanes` rays, finished lanes write their result and take the next
+    waiting ray (prefix-sum compaction), so the work follows the total number of steps, not N times the
+    maximum. Same contract and same step function as `_traverse_one`. Inactive rays are compacted away
+    first, so they cost no traversal iterations.
+    """
+    n = o.shape[0]
+    # Stable compaction: active rays first, in order; `perm[i]` is the ray at position i.
+    act = active.astype(jnp.int32)
+    n_act = jnp.sum(act, dtype=jnp.int32)
+    pos = jnp.where(active, jnp.cumsum(act, dtype=jnp.int32) - 1, n_act + jnp.cumsum(1 - act, dtype=jnp.int32) - 1)
+    perm = jnp.zeros((n,), jnp.int32).at[pos].set(jnp.arange(n, dtype=jnp.int32))
+    o, d, t_max = o[perm], d[perm], t_max[perm]
+    b = min(config.lanes, n)
+    dt = o.dtype
+    # One packed row per ray ([ray constants..., t_max]) so a refill is one gather, not thirteen.
+    pre_all = ix.precompute(o, d)
+    packed = jnp.stack([x.astype(dt) for x in pre_all] + [t_max.astype(dt)], axis=1)
+    step = jax.vmap(lambda p, c: _lane_step(geom, p, c, config, any_hit))
+    start = jax.vmap(lambda p, m: _lane_start(geom, p, m, config))
+
+    def unpack(rows):
+        cols = [rows[:, i] for i in range(len(ix.RayPre._fields))]
+        pre = ix.RayPre(*[c.astype(f.dtype) for c, f in zip(cols, pre_all, strict=True)])
+        return pre, rows[:, -1]
+
+    ray0 = jnp.arange(b, dtype=jnp.int32)
+    rows0 = packed[ray0]
+    lanes0 = start(*unpack(rows0))
+    ray0 = jnp.where(ray0 < n_act, ray0, -1)
+    lanes0 = lanes0._replace(node=jnp.where(ray0 >= 0, lanes0.node, -1))
+    # Results packed the same way: t, slot, b1, b2, status, steps (ints exact in float32 below 2**24).
+    outs0 = jnp.zeros((n + 1, 6), dt).at[:, 0].set(jnp.inf).at[:, 1].set(-1)
+
+    def cond(carry):
+        return jnp.any(carry[0] >= 0)
+
+    def body(carry):
+        ray, nxt, rows, lanes, outs = carry
+        pre, _ = unpack(rows)
+        lanes = step(pre, lanes)
+        done = (ray >= 0) & ((lanes.node < 0) | (lanes.steps >= config.max_steps))
+        res = jnp.stack([r.astype(dt) for r in _lane_result(lanes, config)], axis=1)
+        outs = outs.at[jnp.where(done, ray, n)].set(res)  # row n collects the lanes that did not finish
+        free = done | (ray < 0)
+        rank = jnp.cumsum(free, dtype=jnp.int32) - 1
+        new_ray = nxt + rank
+        refill = free & (new_ray < n_act)
+        ray = jnp.where(refill, new_ray, jnp.where(free, -1, ray))
+        nxt = jnp.minimum(nxt + jnp.sum(free, dtype=jnp.int32), n_act)
+        rows = jnp.where(refill[:, None], packed[jnp.maximum(ray, 0)], rows)
+        fresh = start(*unpack(rows))
+        lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh, lanes)
+        return ray, nxt, rows, lanes, outs
+
+    # Phase 1: the full pool, while rays wait in the queue or many lanes are busy. Phase 2: the stragglers
+    # (a few long traversals) move to a pool of 1/8 the size, so the tail costs 1/8 per iteration.
+    # Small batches (under 256 lanes) keep one pool, but still run two loops so every query has the same
+    # structure.
+    small = b // 8 if b >= 256 else b
+
+    def cond_wide(carry):
+        return (carry[1] < n_act) | (jnp.sum(carry[0] >= 0, dtype=jnp.int32) > small)
+
+    carry = (ray0, jnp.minimum(jnp.int32(b), n_act), rows0, lanes0, outs0)
+    ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond_wide, body, carry)
+    if small < b:
+        busy = ray >= 0
+        slot = jnp.where(busy, jnp.cumsum(busy, dtype=jnp.int32) - 1, small)
+        shrink = lambda x, fill: jnp.full((small,) + x.shape[1:], fill, x.dtype).at[slot].set(x, mode="drop")  # noqa: E731
+        ray = shrink(ray, -1)
+        rows = shrink(rows, 0)
+        lanes = jax.tree.map(lambda x: shrink(x, 0), lanes)
+        lanes = lanes._replace(node=jnp.where(ray >= 0, lanes.node, -1))
+    ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond, body, (ray, nxt, rows, lanes, outs))
+    outs = outs[:n]
+    outs = jnp.zeros_like(outs).at[perm].set(outs)
+    i32 = jnp.int32
+    return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2], outs[:, 3], outs[:, 4].astype(i32), outs[:, 5].astype(i32)
+
+
+def _bcast(mask, like):
+    return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim))
+
+
+def _traverse(geom, o, d, t_max, active, config: TraceConfig, any_hit: bool):
+    if active is None:
+        active = jnp.ones(o.shape[:1], bool)
+    if config.reference or o.shape[0] == 0:
+        run = jax.vmap(lambda oo, dd, mm, aa: _traverse_one(geom, oo, dd, mm, aa, config, any_hit))
+        return run(o, d, t_max, active)
+    return _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)

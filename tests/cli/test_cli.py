@@ -1,0 +1,99 @@
+"""The command line: render writes PNG + JSON (+ maps), compare scores against the reference, bad input is one line."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from jaxss.cli import main
+from jaxss.scene import list_builtins
+
+
+def test_cli_render_writes_png_and_record(tmp_path, capsys):
+    out = tmp_path / "img.png"
+    rc = main(["render", "fence", "--spp", "4", "--width", "16", "--height", "16", "--out", str(out)])
+    assert rc == 0 and out.exists()
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["rays"]["primary"] == 16 * 16 * 4
+    assert {"device", "jax", "commit", "compile_seconds", "run_seconds"} <= rec.keys()
+    assert sorted(rec["rays"]) == ["primary", "reflection", "refraction", "shadow", "total"]
+    assert not list(tmp_path.glob(".*.tmp"))
+    from PIL import Image
+
+    assert Image.open(out).size == (16, 16)
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["render", "nope"], "unknown scene 'nope'"),
+        (["render", "fence", "--spp", "3"], "perfect square"),
+        (["render", "fence", "--out", "x.jpg"], "--out"),
+        (["render", "missing.toml"], "missing.toml"),
+    ],
+)
+def test_cli_bad_input_is_one_clear_line(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2
+    assert len(err.splitlines()) == 1 and needle in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_cli_list(capsys):
+    assert main(["render", "--list"]) == 0
+    out = capsys.readouterr().out
+    for name in list_builtins():
+        assert name in out
+
+
+def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "sas.png"
+    argv = ["render", "shadows", "--method", "sas", "--variant", "both", "--tau", "0.1"]
+    rc = main(argv + ["--width", "24", "--height", "24", "--out", str(out)])
+    assert rc == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["method"]["name"] == "sas" and rec["method"]["tau"] == 0.1
+    assert set(rec["stage_seconds"]) >= {"pass1", "tests", "compaction", "refinement", "blend"}
+    assert 1.0 <= rec["rays_per_pixel"] <= 17.0
+    for name in rec["maps"]:
+        assert (tmp_path / name).exists()
+    assert main(["compare", str(out), "--ref-spp", "4"]) == 0
+    m = json.loads((tmp_path / "sas.metrics.json").read_text())
+    assert 0.5 < m["ssim"] <= 1.0 and m["ssim_settings"]["sigma"] == 1.5
+    assert list((tmp_path / "cache" / "references").glob("*.npz"))
+    # the cached reference is reused, and gives the same scores
+    assert main(["compare", str(out), "--ref-spp", "4"]) == 0
+    m2 = json.loads((tmp_path / "sas.metrics.json").read_text())
+    assert m2["ssim"] == m["ssim"]
+
+
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["render", "fence", "--method", "sas", "--variant", "nope"], "--variant"),
+        (["render", "fence", "--method", "sas", "--tau", "-1"], "--tau"),
+        (["render", "fence", "--method", "jittered", "--spp", "5"], "--spp"),
+        (["compare", "nothing.png"], "nothing.png"),
+    ],
+)
+def test_cli_bad_method_parameters(argv, needle, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+
+
+def test_cli_budget_mode(tmp_path, capsys):
+    size = ["--width", "16", "--height", "16"]
+    out = tmp_path / "b.png"
+    assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "17", *size, "--out", str(out)]) == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["budget"]["tau"] == 0.0 and rec["rays_per_pixel"] <= 17
+    bad = tmp_path / "c.png"
+    assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "1.00001", *size, "--out", str(bad)]) == 2
+    assert "--rays-per-pixel" in capsys.readouterr().err
+    assert not bad.exists()

@@ -1,0 +1,213 @@
+"""Shading hand cases (Lambert, mirror, Snell, total internal reflection) and effects derived from the scene."""
+
+from __future__ import annotations
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxss import scene as primitives
+from jaxss.render import compile_scene, derive_effects, reflect, shade
+from jaxss.render._shading import _fresnel_refract
+from jaxss.scene import Camera, Light, Material, Object, Scene
+from jaxss.trace import LOOPS_PER_QUERY, closest_hit
+
+
+def plane_scene(material, lights, background=(0.0, 0.0, 0.0), extra=(), max_depth=2, ambient=(0, 0, 0)):
+    v, f, uv, n = primitives.plane((10.0, 10.0))
+    objs = [Object("floor", v, f, material, uvs=uv, normals=n), *extra]
+    cam = Camera(position=(0, 3, 3), look_at=(0, 0, 0))
+    return Scene("t", cam, tuple(objs), tuple(lights), ambient=ambient, background=background, max_depth=max_depth)
+
+
+def shade_rays(scene, o, d):
+    dev, eff, _ = compile_scene(scene)
+    o = jnp.asarray(o, jnp.float32)
+    d = jnp.asarray(d, jnp.float32)
+    d = d / jnp.linalg.norm(d, axis=1, keepdims=True)
+    h = closest_hit(dev.geom, o, d)
+    return shade(dev, eff, o, d, h), eff
+
+
+@pytest.mark.parametrize("theta_deg", [0.0, 30.0, 60.0, 80.0])
+def test_lambert_cosine_law(theta_deg):
+    th = np.radians(theta_deg)
+    light = Light("directional", color=(1.0, 1.0, 1.0), direction=(np.sin(th), -np.cos(th), 0.0), shadows=False)
+    sc = plane_scene(Material("phong", color=(0.5, 0.5, 0.5)), [light])
+    res, _ = shade_rays(sc, [[0.3, 2.0, 0.1]], [[0.0, -1.0, 0.0]])
+    expect = 0.5 * np.cos(th)
+    np.testing.assert_allclose(np.asarray(res.rgb)[0], expect, rtol=1e-5, atol=1e-6)
+
+
+def test_point_light_falls_off_with_squared_distance():
+    sc1 = plane_scene(Material("phong", color=(1, 1, 1)), [Light("point", position=(0, 2, 0), shadows=False)])
+    sc2 = plane_scene(Material("phong", color=(1, 1, 1)), [Light("point", position=(0, 4, 0), shadows=False)])
+    r1, _ = shade_rays(sc1, [[0, 1, 0]], [[0, -1, 0]])
+    r2, _ = shade_rays(sc2, [[0, 1, 0]], [[0, -1, 0]])
+    np.testing.assert_allclose(np.asarray(r1.rgb) / np.asarray(r2.rgb), 4.0, rtol=1e-4)
+
+
+def test_mirror_reflects_at_the_mirror_angle():
+    # A mirror floor; a red box hangs where the reflection of a 45-degree ray must go.
+    bv, bf, _, _ = primitives.box((0.5, 0.5, 0.5))
+    bv = bv + np.array([2.0, 2.0, 0.0])
+    red = Object("red", bv, bf, Material("unlit", color=(1.0, 0.0, 0.0)))
+    sc = plane_scene(Material("mirror", color=(1, 1, 1), reflectance=1.0), [], extra=[red], background=(0, 0, 1))
+    # From (-2, 2, 0) down at 45 degrees: hits the floor at the origin, reflects towards (2, 2, 0).
+    res, eff = shade_rays(sc, [[-2.0, 2.0, 0.0], [-2.0, 2.0, 1.5]], [[1.0, -1.0, 0.0], [1.0, -1.0, 0.0]])
+    assert eff.reflection and eff.depth == 2
+    rgb = np.asarray(res.rgb)
+    np.testing.assert_allclose(rgb[0], [1.0, 0.0, 0.0], atol=1e-6)  # sees the red box
+    np.testing.assert_allclose(rgb[1], [0.0, 0.0, 1.0], atol=1e-6)  # beside it: the background
+    assert int(res.features.reflect_obj[0]) == 1 and int(res.features.reflect_obj[1]) == -1
+    d = jnp.asarray([[1.0, -1.0, 0.0]]) / np.sqrt(2)
+    np.testing.assert_allclose(
+        np.asarray(reflect(d, jnp.asarray([[0.0, 1.0, 0.0]]))), [[1 / np.sqrt(2), 1 / np.sqrt(2), 0]], atol=1e-7
+    )
+
+
+@pytest.mark.parametrize("ior", [1.33, 1.5, 2.4])
+@pytest.mark.parametrize("theta_deg", [0.0, 20.0, 45.0, 70.0, 89.0])
+def test_snell_law_and_fresnel_entering(ior, theta_deg):
+    th = np.radians(theta_deg)
+    d = jnp.asarray([[np.sin(th), -np.cos(th), 0.0]], jnp.float32)
+    n = jnp.asarray([[0.0, 1.0, 0.0]], jnp.float32)
+    f, t, tir = _fresnel_refract(d, n, jnp.asarray([1.0 / ior], jnp.float32))
+    t = np.asarray(t)[0]
+    assert not bool(tir[0])
+    np.testing.assert_allclose(np.linalg.norm(t), 1.0, atol=1e-6)
+    sin_t = np.hypot(t[0], t[2])
+    np.testing.assert_allclose(1.0 * np.sin(th), ior * sin_t, atol=2e-6)  # n1 sin(theta1) = n2 sin(theta2)
+    assert t[1] < 0  # continues into the medium
+    # Fresnel: exact at normal incidence, in [0, 1], growing towards grazing.
+    if theta_deg == 0.0:
+        np.testing.assert_allclose(float(f[0]), ((ior - 1) / (ior + 1)) ** 2, rtol=1e-5)
+    assert 0.0 <= float(f[0]) <= 1.0
+
+
+def test_total_internal_reflection_beyond_the_critical_angle():
+    ior = 1.5
+    crit = np.degrees(np.arcsin(1 / ior))
+    for theta_deg, expect_tir in [(crit - 1.0, False), (crit + 1.0, True), (89.9, True)]:
+        th = np.radians(theta_deg)
+        d = jnp.asarray([[np.sin(th), -np.cos(th), 0.0]], jnp.float32)
+        n = jnp.asarray([[0.0, 1.0, 0.0]], jnp.float32)
+        f, t, tir = _fresnel_refract(d, n, jnp.asarray([ior], jnp.float32))  # leaving glass into air
+        assert bool(tir[0]) == expect_tir
+        if expect_tir:
+            assert float(f[0]) == 1.0 and np.all(np.asarray(t) == 0)
+        assert np.all(np.isfinite(np.asarray(t))) and np.isfinite(float(f[0]))
+
+
+def _count_loops(scene):
+    from jaxss.render import ShadeConfig, prepare, trace_blocks
+    from jaxss.trace import image_blocks
+
+    prep = prepare(scene, 16, 16)
+    xy, bt, pix = image_blocks(16, 16, np.array([[0.5, 0.5]]))
+    fn = functools.partial(trace_blocks, effects=prep.effects, pair_capacity=1024, config=ShadeConfig(), n_pixels=256)
+    jaxpr = jax.make_jaxpr(fn)(prep.dev, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix))
+    loops = count_while_loops(jaxpr.jaxpr)
+    assert loops % LOOPS_PER_QUERY == 0
+    return loops // LOOPS_PER_QUERY, prep.effects
+
+
+def count_while_loops(jaxpr) -> int:
+    """While loops executed by a traced program, counted per call site (nested jitted calls included)."""
+    n = 0
+    for eqn in jaxpr.eqns:
+        if eqn.primitive.name == "while":
+            n += 1
+        for v in eqn.params.values():
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
+                inner = getattr(sub, "jaxpr", None)
+                if inner is not None and hasattr(inner, "eqns"):
+                    n += count_while_loops(inner)
+                elif hasattr(sub, "eqns"):
+                    n += count_while_loops(sub)
+    return n
+
+
+def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for_it():
+    """Counted from the traced program itself: every BVH query is LOOPS_PER_QUERY while loops."""
+    diffuse = Material("phong", color=(0.5, 0.5, 0.5))
+    shadowless = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=False)])
+    shadowed = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=True)])
+    mirror = plane_scene(
+        Material("mirror", reflectance=0.9), [Light("point", position=(0, 3, 0), shadows=True)], max_depth=3
+    )
+    glass_v, glass_f, _, _ = primitives.sphere(0.5, 12, 6)
+    glass = plane_scene(
+        diffuse,
+        [Light("point", position=(0, 3, 0), shadows=False)],
+        max_depth=2,
+        extra=[Object("g", glass_v + [0, 1, 0], glass_f, Material("glass"))],
+    )
+    n0, e0 = _count_loops(shadowless)
+    n1, e1 = _count_loops(shadowed)
+    n2, e2 = _count_loops(mirror)
+    n3, e3 = _count_loops(glass)
+    assert (e0.depth, e0.any_shadows) == (0, False) and n0 == 0  # camera rays use the tile path: no loop
+    assert (e1.depth, e1.any_shadows) == (0, True) and n1 == 1  # one shadow traversal
+    # mirror, depth 3: shadow rays at each of 4 levels + 3 secondary traversals
+    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == 4 + 3
+    assert (e3.depth, e3.refraction) == (2, True) and n3 == 2  # no shadows: only the 2 secondary levels
+
+
+def test_effects_follow_the_materials_and_lights():
+    diffuse = Material("phong")
+    e = derive_effects(plane_scene(diffuse, []))
+    assert e == derive_effects(plane_scene(Material("phong", color=(0.1, 0.2, 0.3)), []))  # data, not effects
+    assert not e.lit and not e.any_shadows and e.depth == 0
+    e = derive_effects(plane_scene(Material("unlit"), [Light("point", position=(0, 1, 0))]))
+    assert not e.lit and e.shadows == (False,)  # unlit surfaces need no shadow rays
+    e = derive_effects(plane_scene(Material("phong", reflectance=0.2), [], max_depth=3))
+    assert e.reflection and not e.refraction and e.depth == 3
+
+
+def test_shading_is_jit_stable_across_scenes_with_the_same_effects():
+    """A different scene with the same effects and sizes reuses the compiled shading program."""
+    from jaxss.render import ShadeConfig, prepare, trace_blocks
+    from jaxss.trace import image_blocks
+
+    l1 = [Light("point", position=(0, 3, 0), shadows=True)]
+    l2 = [Light("point", position=(1, 2, 1), color=(0.5, 0.5, 0.5), shadows=True)]
+    s1 = plane_scene(Material("phong", color=(0.5, 0.5, 0.5)), l1)
+    s2 = plane_scene(Material("phong", color=(0.9, 0.1, 0.1)), l2)
+    xy, bt, pix = image_blocks(16, 16, np.array([[0.5, 0.5]]))
+    args = (jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix))
+    kw = dict(pair_capacity=1024, config=ShadeConfig(), n_pixels=256)
+    p1, p2 = prepare(s1, 16, 16), prepare(s2, 16, 16)
+    out1 = trace_blocks(p1.dev, p1.tiles, p1.frame, *args, effects=p1.effects, **kw)
+    size = trace_blocks._cache_size()
+    out2 = trace_blocks(p2.dev, p2.tiles, p2.frame, *args, effects=p2.effects, **kw)
+    assert trace_blocks._cache_size() == size
+    assert not np.allclose(np.asarray(out1[0]), np.asarray(out2[0]))
+    jax.block_until_ready(out2)
+
+
+def test_kinds_are_one_table_from_scene_files_to_device_codes():
+    from jaxss.scene import LIGHT_KINDS, MATERIAL_KINDS, TEXTURE_KINDS, LightKind, MaterialKind, TextureKind, get_scene
+
+    assert MATERIAL_KINDS == ("unlit", "phong", "mirror", "glass")
+    assert TEXTURE_KINDS == ("checker", "image") and LIGHT_KINDS == ("point", "directional")
+    assert MaterialKind.parse("glass") is MaterialKind.GLASS and MaterialKind.GLASS.label == "glass"
+    with pytest.raises(ValueError, match="unknown MaterialKind 'metal'"):
+        MaterialKind.parse("metal")
+    for name in ("whitted", "duck", "shadows"):
+        scene = get_scene(name)
+        dev, eff, _ = compile_scene(scene)
+        mats = [o.material for o in scene.objects]
+        n = len(mats)
+        # the compiler writes each kind's enum value, and the shader compares against the same enum
+        assert np.asarray(dev.mat_kind)[:n].tolist() == [int(MaterialKind[m.kind.upper()]) for m in mats]
+        tex = [int(TextureKind.NONE) if m.texture is None else int(TextureKind[m.texture.kind.upper()]) for m in mats]
+        assert np.asarray(dev.tex_kind)[:n].tolist() == tex
+        points = [lt.code is LightKind.POINT for lt in scene.lights]
+        assert np.asarray(dev.light_is_point).tolist() == points and points == [
+            lt.kind == "point" for lt in scene.lights
+        ]
+        assert eff.image_textures == any(m.texture is not None and m.texture.kind == "image" for m in mats)

@@ -1,0 +1,222 @@
+"""SAS: exactness at the extremes, the geometry test against an independent NumPy rule, ray accounting,
+compaction overflow, determinism and no retracing across thresholds."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxss import scene as primitives
+from jaxss.render import prepare
+from jaxss.sampling import hash_uniform, hash_uniform_device, render_grid, render_jittered
+from jaxss.sampling.sas import (
+    TESTS,
+    SampleCache,
+    SASConfig,
+    compact,
+    enabled_mask,
+    flag_quadrants,
+    pass1,
+    render_sas,
+)
+from jaxss.scene import Camera, Material, Object, Scene, get_scene
+
+W = H = 32
+
+
+@pytest.fixture(scope="module")
+def shadows_prep():
+    return prepare(get_scene("shadows"), W, H)
+
+
+def two_objects():
+    """A red box in front of a grey plane, unlit: an ObjectID boundary and nothing else."""
+    v, f, _, _ = primitives.plane((20.0, 20.0))
+    plane = Object(
+        "wall",
+        primitives.apply_transform(primitives.transform_matrix(rotate_deg=(90, 0, 0)), v)[0],
+        f,
+        Material("unlit", color=(0.5, 0.5, 0.5)),
+    )
+    bv, bf, _, _ = primitives.box((1.3, 0.9, 0.5))
+    box = Object("box", bv + [0.17, 0.05, 1.0], bf, Material("unlit", color=(0.5, 0.5, 0.5)))
+    cam = Camera(position=(0, 0, 6), look_at=(0, 0, 0), fov_deg=30)
+    return Scene("two", cam, (plane, box), (), background=(0.5, 0.5, 0.5))
+
+
+def expected_geometry_flags(obj):
+    """Quadrant (sx, sy) of (x, y) fails when (x+sx, y), (x, y+sy) or (x+sx, y+sy) inside the image differs."""
+    h, w = obj.shape
+    out = np.zeros((h, w, 4), bool)
+    for y in range(h):
+        for x in range(w):
+            for q, (sx, sy) in enumerate(((-1, -1), (1, -1), (-1, 1), (1, 1))):
+                for nx, ny in ((x + sx, y), (x, y + sy), (x + sx, y + sy)):
+                    if 0 <= nx < w and 0 <= ny < h and obj[ny, nx] != obj[y, x]:
+                        out[y, x, q] = True
+    return out
+
+
+def test_all_flagged_is_the_16_spp_grid_and_none_flagged_the_1_spp_grid(shadows_prep):
+    g16 = render_grid(shadows_prep, 16)
+    g1 = render_grid(shadows_prep, 1)
+    all_f = render_sas(shadows_prep, flags_override=np.ones((H, W, 4), bool), repeats=0)
+    none_f = render_sas(shadows_prep, flags_override=np.zeros((H, W, 4), bool), repeats=0)
+    np.testing.assert_allclose(all_f.linear, g16.linear, atol=1e-6)
+    np.testing.assert_allclose(none_f.linear, g1.linear, atol=1e-6)
+    assert all_f.rays["primary"] == g16.rays["primary"] + g1.rays["primary"] == 17 * W * H
+    assert all_f.rays["shadow"] == g16.rays["shadow"] + g1.rays["shadow"]
+    assert none_f.rays_per_pixel == 1.0 and all_f.rays_per_pixel == 17.0
+
+
+def test_geometry_test_flags_exactly_the_quadrants_at_the_objectid_boundary():
+    prep = prepare(two_objects(), 40, 30)
+    p1 = pass1(prep)
+    obj = np.asarray(p1.obj)
+    assert len(np.unique(obj)) == 2  # the box and the wall; nothing else varies
+    flags, tests = flag_quadrants(p1, jnp.float32(0.0), jnp.float32(-1.0), jnp.asarray(enabled_mask("geometry")))
+    np.testing.assert_array_equal(np.asarray(flags), expected_geometry_flags(obj))
+    # the colour test sees no difference at all (same colour everywhere), even with tau = 0
+    flags_c, _ = flag_quadrants(p1, jnp.float32(0.0), jnp.float32(-1.0), jnp.asarray(enabled_mask("color")))
+    assert not np.asarray(flags_c).any()
+
+
+def test_rays_counted_equal_the_flagged_quadrants_and_the_rays_traced(shadows_prep):
+    r = render_sas(shadows_prep, "features", repeats=0)
+    flags = r.maps["flags"]
+    n = int(flags.sum())
+    assert 0 < n < flags.size
+    assert r.rays_per_pixel == pytest.approx(1 + 4 * n / (W * H))
+    np.testing.assert_array_equal(r.density, 1 + 4 * flags.sum(-1))
+    # The compacted blocks hold each flagged quadrant exactly once: 4 rays each are what refinement traces.
+    comp = compact(shadows_prep, jnp.asarray(flags))
+    q = np.asarray(comp.block_quads)
+    q = q[q >= 0]
+    assert len(q) == len(np.unique(q)) == n == int(comp.n_flagged)
+    np.testing.assert_array_equal(np.sort(q), np.flatnonzero(flags.reshape(-1)))
+    # every block lies in one tile: all its quadrants' pixels are in the block's tile
+    bq = np.asarray(comp.block_quads)[: int(comp.n_blocks)]
+    bt = np.asarray(comp.block_tile)[: int(comp.n_blocks)]
+    px = (bq // 4) % W
+    py = (bq // 4) // W
+    tile = (py // 8) * (W // 8) + px // 8
+    assert np.all((bq < 0) | (tile == bt[:, None]))
+    assert r.maps["tests"].shape == (len(TESTS), H, W, 4)
+    np.testing.assert_array_equal(r.maps["tests"].any(axis=0), flags)
+
+
+def test_overflow_of_the_refinement_capacity_still_refines_every_quadrant(shadows_prep):
+    small = SASConfig(capacity_fractions=(1 / 128,))
+    a = render_sas(shadows_prep, "both", config=small, repeats=0)
+    b = render_sas(shadows_prep, "both", repeats=0)
+    assert a.extra["refine_calls"] > b.extra["refine_calls"] >= 1
+    np.testing.assert_allclose(a.linear, b.linear, atol=1e-6)
+    assert a.rays == b.rays
+
+
+def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_prep):
+    cfg = SASConfig(jitter=True, seed=7)
+    a = render_sas(shadows_prep, "both", config=cfg, repeats=0)
+    b = render_sas(shadows_prep, "both", config=cfg, repeats=0)
+    assert np.array_equal(a.image, b.image)
+    c = render_sas(shadows_prep, "both", config=SASConfig(jitter=True, seed=8), repeats=0)
+    assert not np.array_equal(a.image, c.image)
+    _assert_cached_blend_equals(SampleCache(shadows_prep, cfg).render("both"), a)  # jittered samples cache too
+    # All quadrants flagged with jitter = the 16-spp jittered sampler with the same seed, sample for sample.
+    full = render_sas(shadows_prep, config=cfg, flags_override=np.ones((H, W, 4), bool), repeats=0)
+    jit16 = render_jittered(shadows_prep, spp=16, seed=7, repeats=0)
+    np.testing.assert_allclose(full.linear, jit16.linear, atol=1e-6)
+    px = np.arange(1000, dtype=np.uint32)
+    idx = np.arange(1000, dtype=np.uint32) % 16
+    np.testing.assert_array_equal(
+        np.asarray(hash_uniform_device(7, jnp.asarray(px), jnp.asarray(idx), 1)), hash_uniform(7, px, idx, 1)
+    )
+
+
+def _assert_cached_blend_equals(cached, real):
+    assert np.array_equal(cached.flags, real.maps["flags"])
+    assert np.array_equal(cached.linear, real.linear) and np.array_equal(cached.image, real.image)
+    assert cached.rays_per_pixel == real.rays_per_pixel and np.array_equal(cached.density, real.density)
+
+
+def test_thresholds_and_variants_do_not_retrace_and_cached_sweeps_equal_real_runs(shadows_prep):
+    cache = SampleCache(shadows_prep)  # pass 1 and all sixteen samples, traced once
+    _assert_cached_blend_equals(cache.render("both", 0.1), render_sas(shadows_prep, "both", tau=0.1, repeats=0))
+    size = flag_quadrants._cache_size()
+    for tau in (0.05, 0.3):
+        for variant in ("geometry", "color", "features"):
+            real = render_sas(shadows_prep, variant, tau=tau, repeats=0)
+            # the sweep's cheap image of this setting is the real adaptive run's image, bit for bit
+            _assert_cached_blend_equals(cache.render(variant, tau), real)
+    assert flag_quadrants._cache_size() == size
+    # a larger tau never flags more quadrants (the colour test is monotone in tau)
+    counts = [render_sas(shadows_prep, "color", tau=t, repeats=0).extra["flagged_quadrants"] for t in (0.02, 0.1, 0.4)]
+    assert counts[0] >= counts[1] >= counts[2]
+
+
+def test_bad_parameters_are_clear_errors(shadows_prep):
+    with pytest.raises(ValueError, match="variant"):
+        render_sas(shadows_prep, "nope", repeats=0)
+    with pytest.raises(ValueError, match="tau"):
+        render_sas(shadows_prep, "both", tau=-0.1, repeats=0)
+    with pytest.raises(ValueError, match="measure"):
+        SASConfig(measure="hsv")
+
+
+def test_budget_mode_finds_the_smallest_threshold_within_the_budget(shadows_prep):
+    from jaxss.sampling.sas import budget_threshold
+
+    top = budget_threshold(shadows_prep, 17.0, variant="both")  # everything fits: tau = 0
+    assert top.tau == 0.0 and top.reachable
+    target = 0.5 * (top.floor + top.rays_per_pixel)
+    assert top.floor < target < top.rays_per_pixel
+    b = budget_threshold(shadows_prep, target, variant="both")
+    assert b.reachable and b.rays_per_pixel <= target and b.tau > 0
+    # the real adaptive run at that threshold traces what the budget counted
+    r = render_sas(shadows_prep, "both", tau=b.tau, repeats=0)
+    assert r.rays_per_pixel == pytest.approx(b.rays_per_pixel)
+    # and a slightly smaller threshold would exceed the budget
+    r_lo = render_sas(shadows_prep, "both", tau=b.tau * 0.98, repeats=0)
+    assert r_lo.rays_per_pixel > target
+    # below the floor set by the geometry test, the budget is unreachable and says so
+    low = budget_threshold(shadows_prep, 0.5 * (1.0 + top.floor), variant="both")
+    assert not low.reachable and low.floor == top.floor
+    with pytest.raises(ValueError, match="rays_per_pixel"):
+        budget_threshold(shadows_prep, 0.5)
+
+
+def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
+    from jaxss.sampling.sas import budget_threshold_time
+
+    p1 = pass1(shadows_prep)
+    en = jnp.asarray(enabled_mask("both"))
+
+    def blocks(tau):
+        f, _ = flag_quadrants(p1, jnp.float32(tau), jnp.float32(np.cos(np.radians(30))), en)
+        return int(compact(shadows_prep, f).n_blocks)
+
+    calls = []
+
+    def timer(tau):  # a frame time that is exactly linear in the blocks, so the fitted line is exact
+        calls.append(tau)
+        return 0.01 + 0.001 * blocks(tau)
+
+    floor, top = timer(1.0), timer(0.0)
+    budget = 0.5 * (floor + top)
+    b = budget_threshold_time(shadows_prep, budget, "both", timer=timer)
+    assert b.reachable and b.seconds <= budget and b.seconds == timer(b.tau)
+    assert timer(b.tau * 0.98) > budget  # a slightly smaller threshold runs over
+    assert all(t in calls for t, _, _ in b.runs)  # every reported time came from the timer
+    low = budget_threshold_time(shadows_prep, 0.5 * floor, "both", timer=timer)
+    assert not low.reachable
+    with pytest.raises(ValueError, match="seconds_per_frame"):
+        budget_threshold_time(shadows_prep, 0.0)
+
+
+@pytest.mark.slow
+def test_time_budget_with_real_runs(shadows_prep):
+    from jaxss.sampling.sas import budget_threshold_time
+
+    real = budget_threshold_time(shadows_prep, 1.0, "both", repeats=1)
+    assert real.reachable and 0 < real.seconds <= 1.0 and len(real.runs) >= 2

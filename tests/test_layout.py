@@ -1,0 +1,205 @@
+"""The package layout: stages import one way, no import cycle, the host scene has no JAX, modules stay small,
+every public name has a docstring.
+
+The import graph is read from the source (every `import` and `from ... import`, at module level or inside a
+function), so the check needs no import side effects and sees imports that only run on some paths.
+"""
+
+from __future__ import annotations
+
+import ast
+import importlib
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import jaxss
+
+PKG = Path(jaxss.__file__).resolve().parent
+# The pipeline, upstream first: a module may import its own stage and the stages before it, never after.
+STAGES = ("io", "scene", "trace", "render", "sampling", "metrics", "study", "cli")
+# What a stage must not know, beyond the order: metrics know nothing of rays, scenes or sampling.
+MAY_NOT_IMPORT = {"metrics": {"scene", "trace", "render", "sampling"}, "io": set(STAGES) - {"io"}}
+PUBLIC = ("scene", "trace", "render", "sampling", "sampling.sas", "metrics", "study", "cli", "io")
+MAX_LINES = 400
+
+
+def _modules() -> dict[str, Path]:
+    out = {}
+    for path in sorted(PKG.rglob("*.py")):
+        parts = path.relative_to(PKG.parent).with_suffix("").parts
+        name = ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+        out[name] = path
+    return out
+
+
+MODULES = _modules()
+
+
+def _is_package(name: str) -> bool:
+    return MODULES.get(name, Path()).name == "__init__.py"
+
+
+def _imports(name: str, path: Path) -> set[str]:
+    """The jaxss modules that module `name` imports (a `from P import x` names P.x when that is a module)."""
+    out = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out |= {a.name for a in node.names if a.name.split(".")[0] == "jaxss"}
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:  # relative imports are not used in the house style; resolve them anyway
+                base = name.split(".")[: -node.level + (1 if _is_package(name) else 0) or None]
+                mod = ".".join(base + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            if mod.split(".")[0] != "jaxss":
+                continue
+            subs = {f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in MODULES}
+            out |= subs or {mod}
+            if len(subs) < len(node.names):
+                out.add(mod)
+    return {m for m in out if m in MODULES and m != name}
+
+
+GRAPH = {name: _imports(name, path) for name, path in MODULES.items()}
+
+
+def _stage(name: str) -> str | None:
+    parts = name.split(".")
+    return parts[1] if len(parts) > 1 else None  # `jaxss` itself (the top-level re-exports) has no stage
+
+
+def test_every_module_belongs_to_a_stage():
+    stray = [m for m in MODULES if m != "jaxss" and _stage(m) not in STAGES]
+    assert not stray, f"modules outside the stage packages: {stray}"
+
+
+def backward_imports(graph: dict[str, set[str]]) -> list[str]:
+    """The imports that run against the stage order (or that a stage may not make)."""
+    wrong = []
+    for name, deps in graph.items():
+        s = _stage(name)
+        if s is None:
+            continue
+        for d in deps:
+            t = _stage(d)
+            if t is None:
+                wrong.append(f"{name} imports the top-level package")
+            elif STAGES.index(t) > STAGES.index(s) or t in MAY_NOT_IMPORT.get(s, ()):
+                wrong.append(f"{name} ({s}) imports {d} ({t})")
+    return wrong
+
+
+def find_cycles(graph: dict[str, set[str]]) -> list[str]:
+    """Import cycles, each as ``a -> b -> a`` (depth-first search)."""
+    state: dict[str, int] = {}  # 1: on the current path, 2: done
+    cycles = []
+
+    def visit(m, path):
+        state[m] = 1
+        for d in sorted(graph.get(m, ())):
+            if state.get(d) == 1:
+                cycles.append(" -> ".join(path[path.index(d) :] + [d]))
+            elif d not in state:
+                visit(d, path + [d])
+        state[m] = 2
+
+    for m in sorted(graph):
+        if m not in state:
+            visit(m, [m])
+    return cycles
+
+
+def test_imports_run_one_way_through_the_stages():
+    wrong = backward_imports(GRAPH)
+    assert not wrong, "\n".join(wrong)
+
+
+def test_there_is_no_import_cycle():
+    cycles = find_cycles(GRAPH)
+    assert not cycles, "import cycles:\n" + "\n".join(cycles)
+
+
+def test_the_graph_checks_catch_a_cycle_and_a_backward_import():
+    fake = {
+        "jaxss.trace._a": {"jaxss.render._b"},
+        "jaxss.render._b": {"jaxss.trace._a"},
+        "jaxss.metrics": {"jaxss.trace._a"},
+    }
+    assert backward_imports(fake) == [
+        "jaxss.trace._a (trace) imports jaxss.render._b (render)",
+        "jaxss.metrics (metrics) imports jaxss.trace._a (trace)",
+    ]
+    assert find_cycles(fake) == ["jaxss.trace._a -> jaxss.render._b -> jaxss.trace._a"]
+    # and the real graph is read: a package's __init__ imports its private modules
+    assert GRAPH["jaxss.trace"] >= {"jaxss.trace._geometry", "jaxss.trace._tiles", "jaxss.trace._status"}
+    assert "jaxss.trace" in GRAPH["jaxss.render._samples"]
+
+
+def test_the_host_scene_imports_no_jax():
+    for name, path in MODULES.items():
+        if _stage(name) != "scene":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            mods = [a.name for a in node.names] if isinstance(node, ast.Import) else []
+            if isinstance(node, ast.ImportFrom) and node.module:
+                mods = [node.module]
+            assert not any(m.split(".")[0] in ("jax", "jaxlib", "jaxtyping") for m in mods), f"{name} imports {mods}"
+
+
+def test_private_modules_are_private_and_small():
+    for name, path in MODULES.items():
+        n = len(path.read_text().splitlines())
+        assert n <= MAX_LINES, f"{path.relative_to(PKG.parent)} has {n} lines (at most {MAX_LINES})"
+        leaf = name.split(".")[-1]
+        if path.name != "__init__.py" and name not in ("jaxss.metrics", "jaxss.cli.__main__"):
+            assert leaf.startswith("_"), f"{name}: implementation modules are private (`_name.py`)"
+
+
+@pytest.mark.parametrize("package", PUBLIC)
+def test_public_names_are_listed_and_documented(package):
+    mod = importlib.import_module(f"jaxss.{package}")
+    assert mod.__doc__ and mod.__doc__.strip(), f"jaxss.{package} has no module docstring"
+    names = getattr(mod, "__all__", None)
+    assert names, f"jaxss.{package} has no __all__"
+    missing = []
+    for n in names:
+        obj = getattr(mod, n)  # every listed name exists
+        if inspect.isfunction(obj) or inspect.isclass(obj) or hasattr(obj, "lower"):
+            doc = inspect.getdoc(obj) or ""
+            if not doc.strip() or (inspect.isclass(obj) and doc == inspect.getdoc(type(obj))):
+                missing.append(n)
+                continue
+            fn = inspect.unwrap(obj) if inspect.isfunction(obj) else obj
+            if inspect.isfunction(fn) or hasattr(obj, "lower"):
+                try:
+                    params = list(inspect.signature(obj).parameters)
+                except (TypeError, ValueError):
+                    params = []
+                # a function with parameters documents them: an Args section, or one line that names them all
+                if params and "Args:" not in doc and "\n" in doc.strip():
+                    missing.append(f"{n} (no Args: section)")
+    assert not missing, f"jaxss.{package}: undocumented {missing}"
+
+
+def test_every_module_imports_in_a_fresh_interpreter_in_stage_order():
+    order = sorted(
+        (m for m in MODULES if m != "jaxss.cli.__main__"), key=lambda m: (STAGES.index(_stage(m) or "io"), m)
+    )
+    code = f"import importlib\nfor m in {order!r}:\n    importlib.import_module(m)\nprint('ok')"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0 and out.stdout.strip() == "ok", out.stderr[-2000:]
+
+
+def test_the_top_level_keeps_its_names():
+    for n in jaxss.__all__:
+        assert getattr(jaxss, n) is not None
+    # every name `import jaxss` offered before the stages had packages (notebooks and configs use them)
+    before = """METHODS VARIANTS Camera Effects Hit Light Material Object SampleCache Scene SceneError Texture TraceConfig
+    any_hit budget_threshold budget_threshold_time build_camera_tiles build_geometry camera_closest_hit closest_hit
+    closest_hit_bruteforce compile_scene derive_effects get_scene list_builtins load_scene prepare psnr reference
+    render_grid render_method render_samples render_sas score ssim""".split()
+    assert set(before) <= set(jaxss.__all__)

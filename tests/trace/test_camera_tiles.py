@@ -1,0 +1,130 @@
+"""The camera-ray fast path (screen tiles + brute force) against the BVH reference."""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import geometry
+
+from jaxss.scene import Camera
+from jaxss.trace import (
+    RAYS_PER_BLOCK,
+    TILE,
+    Status,
+    bucket,
+    build_camera_tiles,
+    camera_closest_hit,
+    camera_frame,
+    closest_hit,
+    image_blocks,
+    pairs_needed,
+    project_points,
+    ray_directions,
+)
+
+
+def tile_hits(v, f, cam, w, h, offsets, capacity=None):
+    g = geometry(v, f)
+    tiles, _ = build_camera_tiles(v, f, cam, w, h)
+    frame = camera_frame(cam, w, h)
+    xy, bt, pix = image_blocks(w, h, offsets)
+    need = pairs_needed(np.asarray(tiles.tile_start), bt)
+    cap = bucket(max(need, 1)) if capacity is None else capacity
+    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    dirs = ray_directions(frame, jnp.asarray(xy)).reshape(-1, 3)
+    ref = closest_hit(g, jnp.broadcast_to(frame.origin, dirs.shape), dirs)
+    return hit, ref, pix, need
+
+
+def compare(hit, ref, max_mismatch=1e-3):
+    a, b = np.asarray(hit.tri).ravel(), np.asarray(ref.tri).ravel()
+    ta, tb = np.asarray(hit.t).ravel(), np.asarray(ref.t).ravel()
+    np.testing.assert_array_equal(a >= 0, b >= 0)
+    same = a == b
+    # Where the ids differ, both must be ties: hits at the same distance (shared edges, touching surfaces).
+    np.testing.assert_allclose(ta[~same], tb[~same], rtol=1e-5)
+    assert (~same).mean() <= max_mismatch
+    both = same & (a >= 0)
+    # Barycentrics of sub-pixel triangles are ill-conditioned in float32; programs fused differently (FMA
+    # contraction) differ by up to ~1e-3 there.
+    np.testing.assert_allclose(ta[both], tb[both], rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(hit.b1).ravel()[both], np.asarray(ref.b1).ravel()[both], atol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def bunny_mesh():
+    import trimesh
+
+    from jaxss.scene import SCENES_DIR
+
+    m = trimesh.load(SCENES_DIR / "assets" / "bunny.ply", process=False)
+    v = np.asarray(m.vertices, np.float64)
+    v = (v - v.mean(0)) / np.ptp(v, axis=0).max()
+    return v, np.asarray(m.faces)
+
+
+def test_tiles_equal_bvh_on_the_bunny(bunny_mesh):
+    v, f = bunny_mesh
+    cam = Camera(position=(0.3, 0.2, 1.6), look_at=(0.0, 0.0, 0.0), fov_deg=40)
+    offsets = np.array([[0.5, 0.5], [0.125, 0.875]])
+    hit, ref, _, _ = tile_hits(v, f, cam, 64, 48, offsets)  # 48 is not a multiple of the tile size
+    assert (np.asarray(ref.tri) >= 0).mean() > 0.2
+    compare(hit, ref)
+
+
+def test_tiles_equal_bvh_with_triangles_behind_and_around_the_camera(icosphere):
+    v, f = icosphere
+    # Camera inside the sphere: every triangle straddles or lies behind the image plane somewhere.
+    cam = Camera(position=(0.1, 0.05, 0.2), look_at=(0.0, 0.0, -1.0), fov_deg=100)
+    hit, ref, _, _ = tile_hits(v, f, cam, 40, 40, np.array([[0.5, 0.5]]))
+    assert np.all(np.asarray(ref.tri) >= 0)
+    compare(hit, ref)
+
+
+def test_tiles_are_watertight_at_projected_vertices_and_edges(icosphere):
+    v, f = icosphere
+    v = v + np.array([0.0, 0.0, -4.0])
+    cam = Camera(position=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), fov_deg=40)
+    w = h = 64
+    x, y, z = project_points(cam, w, h, v)
+    # Sample positions exactly at the projections of vertices and edge points of the front half.
+    edges = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    s = np.linspace(0, 1, 7)
+    ex = (x[edges[:, 0], None] * (1 - s) + x[edges[:, 1], None] * s).ravel()
+    ey = (y[edges[:, 0], None] * (1 - s) + y[edges[:, 1], None] * s).ravel()
+    px = np.concatenate([x, ex])
+    py = np.concatenate([y, ey])
+    # Keep positions well inside the silhouette (the sphere's image has radius ~ 0.25 W / tan(20 deg)).
+    r = np.hypot(px - w / 2, py - h / 2)
+    keep = r < 0.8 * (w / 2) * (1 / 4) / np.tan(np.radians(20))
+    px, py = px[keep], py[keep]
+    g = geometry(v, f)
+    tiles, _ = build_camera_tiles(v, f, cam, w, h)
+    frame = camera_frame(cam, w, h)
+    tx = np.clip(np.floor(px / TILE), 0, w // TILE - 1).astype(np.int32)
+    ty = np.clip(np.floor(py / TILE), 0, h // TILE - 1).astype(np.int32)
+    tile = ty * (w // TILE) + tx
+    order = np.argsort(tile, kind="stable")
+    # One block per position (padded with copies): simple, and every position lies in its block's tile.
+    xy = np.repeat(np.stack([px, py], -1)[order][:, None, :], RAYS_PER_BLOCK, axis=1).astype(np.float32)
+    bt = tile[order]
+    need = pairs_needed(np.asarray(tiles.tile_start), bt)
+    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), bucket(need))
+    assert xy.shape[0] > 500
+    assert np.all(np.asarray(hit.tri) >= 0), "camera rays through vertices or edges leaked"
+
+
+def test_pair_overflow_is_reported_never_wrong(bunny_mesh):
+    v, f = bunny_mesh
+    cam = Camera(position=(0.3, 0.2, 1.6), look_at=(0.0, 0.0, 0.0), fov_deg=40)
+    _, _, _, need = tile_hits(v, f, cam, 32, 32, np.array([[0.5, 0.5]]))
+    hit, ref, _, _ = tile_hits(v, f, cam, 32, 32, np.array([[0.5, 0.5]]), capacity=need // 2)
+    st = np.asarray(hit.status)
+    over = (st & int(Status.PAIR_OVERFLOW)) != 0
+    assert over.any() and not over.all()
+    a, b = np.asarray(hit.tri), np.asarray(ref.tri).reshape(a_shape := np.asarray(hit.tri).shape)
+    assert np.all(a[over] == -1)
+    # Blocks within the capacity are exact.
+    np.testing.assert_array_equal(a[~over] >= 0, b[~over] >= 0)
+    assert a_shape == st.shape
