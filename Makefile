@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup demo test test-all test-nans lint bench clean
+.PHONY: setup demo test test-fast test-nans lint bench clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -16,14 +16,16 @@ setup: $(VENV)/.installed
 demo: setup
 	$(BIN)/jaxss demo --out out/demo
 
+# The whole suite, slow tests included (CI runs this).
 test: setup
+	$(BIN)/python -m pytest -q
+
+# Without the tests marked slow, for a quicker loop while working.
+test-fast: setup
 	$(BIN)/python -m pytest -q -m "not slow"
 
 test-nans: setup
-	JAXSS_DEBUG_NANS=1 $(BIN)/python -m pytest -q -m "not slow"
-
-test-all: setup
-	$(BIN)/python -m pytest -q
+	JAXSS_DEBUG_NANS=1 $(BIN)/python -m pytest -q
 
 lint: setup
 	$(BIN)/ruff check jaxss tests experiments
