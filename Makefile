@@ -16,16 +16,20 @@ setup: $(VENV)/.installed
 demo: setup
 	$(BIN)/jaxss demo --out out/demo
 
+# Two test workers share compiled programs through JAX's persistent compilation cache, kept per checkout in
+# .cache/xla (a fresh clone starts with it empty; later runs reuse it).
+PYTEST := JAX_COMPILATION_CACHE_DIR=$(CURDIR)/.cache/xla $(BIN)/python -m pytest -q -n 2 --dist worksteal
+
 # The whole suite, slow tests included (CI runs this).
 test: setup
-	$(BIN)/python -m pytest -q
+	$(PYTEST)
 
 # Without the tests marked slow, for a quicker loop while working.
 test-fast: setup
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(PYTEST) -m "not slow"
 
 test-nans: setup
-	JAXSS_DEBUG_NANS=1 $(BIN)/python -m pytest -q
+	JAXSS_DEBUG_NANS=1 $(PYTEST)
 
 lint: setup
 	$(BIN)/ruff check jaxss tests experiments
@@ -36,4 +40,4 @@ bench: setup
 	$(BIN)/python experiments/bench_tracer.py
 
 clean:
-	rm -rf out .pytest_cache
+	rm -rf out .pytest_cache .cache/xla

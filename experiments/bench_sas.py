@@ -49,7 +49,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         prep = prepare(get_scene(name), args.size, args.size)
         ref = reference(prep, spp=args.ref_spp)
-        print(f"\n## {name}: reference {'cached' if ref['cached'] else 'rendered'} ({time.perf_counter() - t0:.0f} s)")
+        print(f"\n## {name}: reference {'cached' if ref.cached else 'rendered'} ({time.perf_counter() - t0:.0f} s)")
         print(
             f"{'method':24s} {'rays/px':>8s} {'time s':>8s} {'SSIM':>7s} {'SSIMedge':>8s} {'PSNR':>6s} "
             f"{'dSSIM16':>8s} {'rays%16':>7s} {'time%16':>7s}  stages (s)"

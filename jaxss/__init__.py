@@ -14,24 +14,10 @@ The pipeline runs one way, one subpackage per stage:
 The most used names are re-exported here, grouped by stage.
 """
 
+# Imports in stage order (not alphabetical), so the listing reads as the pipeline.
+# ruff: noqa: I001
+
 # scene
-# metrics
-from jaxss.metrics import psnr, score, ssim
-
-# render
-from jaxss.render import Effects, Prepared, RenderResult, compile_scene, derive_effects, prepare, render_samples
-
-# sampling
-from jaxss.sampling import METHODS, Param, ParamError, Reference, reference, render_grid, render_method
-from jaxss.sampling.sas import (
-    COLOR_MEASURES,
-    TESTS,
-    VARIANTS,
-    SampleCache,
-    budget_threshold,
-    budget_threshold_time,
-    render_sas,
-)
 from jaxss.scene import (
     Camera,
     Light,
@@ -60,6 +46,24 @@ from jaxss.trace import (
     closest_hit_bruteforce,
     status_names,
 )
+
+# render
+from jaxss.render import Effects, Prepared, RenderResult, compile_scene, derive_effects, prepare, render_samples
+
+# sampling
+from jaxss.sampling import METHODS, Param, ParamError, Reference, reference, render_grid, render_method
+from jaxss.sampling.sas import (
+    COLOR_MEASURES,
+    TESTS,
+    VARIANTS,
+    SampleCache,
+    budget_threshold,
+    budget_threshold_time,
+    render_sas,
+)
+
+# metrics
+from jaxss.metrics import psnr, score, ssim
 
 __version__ = "0.1.0"
 

@@ -159,30 +159,67 @@ def test_private_modules_are_private_and_small():
             assert leaf.startswith("_"), f"{name}: implementation modules are private (`_name.py`)"
 
 
+def _public_objects(package: str):
+    mod = importlib.import_module(f"jaxss.{package}")
+    for n in mod.__all__:
+        obj = getattr(mod, n)  # every listed name exists
+        if inspect.ismodule(obj):  # a namespace such as jaxss.io.atomic: its public functions
+            for m, f in vars(obj).items():
+                if inspect.isfunction(f) and not m.startswith("_") and f.__module__ == obj.__name__:
+                    yield f"{n}.{m}", f
+        else:
+            yield n, obj
+
+
+def _doc_problem(obj) -> str | None:
+    """Why `obj`'s docstring falls short: missing, or parameters that it neither lists under Args nor names."""
+    if not (inspect.isfunction(obj) or inspect.isclass(obj) or hasattr(obj, "lower")):
+        return None  # constants and tables
+    doc = inspect.getdoc(obj) or ""
+    if not doc.strip() or (inspect.isclass(obj) and doc == inspect.getdoc(type(obj))):
+        return "no docstring"
+    if inspect.isclass(obj):
+        return None
+    try:
+        params = [p for p in inspect.signature(obj).parameters if p not in ("self", "cls")]
+    except (TypeError, ValueError):
+        return None
+    if not params or "Args:" in doc:
+        return None
+    if "\n" in doc.strip():
+        return "no Args: section"
+    unnamed = [p for p in params if p not in doc]  # a one-line docstring names every parameter
+    return f"one line that does not name {unnamed}" if unnamed else None
+
+
 @pytest.mark.parametrize("package", PUBLIC)
 def test_public_names_are_listed_and_documented(package):
     mod = importlib.import_module(f"jaxss.{package}")
     assert mod.__doc__ and mod.__doc__.strip(), f"jaxss.{package} has no module docstring"
-    names = getattr(mod, "__all__", None)
-    assert names, f"jaxss.{package} has no __all__"
-    missing = []
-    for n in names:
-        obj = getattr(mod, n)  # every listed name exists
-        if inspect.isfunction(obj) or inspect.isclass(obj) or hasattr(obj, "lower"):
-            doc = inspect.getdoc(obj) or ""
-            if not doc.strip() or (inspect.isclass(obj) and doc == inspect.getdoc(type(obj))):
-                missing.append(n)
-                continue
-            fn = inspect.unwrap(obj) if inspect.isfunction(obj) else obj
-            if inspect.isfunction(fn) or hasattr(obj, "lower"):
-                try:
-                    params = list(inspect.signature(obj).parameters)
-                except (TypeError, ValueError):
-                    params = []
-                # a function with parameters documents them: an Args section, or one line that names them all
-                if params and "Args:" not in doc and "\n" in doc.strip():
-                    missing.append(f"{n} (no Args: section)")
+    assert getattr(mod, "__all__", None), f"jaxss.{package} has no __all__"
+    missing = [f"{n} ({p})" for n, obj in _public_objects(package) if (p := _doc_problem(obj))]
     assert not missing, f"jaxss.{package}: undocumented {missing}"
+
+
+def test_the_docstring_check_can_fail():
+    def bare(x, y):
+        pass
+
+    def one_line(x, y):
+        """Adds x."""
+
+    def two_lines(x):
+        """Does a thing.
+
+        At length."""
+
+    def good(x, y):
+        """The sum of `x` and `y`."""
+
+    assert _doc_problem(bare) == "no docstring"
+    assert _doc_problem(one_line) == "one line that does not name ['y']"
+    assert _doc_problem(two_lines) == "no Args: section"
+    assert _doc_problem(good) is None
 
 
 def test_every_module_imports_in_a_fresh_interpreter_in_stage_order():
@@ -198,8 +235,8 @@ def test_the_top_level_keeps_its_names():
     for n in jaxss.__all__:
         assert getattr(jaxss, n) is not None
     # every name `import jaxss` offered before the stages had packages (notebooks and configs use them)
-    before = """METHODS VARIANTS Camera Effects Hit Light Material Object SampleCache Scene SceneError Texture TraceConfig
-    any_hit budget_threshold budget_threshold_time build_camera_tiles build_geometry camera_closest_hit closest_hit
-    closest_hit_bruteforce compile_scene derive_effects get_scene list_builtins load_scene prepare psnr reference
-    render_grid render_method render_samples render_sas score ssim""".split()
+    before = """METHODS VARIANTS Camera Effects Hit Light Material Object SampleCache Scene SceneError Texture
+    TraceConfig any_hit budget_threshold budget_threshold_time build_camera_tiles build_geometry camera_closest_hit
+    closest_hit closest_hit_bruteforce compile_scene derive_effects get_scene list_builtins load_scene prepare psnr
+    reference render_grid render_method render_samples render_sas score ssim""".split()
     assert set(before) <= set(jaxss.__all__)

@@ -21,6 +21,7 @@ from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, get_scene, list_builtins
 from jaxss.study import sweep, write_maps, write_report
+from jaxss.trace import status_names
 
 
 def _positive_int(name):
@@ -129,17 +130,26 @@ def cmd_render(args) -> int:
     prep = prepare(scene, args.width, args.height)
     budget = None
     if method == "sas" and args.rays_per_pixel is not None:
-        rb = budget_threshold(prep, args.rays_per_pixel, params["variant"], params["measure"])
+        rb = budget_threshold(
+            prep, args.rays_per_pixel, params["variant"], params["measure"], params["normal_angle_deg"]
+        )
         if not rb.reachable:
             raise ValueError(
                 f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
                 f"threshold ({rb.floor:.3f})"
             )
         params["tau"] = rb.tau
+        # rays_per_pixel: what the chosen threshold traces; rays_per_pixel_budget: what was asked for
         budget = {"rays_per_pixel_budget": args.rays_per_pixel, **rb._asdict()}
+        budget["status"] = status_names(rb.status)
     if method == "sas" and args.time_per_frame is not None:
         tb = budget_threshold_time(
-            prep, args.time_per_frame, params["variant"], params["measure"], repeats=max(args.repeats, 1)
+            prep,
+            args.time_per_frame,
+            params["variant"],
+            params["measure"],
+            params["normal_angle_deg"],
+            repeats=max(args.repeats, 1),
         )
         if not tb.reachable:
             raise ValueError(
@@ -147,8 +157,9 @@ def cmd_render(args) -> int:
                 f"any threshold ({tb.seconds:.3f} s per frame here)"
             )
         params["tau"] = tb.tau
-        budget = {"seconds_per_frame_budget": args.time_per_frame, **tb._asdict()}
-        budget["runs"] = [r._asdict() for r in tb.runs]  # every real run of the search: tau, blocks, seconds
+        budget = {"seconds_per_frame": args.time_per_frame, **{k: v for k, v in tb._asdict().items() if k != "runs"}}
+        budget["status"] = status_names(tb.status)
+        budget["calibration_runs"] = [list(r) for r in tb.runs]  # every real run: [tau, blocks, seconds]
     result = render_method(prep, method, repeats=args.repeats, **params)
     rec = _render_record(args.scene, prep, result, result.method)
     rec["stage_seconds"] = result.stage_seconds

@@ -7,6 +7,8 @@ frame and SSIM / PSNR against the scene's reference (jittered, cached on disk af
 from __future__ import annotations
 
 import os
+import sys
+import time
 from pathlib import Path
 
 from jaxss import metrics
@@ -47,18 +49,43 @@ def run_demo(
     out = Path(out)
     if study is not None and not Path(study).exists():
         raise ValueError(f"{study}: the study config is missing (the demo runs its smoke mode)")
-    scene = get_scene(scene_name)
-    prep = prepare(scene, size, size)
-    ref = reference(prep, spp=ref_spp)
     runs = [
         ("grid 1 spp", "grid", {"spp": 1}),
         ("grid 16 spp", "grid", {"spp": 16}),
         ("SAS both (default tau)", "sas", {"variant": "both"}),
         ("SAS features (default tau)", "sas", {"variant": "features"}),
     ]
+    steps = 2 + len(runs) + (study is not None)
+    t0 = time.perf_counter()
+
+    last = [0]
+
+    def say(step, text, end="\n"):
+        """One progress line on stderr; end="" keeps the line open, to be overwritten by the next one."""
+        line = f"[{step}/{steps}] {text} ({time.perf_counter() - t0:.0f} s)"
+        sys.stderr.write("\r" + line.ljust(last[0]) + end)
+        sys.stderr.flush()
+        last[0] = len(line) if end == "" else 0
+
+    say(1, f"loading and preparing `{scene_name}` at {size}x{size}", end="")
+    scene = get_scene(scene_name)
+    prep = prepare(scene, size, size)
+    say(1, f"prepared `{scene_name}`: {prep.host.n_triangles} triangles, effects {prep.effects.record()}")
+
+    def ref_progress(done, total):
+        say(2, f"reference: rendering jittered {total} spp, {done}/{total} samples per pixel", end="")
+
+    ref = reference(prep, spp=ref_spp, progress=ref_progress)
+    say(2, f"reference: jittered {ref_spp} spp, {'read from' if ref.cached else 'written to'} {ref.path}")
     rows = []
-    for label, method, params in runs:
+    for k, (label, method, params) in enumerate(runs):
+        say(3 + k, f"{label}: compiling, then {repeats} timed frames", end="")
         res = render_method(prep, method, repeats=repeats, **params)
+        say(
+            3 + k,
+            f"{label}: {res.rays_per_pixel:.2f} rays/pixel, {res.run_seconds:.3f} s/frame, status "
+            f"{', '.join(res.status_names) or 'ok'}",
+        )
         stem = f"{scene_name}_{method}" + (f"{params['spp']}" if method == "grid" else f"_{params['variant']}")
         path = out / f"{stem}.png"
         atomic.write_png(path, to_uint8(res.image))
@@ -97,6 +124,7 @@ def run_demo(
                 + ", ".join(f"![]({m})" for m in maps)
             )
     if study is not None:
+        say(steps, f"the smoke `{Path(study).stem}` study on `{scene_name}`")
         results = sweep(study, out / "study", smoke=True, scenes=[scene_name])
         study_report = write_report(results)
         lines += [

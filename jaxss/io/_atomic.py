@@ -11,6 +11,18 @@ import numpy as np
 
 
 def write_bytes(path, data: bytes) -> Path:
+    """Write `data` to `path` whole or not at all: a temporary file in the same folder, synced, then renamed.
+
+    Args:
+        path: the file to write (its folder is created).
+        data: the bytes.
+
+    Returns:
+        `path` as a `Path`.
+
+    Raises:
+        OSError: the folder or file cannot be written (no temporary file is left behind).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -28,14 +40,17 @@ def write_bytes(path, data: bytes) -> Path:
 
 
 def write_text(path, text: str) -> Path:
+    """`write_bytes` of `text` encoded as UTF-8 to `path`."""
     return write_bytes(path, text.encode("utf-8"))
 
 
 def write_json(path, obj) -> Path:
+    """`write_text` of `obj` as indented JSON to `path` (NumPy scalars and arrays become numbers and lists)."""
     return write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
 
 
 def write_png(path, image_uint8: np.ndarray) -> Path:
+    """`write_bytes` of `image_uint8` ([H, W] or [H, W, 3] uint8) encoded as PNG to `path`."""
     import io
 
     from PIL import Image
@@ -46,6 +61,7 @@ def write_png(path, image_uint8: np.ndarray) -> Path:
 
 
 def write_npz(path, **arrays) -> Path:
+    """`write_bytes` of the named `arrays` as a compressed NumPy ``.npz`` archive to `path`."""
     import io
 
     buf = io.BytesIO()

@@ -33,6 +33,7 @@ def commit() -> str:
 
 
 def device() -> str:
+    """The first JAX device, as ``platform:kind`` (and the processor on the CPU)."""
     d = jax.devices()[0]
     kind = getattr(d, "device_kind", d.platform)
     cpu = platform.processor() or platform.machine()
@@ -40,9 +41,11 @@ def device() -> str:
 
 
 def record() -> dict:
+    """``{"device", "jax", "commit"}``: what every record and benchmark line carries."""
     return {"device": device(), "jax": jax.__version__, "commit": commit()}
 
 
 def banner() -> str:
+    """`record` as one line: ``device ... | jax ... | commit ...``."""
     r = record()
     return f"device {r['device']} | jax {r['jax']} | commit {r['commit']}"

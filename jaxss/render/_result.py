@@ -28,11 +28,14 @@ class RenderResult:
             only the camera rays the real run traces (``primary``).
         rays_per_pixel: camera rays per pixel.
         density: [H, W] camera rays per pixel.
-        compile_seconds: compile and warm-up time apart from the timed frames; None when not timed.
+        compile_seconds: time outside the timed frames: the compile of the program (uniform samplers), or the
+            warm-up frame less a median frame (SAS, whose stages compile on first use; the whole warm-up frame
+            when no frame is timed); None when not timed.
         run_seconds: median time per frame; None when not timed (NaN when no frame was timed: repeats = 0).
         run_seconds_all: every timed frame's seconds.
         stage_seconds: median seconds per stage (``frame`` at least, for timed results).
-        status: OR of `jaxss.trace.Status` bits over every ray of the frame (0 = all answered exactly).
+        status: OR of `jaxss.trace.Status` bits over every ray of the frame: camera, shadow and secondary rays,
+            and for SAS pass 1 and the refinement (0 = all answered exactly).
         maps: per-pixel maps beside the image (SAS: ``flags`` [H, W, 4], ``tests`` [7, H, W, 4], ``obj``).
         extra: method-specific numbers (pair capacity, flagged fraction, refinement calls, ...).
     """

@@ -30,6 +30,7 @@ from jaxss.trace import (
     plan_pair_capacity,
     ray_directions,
     real_dtype,
+    status_or,
 )
 
 
@@ -95,7 +96,7 @@ def trace_blocks(
     counts = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
     n_valid = jnp.sum(keep, dtype=jnp.int32)
     rays = res.counts._replace(primary=n_valid)
-    status = jnp.max(jnp.where(keep, res.status, 0))
+    status = status_or(jnp.where(keep, res.status, 0))
     return sums, counts, rays, status
 
 
@@ -128,6 +129,7 @@ def render_samples(
     config: ShadeConfig = ShadeConfig(),
     samples_per_call: int = 4,
     repeats: int = 1,
+    progress=None,
 ) -> RenderResult:
     """Render with `n_samples` samples per pixel and a box filter (the mean of the samples).
 
@@ -143,6 +145,8 @@ def render_samples(
         config: static shading settings.
         samples_per_call: samples per pixel traced by one call of the compiled program.
         repeats: timed passes after the warm-up (0: none; `run_seconds` is then NaN).
+        progress: ``progress(samples_done, samples)`` is called after each call of the warm-up pass (for long
+            renders such as references); None: silent.
 
     Returns:
         A `RenderResult` with ``method={}`` (the sampling methods fill it in), density S everywhere.
@@ -185,11 +189,17 @@ def render_samples(
     # (references), which bounds memory.
     cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in starts} if s <= 64 else None
 
+    passes = []
+
     def run_all():
         outs = []
         for i0 in starts:
             xy, bt, pix = cached[i0] if cached is not None else group(i0)
             outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw))
+            if progress is not None and not passes:
+                jax.block_until_ready(outs[-1])
+                progress(min(i0 + chunk, s), s)
+        passes.append(len(outs))
         return outs
 
     t0 = time.perf_counter()

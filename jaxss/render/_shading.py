@@ -26,7 +26,7 @@ from jaxtyping import Array, Float, Int
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
 from jaxss.scene import MaterialKind, TextureKind
-from jaxss.trace import Hit, TraceConfig, any_hit, closest_hit, offset_origin
+from jaxss.trace import Hit, TraceConfig, any_hit, closest_hit, offset_origin, status_or
 
 # Device codes of the material and texture kinds (plain ints: jnp compares against them).
 _UNLIT, _PHONG, _MIRROR, _GLASS = (int(MaterialKind[k]) for k in ("UNLIT", "PHONG", "MIRROR", "GLASS"))
@@ -156,13 +156,15 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
 def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
     """Lambert + Blinn-Phong from every light, with shadow rays where the light casts shadows.
 
-    Returns (rgb [N, 3], shadow_mask [N] int, shadow rays traced).
+    Returns (rgb [N, 3], shadow_mask [N] int, shadow rays traced, status [N]: the OR of the shadow rays'
+    `Status` bits of each ray).
     """
     n = d.shape[0]
     rgb = jnp.zeros((n, 3), d.dtype)
     mask = jnp.zeros((n,), jnp.int32)
+    status = jnp.zeros((n,), jnp.int32)
     if not effects.lit or effects.n_lights == 0:
-        return rgb, mask, jnp.int32(0)
+        return rgb, mask, jnp.int32(0), status
     lit_here = s.found & ((s.kind == _PHONG) | (s.kind == _MIRROR) | (s.kind == _GLASS))
     per_light = []
     for i in range(effects.n_lights):
@@ -190,9 +192,10 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
             dd.append(l_dir)
             aa.append(facing)
         act = jnp.concatenate(aa)
-        occ, _ = any_hit(
+        occ, occ_status = any_hit(
             dev.geom, jnp.concatenate(oo), jnp.concatenate(dd), jnp.concatenate(tt), act, config=config.trace
         )
+        status = status_or(occ_status.reshape(len(shadow_lights), n), axis=0)
         n_shadow = jnp.sum(act, dtype=jnp.int32)
         for k, i in enumerate(shadow_lights):
             blocked[i] = occ[k * n : (k + 1) * n]
@@ -207,7 +210,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         c = (diff + dev.mat_specular[s.mat] * spec[..., None]) * (dev.light_color[i] * atten[..., None])
         rgb = rgb + jnp.where(vis[..., None], c, 0.0)
         mask = mask | jnp.where(s.found & ~vis, 1 << i, 0)
-    return rgb, mask, n_shadow
+    return rgb, mask, n_shadow, status
 
 
 def _fresnel_refract(d, n, eta):
@@ -286,8 +289,9 @@ def shade(
         of, df, wf, af = flat(o), flat(d), flat(w), flat(alive)
         hf = jax.tree.map(flat, hits)
         s = _surface(dev, effects, of, df, hf)
-        direct, smask, ns = _direct(dev, effects, s, df, config)
+        direct, smask, ns, shadow_status = _direct(dev, effects, s, df, config)
         n_shadow = n_shadow + ns
+        status = status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
         amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
         unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
         local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
@@ -353,7 +357,7 @@ def shade(
         cd = jnp.concatenate(children_d)
         ca = jnp.concatenate(children_a)
         h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
-        status = status | jnp.max(h.status.reshape(-1, n), axis=0)
+        status = status | status_or(h.status.reshape(-1, n), axis=0)
         m = co.shape[0] // n  # streams of the next level
         for j, kd in enumerate(kinds):
             a_j = children_a[j]

@@ -37,6 +37,8 @@ class Reference(NamedTuple):
         path: the cache file (written or read).
         cached: whether it was read from the cache.
         cache_problem: why an existing cache entry could not be read and was rendered anew (None: no problem).
+        status: `jaxss.trace.Status` bits over every ray of the reference (None: read from a cache entry
+            written before statuses were stored).
     """
 
     image: np.ndarray
@@ -45,6 +47,7 @@ class Reference(NamedTuple):
     path: Path
     cached: bool
     cache_problem: str | None = None
+    status: int | None = 0
 
 
 def cache_dir() -> Path:
@@ -79,7 +82,7 @@ def scene_key(prep: Prepared) -> str:
 
 
 def reference(
-    prep: Prepared, spp: int = REFERENCE_SPP, seed: int = REFERENCE_SEED, use_cache: bool = True
+    prep: Prepared, spp: int = REFERENCE_SPP, seed: int = REFERENCE_SEED, use_cache: bool = True, progress=None
 ) -> Reference:
     """The scene's reference: the jittered sampler at `spp` samples per pixel, cached on disk.
 
@@ -91,6 +94,7 @@ def reference(
         spp: samples per pixel (a perfect square up to 256).
         seed: the jitter seed.
         use_cache: read and write the cache under `cache_dir()` (False: always render, write nothing).
+        progress: ``progress(samples_done, spp)`` while a reference is rendered (not called for a cached one).
 
     Returns:
         The `Reference`.
@@ -101,15 +105,22 @@ def reference(
     if use_cache and path.exists():
         try:
             with np.load(path) as z:
-                return Reference(z["image"], z["linear"], z["obj"], path, True)
+                status = int(z["status"]) if "status" in z.files else None
+                return Reference(z["image"], z["linear"], z["obj"], path, True, None, status)
         except (OSError, ValueError, KeyError) as exc:
             problem = f"{path}: unreadable cached reference ({type(exc).__name__}: {exc}); rendering it anew"
             print(f"jaxss: warning: {problem}", file=sys.stderr)
-    r = render_jittered(prep, spp=spp, seed=seed, repeats=0)
+    r = render_jittered(prep, spp=spp, seed=seed, repeats=0, progress=progress)
     obj = centre_object_ids(prep)
     if use_cache:
-        atomic.write_npz(path, image=r.image.astype(np.float32), linear=r.linear.astype(np.float32), obj=obj)
-    return Reference(r.image, r.linear, obj, path, False, problem)
+        atomic.write_npz(
+            path,
+            image=r.image.astype(np.float32),
+            linear=r.linear.astype(np.float32),
+            obj=obj,
+            status=np.int32(r.status),
+        )
+    return Reference(r.image, r.linear, obj, path, False, problem, r.status)
 
 
 def centre_object_ids(prep: Prepared) -> np.ndarray:

@@ -48,7 +48,7 @@ def render_grid(prep: Prepared, spp: int = 1, repeats: int = 5, **render_kw) -> 
     return dataclasses.replace(r, method={"name": "grid", "spp": spp})
 
 
-def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int = 5) -> RenderResult:
+def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int = 5, progress=None) -> RenderResult:
     """The jittered sampler: one keyed uniform sample per stratum of the n x n grid, box filter.
 
     Args:
@@ -56,6 +56,7 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
         spp: samples per pixel, a perfect square from 1 to 256.
         seed: the jitter seed.
         repeats: timed frames after the warm-up (median reported).
+        progress: ``progress(samples_done, spp)`` during the warm-up pass (see `render_samples`).
 
     Returns:
         `RenderResult` with ``method={"name": "jittered", "spp": spp, "seed": seed}``.
@@ -64,5 +65,5 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
         ParamError: a bad `spp`.
     """
     fn = jittered_offsets(prep.width, prep.height, spp, seed)
-    r = render_samples(prep, fn, n_samples=spp, repeats=repeats, samples_per_call=4)
+    r = render_samples(prep, fn, n_samples=spp, repeats=repeats, samples_per_call=4, progress=progress)
     return dataclasses.replace(r, method={"name": "jittered", "spp": spp, "seed": seed})

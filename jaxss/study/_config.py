@@ -63,7 +63,16 @@ def method_keys(name: str) -> list[str]:
 
 
 def check_scenes(scenes, key: str, where: str = ""):
-    """Raise `ConfigError` unless every entry is a built-in scene name or a ``.toml`` path."""
+    """Check scene names of a config or a command line.
+
+    Args:
+        scenes: the names (built-in scene names or ``.toml`` paths).
+        key: the config key or option they came from (named in the message).
+        where: a prefix of the message (the config file).
+
+    Raises:
+        ConfigError: an entry is neither a built-in scene nor a ``.toml`` path.
+    """
     for s in scenes:
         if s not in BUILTIN_SCENES and not str(s).endswith(".toml"):
             raise ConfigError(f"{where}{key}: unknown scene {s!r} (known: {', '.join(BUILTIN_SCENES)})")
@@ -124,6 +133,28 @@ def _validate(cfg: dict, path: Path):
                     METHODS[name].param(k).parse(x)
                 except ParamError as exc:
                     raise err(f"study.methods[{i}].{k}", exc.problem) from None
+    # the values that replace or cross a method's axes are checked by the same schemas
+    for table in ("fixed", "smoke"):
+        seeds = cfg.get(table, {}).get("seeds")
+        if seeds is not None:
+            _check_list(err, f"{table}.seeds", seeds, METHODS["sas"].param("seed"))
+    for key in ("tau", "spp"):
+        values = cfg.get("smoke", {}).get(key)
+        if values is None:
+            continue
+        for m in methods:
+            if key in m:
+                _check_list(err, f"smoke.{key}", values, METHODS[m["name"]].param(key))
+
+
+def _check_list(err, key: str, values, param):
+    if not isinstance(values, list) or not values:
+        raise err(key, f"expected a non-empty list of values, got {values!r}")
+    for x in values:
+        try:
+            param.parse(x)
+        except ParamError as exc:
+            raise err(key, exc.problem) from None
 
 
 def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> list[dict]:
@@ -160,6 +191,7 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                         **dict(zip(keys, values, strict=True)),
                     }
                     if m["name"] == "sas":
+                        run.setdefault("variant", METHODS["sas"].param("variant").default)
                         run.setdefault("measure", fixed.get("measure", "max_channel"))
                         if "tau" in run and not uses_tau(run):
                             run["tau"] = None  # the threshold does nothing here: one run, not one per tau

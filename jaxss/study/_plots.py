@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.io import atomic
-from jaxss.study._rows import MATCH_TOLERANCE, _variant_key, label, pareto
+from jaxss.study._rows import MATCH_TOLERANCE, _variant_key, label, pareto, series_name
 
 
 def _series(rows):
@@ -24,15 +24,10 @@ def _series(rows):
     sas = [r for r in rows if r["run"]["method"] == "sas"]
     colours = {"geometry": "tab:blue", "color": "tab:orange", "both": "tab:green", "features": "tab:red"}
     groups = sorted(
-        {(r["run"]["variant"], r["run"].get("measure") or "max_channel") for r in sas},
-        key=lambda g: (_variant_key(g[0]), g[1]),
+        {(r["run"]["variant"], series_name(r["run"])) for r in sas}, key=lambda g: (_variant_key(g[0]), g[1])
     )
-    for v, meas in groups:
-        rs = sorted(
-            (r for r in sas if r["run"]["variant"] == v and (r["run"].get("measure") or "max_channel") == meas),
-            key=lambda r: r["rays_per_pixel"],
-        )
-        name = f"SAS {v}" + (f" ({meas})" if meas != "max_channel" else "")
+    for v, name in groups:
+        rs = sorted((r for r in sas if series_name(r["run"]) == name), key=lambda r: r["rays_per_pixel"])
         out.append((name, rs, dict(color=colours.get(v), marker="o", ls="-", ms=4)))
     return out
 

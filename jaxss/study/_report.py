@@ -76,6 +76,9 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
         lines += [f"- {r['run']['scene']}, {label(r['run'])}: {', '.join(row_status(r))}" for r in bad] + [""]
     else:
         lines += ["Status: every run answered every ray exactly (no status bit set in any row).", ""]
+    unknown = sum("reference_status" in r and r["reference_status"] is None for r in rows)
+    if unknown:
+        lines += [f"{unknown} rows' references were read from cache entries that hold no status.", ""]
     summary = [
         "## Summary",
         "",

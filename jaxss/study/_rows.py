@@ -43,9 +43,62 @@ def _rows(results: Path) -> tuple[list[dict], list[str]]:
 
 
 def row_status(row: dict) -> list[str]:
-    """The status names of a row (rows written before names were recorded hold the status word)."""
-    st = row.get("status") or []
-    return status_names(st) if isinstance(st, int) else [str(x) for x in st]
+    """The status names of a row: its run's, and its reference's and sample cache's, prefixed.
+
+    Args:
+        row: a result row (rows written before names were recorded hold the status word as an int).
+
+    Returns:
+        For example ``["pair_overflow", "reference: step_limit"]``; ``[]`` when every ray was answered exactly.
+    """
+
+    def names(st):
+        return status_names(st) if isinstance(st, int) else [str(x) for x in st or []]
+
+    out = names(row.get("status"))
+    out += [f"reference: {n}" for n in names(row.get("reference_status"))]
+    out += [f"sample cache: {n}" for n in names(row.get("cache_status"))]
+    return out
+
+
+# Parameters the labels name anyway (or that do not change a setting's curve: seeds are crossed, not plotted).
+_NAMED = ("spp", "variant", "tau", "measure", "seed")
+
+
+def setting_extras(run: dict) -> str:
+    """The run's other method parameters that differ from their defaults, as `` [jitter, normal_angle_deg 20]``.
+
+    Args:
+        run: a row's ``run`` record.
+
+    Returns:
+        ``""`` when every other parameter has its default (or the method is unknown).
+    """
+    from jaxss.sampling import METHODS
+
+    method = METHODS.get(run["method"])
+    if method is None:
+        return ""
+    parts = []
+    for p in method.params:
+        v = run.get(p.name)
+        if p.name in _NAMED or v is None or v == p.default:
+            continue
+        if p.kind is bool:
+            parts.append(p.name if v else f"no {p.name}")
+        elif p.kind is tuple:
+            parts.append(f"{p.name} {'+'.join(v)}")
+        else:
+            parts.append(f"{p.name} {v:g}" if isinstance(v, (int, float)) else f"{p.name} {v}")
+    return f" [{', '.join(parts)}]" if parts else ""
+
+
+def series_name(run: dict) -> str:
+    """The name of the curve a run belongs to: its method, SAS variant and measure, and `setting_extras`."""
+    if run["method"] == "sas":
+        meas = run.get("measure") or "max_channel"
+        return f"SAS {run['variant']}" + (f" ({meas})" if meas != "max_channel" else "") + setting_extras(run)
+    return f"{run['method']} (uniform)"
 
 
 def label(run: dict) -> str:
@@ -61,11 +114,13 @@ def label(run: dict) -> str:
     """
     if run["method"] == "sas":
         if run.get("tau") is None:  # a variant without the colour test: the threshold plays no part
-            return f"SAS {run['variant']}"
-        return f"SAS {run['variant']} tau={run['tau']:g}" + (
-            f" ({run['measure']})" if run.get("measure", "max_channel") != "max_channel" else ""
+            return f"SAS {run['variant']}" + setting_extras(run)
+        return (
+            f"SAS {run['variant']} tau={run['tau']:g}"
+            + (f" ({run['measure']})" if run.get("measure", "max_channel") != "max_channel" else "")
+            + setting_extras(run)
         )
-    return f"{run['method']} {run['spp']} spp"
+    return f"{run['method']} {run['spp']} spp" + setting_extras(run)
 
 
 def pareto(points: list[tuple[float, float]]) -> list[int]:
@@ -98,8 +153,9 @@ def cheapest_matches(rows: list[dict], tolerance: float = MATCH_TOLERANCE) -> di
 
     Returns:
         {'grid16': row or None, 'variants': {variant: row or None}, 'best': row or None}: the (first) 16-spp
-        grid row; per SAS variant, in `VARIANT_ORDER`, its fastest matching row (least ``run_seconds``); and
-        the fastest of those. Without a 16-spp grid row, 'variants' is empty and 'best' None.
+        grid row; per SAS variant (with its `setting_extras`), in `VARIANT_ORDER`, its fastest matching row
+        (least ``run_seconds``); and the fastest of those. Without a 16-spp grid row, 'variants' is empty and
+        'best' None.
     """
     g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
     grid16 = g16[0] if g16 else None
@@ -108,13 +164,19 @@ def cheapest_matches(rows: list[dict], tolerance: float = MATCH_TOLERANCE) -> di
         return out
     target = grid16["ssim"] - tolerance
     sas = [r for r in rows if r["run"]["method"] == "sas"]
-    for v in sorted({r["run"]["variant"] for r in sas}, key=_variant_key):
-        ok = [r for r in sas if r["run"]["variant"] == v and r["ssim"] >= target]
+    # a variant with other parameters off their defaults (normal angle, jitter, tests) is a variant of its own
+    for v in sorted({_variant_name(r["run"]) for r in sas}, key=_variant_key):
+        ok = [r for r in sas if _variant_name(r["run"]) == v and r["ssim"] >= target]
         out["variants"][v] = min(ok, key=lambda r: r["run_seconds"]) if ok else None
     found = [r for r in out["variants"].values() if r is not None]
     out["best"] = min(found, key=lambda r: r["run_seconds"]) if found else None
     return out
 
 
+def _variant_name(run: dict) -> str:
+    return run["variant"] + setting_extras(run)
+
+
 def _variant_key(v):
-    return (VARIANT_ORDER.index(v) if v in VARIANT_ORDER else len(VARIANT_ORDER), v)
+    base = v.split(" [")[0]
+    return (VARIANT_ORDER.index(base) if base in VARIANT_ORDER else len(VARIANT_ORDER), v)

@@ -101,9 +101,10 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     image, extra = res.image, {}
     if run["method"] == "sas":
         p = method.parse(params)
-        key = ("samples", p["jitter"], p["seed"])  # the cache's samples are those of this jitter and seed
+        seed = p["seed"] if p["jitter"] else 0  # without jitter the seed moves no sample: one cache serves all
+        key = ("samples", p["jitter"], seed)
         if key not in cache:
-            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=p["seed"]))
+            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed))
         samples = cache[key]
         cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
         image = cached.image
@@ -113,6 +114,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
                 np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags)
             ),
             "cache_build_seconds": samples.build_seconds,
+            "cache_status": status_names(samples.status),
         }
     sc = metrics.score(image, ref.image, ref.obj)
     img = out_dir / "images" / f"{run_hash(run)}.png"
@@ -136,6 +138,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         "maps": maps,
         "reference_image": str(cache["ref_png"].relative_to(out_dir)),
         "status": status_names(res.status),
+        "reference_status": None if ref.status is None else status_names(ref.status),
         "density_mean": float(np.mean(res.density)),
         **extra,
     }

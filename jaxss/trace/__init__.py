@@ -13,7 +13,7 @@ from jaxss.trace._intersect import OFFSET_ULPS, RayPre, offset_origin, precomput
 from jaxss.trace._pad import MIN_BUCKET, bucket
 from jaxss.trace._precision import real_dtype
 from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, mask_hits
-from jaxss.trace._status import Status, status_names
+from jaxss.trace._status import Status, status_names, status_or
 from jaxss.trace._tiles import (
     ITEM,
     RAYS_PER_BLOCK,
@@ -67,5 +67,6 @@ __all__ = [
     "safe_inverse",
     "slab",
     "status_names",
+    "status_or",
     "triangle",
 ]

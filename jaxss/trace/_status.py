@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import enum
 
+import jax
+import jax.numpy as jnp
+
 
 class Status(enum.IntFlag):
     """Status bits of ray queries and the stages built on them (0 = every ray answered exactly).
@@ -40,3 +43,22 @@ def status_names(word) -> list[str]:
     if w < 0 or unknown:
         raise ValueError(f"status: bits {unknown or w:#x} of status word {w} name no Status flag")
     return [s.name.lower() for s in Status if w & s.value]
+
+
+def status_or(words, axis=None):
+    """The OR of status words over `axis` (all axes when None): a bit is set when any ray set it.
+
+    Use this, never a max, to combine statuses: the max of 1 (stack overflow) and 2 (step limit) is 2, which
+    drops the stack overflow.
+
+    Args:
+        words: an int32 array of status words.
+        axis: the axis (int) or axes (tuple) to combine.
+
+    Returns:
+        int32 array without those axes.
+    """
+    words = jnp.asarray(words, jnp.int32)
+    axes = tuple(range(words.ndim)) if axis is None else (axis,) if isinstance(axis, int) else tuple(axis)
+    axes = tuple(a % words.ndim for a in axes) if words.ndim else ()
+    return jax.lax.reduce(words, jnp.int32(0), jax.lax.bitwise_or, axes)

@@ -97,3 +97,26 @@ def test_cli_budget_mode(tmp_path, capsys):
     assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "1.00001", *size, "--out", str(bad)]) == 2
     assert "--rays-per-pixel" in capsys.readouterr().err
     assert not bad.exists()
+
+
+def test_the_main_job_writes_its_images_and_report_and_shows_progress(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "demo"
+    argv = ["demo", "--out", str(out), "--scene", "fence", "--size", "16", "--repeats", "1", "--ref-spp", "4"]
+    assert main([*argv, "--no-study"]) == 0
+    cap = capsys.readouterr()
+    report = (out / "report.md").read_text()
+    assert cap.out.startswith(report) and f"wrote {out / 'report.md'}" in cap.out
+    for label in ("grid 1 spp", "grid 16 spp", "SAS both (default tau)", "SAS features (default tau)"):
+        row = next(line for line in report.splitlines() if line.startswith(f"| {label} |"))
+        cells = [c.strip() for c in row.split("|")[1:-1]]
+        assert 1.0 <= float(cells[1]) <= 17.0 and 0.0 < float(cells[5]) <= 1.0 and cells[8] == "ok"
+        image = cells[9][len("![](") : -1]
+        assert (out / image).exists()
+    for name in ("fence_sas_both_flags.png", "fence_sas_both_density.png"):
+        assert (out / name).exists()
+    # progress: every step on stderr, the reference's samples as they are rendered
+    steps = [line for line in cap.err.replace("\r", "\n").splitlines() if line.startswith("[")]
+    assert {s.split("]")[0] + "]" for s in steps} == {f"[{k}/6]" for k in range(1, 7)}
+    assert any("reference: rendering jittered 4 spp, 4/4" in s for s in steps)
+    assert not list(out.rglob(".*.tmp"))

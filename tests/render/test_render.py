@@ -12,13 +12,14 @@ from jaxss.scene import get_scene, list_builtins
 
 @pytest.mark.parametrize("name", list_builtins())
 def test_every_builtin_scene_renders(name):
-    prep = prepare(get_scene(name), 24, 16)
+    # the size of the float32-against-float64 test (tests/render/test_precision.py): it reuses these programs
+    prep = prepare(get_scene(name), 64, 48)
     res = render_grid(prep, 1)
-    assert res.linear.shape == (16, 24, 3) and res.image.shape == (16, 24, 3)
+    assert res.linear.shape == (48, 64, 3) and res.image.shape == (48, 64, 3)
     assert np.all(np.isfinite(res.linear)) and np.all(res.linear >= 0)
     assert 0.0 <= res.image.min() and res.image.max() <= 1.0
     assert res.status == 0
-    assert res.rays["primary"] == 24 * 16
+    assert res.rays["primary"] == 64 * 48
     # Not a blank frame: the scene is in view.
     assert res.image.std() > 0.01
     assert (res.rays["shadow"] > 0) == prep.effects.any_shadows
@@ -40,3 +41,30 @@ def test_more_samples_converge_on_an_edge():
     i1, i4, i16 = (render_grid(prep, s).linear for s in (1, 4, 16))
     e1, e4 = np.abs(i1 - i16).mean(), np.abs(i4 - i16).mean()
     assert e4 < e1
+
+
+def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
+    """A traversal step limit hit by shadow rays alone is reported by the frame, never dropped."""
+    from jaxss import scene as primitives
+    from jaxss.render import ShadeConfig
+    from jaxss.sampling.sas import SASConfig, render_sas
+    from jaxss.scene import Camera, Light, Material, Object, Scene
+    from jaxss.trace import TraceConfig
+
+    v, f, uv, n = primitives.plane((10.0, 10.0))
+    floor = Object("floor", v, f, Material(color=(0.8, 0.8, 0.8)), uvs=uv, normals=n)
+    bv, bf, _, _ = primitives.box((1.0, 1.0, 1.0))
+    box = Object("box", primitives.apply_transform(primitives.transform_matrix(translate=(0, 0.5, 0)), bv)[0], bf)
+    scene = Scene(
+        "lit", Camera(position=(0, 4, 6), look_at=(0, 0, 0)), (floor, box), (Light("point", position=(0, 5, 0)),)
+    )
+    prep = prepare(scene, 16, 16)
+    ok = render_grid(prep, 1, repeats=0)
+    assert ok.status_names == [] and ok.rays["shadow"] > 0
+    # camera rays use the tile path (no step limit); only shadow rays traverse the BVH and can run out of steps
+    short = ShadeConfig(trace=TraceConfig(max_steps=2))
+    r = render_grid(prep, 1, repeats=0, config=short)
+    assert "step_limit" in r.status_names
+    s = render_sas(prep, config=SASConfig(shade=short), flags_override=np.zeros((16, 16, 4), bool), repeats=0)
+    assert "step_limit" in s.status_names  # from pass 1: nothing was refined
+    assert s.extra["refine_calls"] == 0

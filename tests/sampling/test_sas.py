@@ -22,7 +22,7 @@ from jaxss.sampling.sas import (
 )
 from jaxss.scene import Camera, Material, Object, Scene, get_scene
 
-W = H = 32
+W = H = 24  # the command-line tests' and the `measures` smoke study's size: they share programs
 
 
 @pytest.fixture(scope="module")

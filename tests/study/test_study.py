@@ -88,6 +88,9 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch):
         (SAS + "jiter = [true]\n", "study.methods[0].jiter: unknown key for sas (known: name, variant, tau, measure"),
         (BASE.replace("spp = [1]", "spp = [3]"), "study.methods[0].spp: the grid needs a perfect square"),
         (BASE.replace("[fixed]\n", '[fixed]\nmeasure = "hsv"\n'), "fixed.measure: unknown value 'hsv'"),
+        (BASE.replace("[fixed]\n", "[fixed]\nseeds = [1.5]\n"), "fixed.seeds: expected an integer"),
+        (SAS + "tau = [0.1]\n[smoke]\ntau = [-1]\n", "smoke.tau: must be >= 0"),
+        (BASE + "[smoke]\nspp = [5]\n", "smoke.spp: the grid needs a perfect square"),
     ],
 )
 def test_bad_configs_name_the_file_and_key(text, needle, tmp_path, capsys):

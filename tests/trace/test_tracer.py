@@ -272,3 +272,13 @@ def test_status_words_decode_to_names_and_unknown_bits_are_errors():
     assert [s.value for s in Status] == [1, 2, 4]  # one bit each, distinct
     with pytest.raises(ValueError, match="0x8"):
         status_names(8 | 1)
+
+
+def test_status_words_combine_by_or_never_by_max():
+    from jaxss.trace import status_or
+
+    words = jnp.asarray([[1, 0], [2, 0], [0, 4]], jnp.int32)
+    assert int(status_or(words)) == 7  # a max would give 4 and drop two bits
+    np.testing.assert_array_equal(np.asarray(status_or(words, axis=0)), [3, 4])
+    np.testing.assert_array_equal(np.asarray(status_or(words, axis=1)), [1, 2, 4])
+    assert int(status_or(jnp.zeros((0,), jnp.int32))) == 0

@@ -25,12 +25,14 @@ class RayBudget(NamedTuple):
         rays_per_pixel: the camera rays per pixel a real run at `tau` traces.
         reachable: whether any threshold fits the budget.
         floor: rays per pixel at the largest useful threshold (what the tau-independent tests flag).
+        status: `jaxss.trace.Status` bits of the pass-1 rays the flags were counted from.
     """
 
     tau: float
     rays_per_pixel: float
     reachable: bool
     floor: float
+    status: int = 0
 
 
 class TimeRun(NamedTuple):
@@ -50,6 +52,7 @@ class TimeBudget(NamedTuple):
         predicted_seconds: what the fitted line predicted for it.
         reachable: whether any threshold fits the budget.
         runs: every real run the search made, in order.
+        status: `jaxss.trace.Status` bits of the pass-1 rays the flags were counted from.
     """
 
     tau: float
@@ -57,6 +60,7 @@ class TimeBudget(NamedTuple):
     predicted_seconds: float
     reachable: bool
     runs: list[TimeRun]
+    status: int = 0
 
 
 def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: float):
@@ -69,6 +73,7 @@ def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: floa
     def flags_at(tau):
         return flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
 
+    flags_at.status = int(p1.status)
     return flags_at
 
 
@@ -111,10 +116,10 @@ def budget_threshold(
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
     floor = rpp(hi)
     if floor > rays_per_pixel:
-        return RayBudget(hi, floor, False, floor)
+        return RayBudget(hi, floor, False, floor, flags_at.status)
     lo_rpp = rpp(0.0)
     if lo_rpp <= rays_per_pixel:
-        return RayBudget(0.0, lo_rpp, True, floor)
+        return RayBudget(0.0, lo_rpp, True, floor, flags_at.status)
     lo = 0.0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
@@ -122,7 +127,7 @@ def budget_threshold(
             hi = mid
         else:
             lo = mid
-    return RayBudget(hi, rpp(hi), True, floor)
+    return RayBudget(hi, rpp(hi), True, floor, flags_at.status)
 
 
 def budget_threshold_time(
@@ -158,10 +163,12 @@ def budget_threshold_time(
         `TimeBudget`; its `seconds` are measured, never predicted.
 
     Raises:
-        ValueError: a budget that is not a positive time, or `rounds` < 1.
+        ValueError: a budget that is not a positive time, `repeats` < 1 (no timed frame), or `rounds` < 1.
     """
     if not seconds_per_frame > 0:
         raise ValueError(f"seconds_per_frame: the budget must be a positive time, got {seconds_per_frame!r}")
+    if repeats < 1 and timer is None:
+        raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
     flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
@@ -179,7 +186,7 @@ def budget_threshold_time(
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
     runs = [TimeRun(hi, blocks(hi), timer(hi))]
     if runs[0].seconds > seconds_per_frame:
-        return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs)
+        return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs, flags_at.status)
     b0 = blocks(0.0)
 
     def smallest_tau(max_blocks):
@@ -211,4 +218,4 @@ def budget_threshold_time(
             break
     # the smallest measured threshold within the budget (the floor is, so there is one)
     best = min((r for r in runs if r.seconds <= seconds_per_frame), key=lambda r: r.tau)
-    return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs)
+    return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs, flags_at.status)

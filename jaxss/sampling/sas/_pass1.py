@@ -13,7 +13,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxss.render import Prepared, display, shade_camera_blocks
 from jaxss.sampling.sas._config import SASConfig
-from jaxss.trace import image_blocks, plan_pair_capacity, real_dtype
+from jaxss.trace import image_blocks, plan_pair_capacity, real_dtype, status_or
 
 
 class Pass1(NamedTuple):
@@ -56,7 +56,7 @@ def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, 
         img(f.textured, False),
         img(f.normal, 0.0),
         rays,
-        jnp.max(jnp.where(pix >= 0, res.status, 0)),
+        status_or(jnp.where(pix >= 0, res.status, 0)),
     )
 
 

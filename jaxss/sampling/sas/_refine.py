@@ -13,7 +13,7 @@ from jaxss.render import Prepared, shade_camera_blocks
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, SASConfig
-from jaxss.trace import RAYS_PER_BLOCK, pair_capacity
+from jaxss.trace import RAYS_PER_BLOCK, pair_capacity, status_or
 
 
 class RefineCall(NamedTuple):
@@ -82,7 +82,7 @@ def _refine(
     rgb = res.rgb.reshape(capacity, QUADS_PER_BLOCK, 4, 3).mean(axis=2)
     c = res.counts
     rays = jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
-    status = jnp.max(jnp.where(jnp.repeat(ok.reshape(-1), 4), res.status, 0))
+    status = status_or(jnp.where(jnp.repeat(ok.reshape(-1), 4), res.status, 0))
     return quads, rgb, rays, status
 
 
