@@ -424,6 +424,7 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
         r = render_grid(prepare(_glass_scene(depth), 24, 24), 1)
         lin = np.asarray(r.linear)
         assert np.all(np.isfinite(lin)) and np.all(lin >= 0), depth
+        assert r.extra["dropped_branches"] == 0  # up to depth 2, four streams hold every branch
         imgs[depth], rays[depth] = lin, r.rays
     assert rays[0]["refraction"] == 0 and rays[0]["reflection"] == 0
     assert rays[2]["refraction"] > rays[1]["refraction"] > 0
@@ -436,6 +437,20 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
     # Fresnel weights sum to at most one along every path and glass itself emits nothing, so no pixel outgrows
     # the brightest surface, the unlit white wall (1.0)
     assert imgs[2].max() <= 1.0 + 1e-5
+
+
+def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
+    from jaxss.render import ShadeConfig
+    from jaxss.sampling import render_grid
+
+    prep = prepare(_glass_scene(3), 16, 16)  # level 2 would need 8 streams
+    four = render_grid(prep, 1, repeats=0)
+    eight = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=8))
+    assert four.extra["dropped_branches"] > 0 and eight.extra["dropped_branches"] == 0
+    # what four streams left out, eight streams traced: one secondary ray per dropped branch
+    traced = lambda r: r.rays["reflection"] + r.rays["refraction"]  # noqa: E731
+    assert traced(eight) - traced(four) >= four.extra["dropped_branches"]
+    assert np.all(eight.linear >= four.linear - 1e-6)  # a dropped branch only takes light away
 
 
 def test_total_internal_reflection_inside_glass_is_finite_and_reflects():

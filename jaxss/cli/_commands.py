@@ -172,11 +172,13 @@ def cmd_render(args) -> int:
         rec["maps"] = [p.name for p in write_maps(out, result)]
     atomic.write_json(out.with_suffix(".json"), rec)
     r = result.rays
+    n_dropped = result.extra.get("dropped_branches", 0)
+    dropped = f" (dropped at the stream limit: {n_dropped})" if n_dropped else ""
     print(
         f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
         f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
-        f"{r['refraction']} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | status "
-        f"{', '.join(result.status_names) or 'ok'} | {rec['device']}"
+        f"{r['refraction']}{dropped} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | "
+        f"status {', '.join(result.status_names) or 'ok'} | {rec['device']}"
     )
     return 0
 

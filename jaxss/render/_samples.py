@@ -211,6 +211,7 @@ def render_samples(
     cnt = sum(o[1] for o in outs)
     lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
     rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in RAY_KINDS}
+    dropped = int(sum(int(o[2].dropped) for o in outs))
     rays["total"] = sum(rays.values())
     status = 0
     for o in outs:
@@ -229,5 +230,5 @@ def render_samples(
         run_seconds_all=times,
         stage_seconds={"frame": run_s},
         status=status,
-        extra={"pair_capacity": cap, "samples_per_call": chunk},
+        extra={"pair_capacity": cap, "samples_per_call": chunk, "dropped_branches": dropped},
     )

@@ -9,7 +9,8 @@ shadow-ray traversal.
 The ray tree is unrolled level by level with fixed shapes. Level k holds up to `max_streams` ray streams per
 sample (a stream is one ray per sample with an RGB throughput weight); a glass hit splits a stream into a
 reflected and a refracted one. Where splitting would exceed `max_streams`, each stream follows only its
-heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level).
+heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level, and
+each dropped branch is counted in `RayCounts.dropped`).
 All streams of a level are traced in one batched query; inactive rays are compacted away by the tracer, so
 only live rays cost traversal. Rays that exhaust the depth contribute nothing (black), as in pbrt.
 """
@@ -53,12 +54,13 @@ class Features(NamedTuple):
 
 
 class RayCounts(NamedTuple):
-    """Rays actually traced, by kind (device scalars)."""
+    """Rays actually traced, by kind (device scalars), and the secondary rays dropped at the stream limit."""
 
     primary: Array
     shadow: Array
     reflection: Array
     refraction: Array
+    dropped: Array | int = 0  # glass splits beyond `ShadeConfig.max_streams`: the lighter branch, not traced
 
 
 def _dot(a, b):
@@ -276,6 +278,7 @@ def shade(
     n_shadow = jnp.int32(0)
     n_refl = jnp.int32(0)
     n_refr = jnp.int32(0)
+    n_dropped = jnp.int32(0)
     # Streams of the current level, stacked on a leading axis: [S, N, ...].
     o = origins[None]
     d = directions[None]
@@ -342,6 +345,7 @@ def shade(
             else:
                 # Follow the heavier branch only (see the module docstring).
                 take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
+                n_dropped = n_dropped + jnp.sum(refl_a & refr_a, dtype=jnp.int32)  # counted, never silent
                 children_o.append(jnp.where(take_t[..., None], t_org, r_org))
                 children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
                 children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
@@ -383,5 +387,5 @@ def shade(
         alive = ca.reshape(m, n)
         hits = jax.tree.map(lambda x, m=m: x.reshape((m, n) + x.shape[1:]), h)
     rgb = jnp.maximum(rgb, 0.0)
-    counts = RayCounts(jnp.int32(n), n_shadow, n_refl, n_refr)
+    counts = RayCounts(jnp.int32(n), n_shadow, n_refl, n_refr, n_dropped)
     return ShadeResult(rgb, feat, counts, status)

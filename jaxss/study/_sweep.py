@@ -127,6 +127,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         "rays_per_pixel": res.rays_per_pixel,
         "rays": res.rays,
         "flagged_fraction": res.extra.get("flagged_fraction"),
+        "dropped_branches": res.extra.get("dropped_branches"),
         "ssim": sc["ssim"],
         "psnr": sc["psnr"],
         "psnr_capped": sc["psnr_capped"],

@@ -111,3 +111,12 @@ def test_no_timed_frame_means_no_frame_time(fence16):
         r = render_method(fence16, name, repeats=0)
         assert math.isnan(r.run_seconds) and r.run_seconds_all == []
         assert r.compile_seconds > 0  # the warm-up frame's time is compile time, not a frame time
+
+
+def test_a_parameter_that_contradicts_the_static_config_is_an_error(fence16):
+    from jaxss.sampling.sas import SASConfig, render_sas
+
+    with pytest.raises(ParamError, match="seed: 3 contradicts config.seed = 7"):
+        render_sas(fence16, seed=3, config=SASConfig(jitter=True, seed=7), repeats=0)
+    with pytest.raises(ParamError, match="measure: 'luminance' contradicts config.measure = 'delta_e2000'"):
+        render_sas(fence16, measure="luminance", config=SASConfig(measure="delta_e2000"), repeats=0)

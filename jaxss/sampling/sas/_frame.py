@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxss.render import RAY_KINDS, Prepared, RenderResult
-from jaxss.sampling._params import Param, parse_params
+from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, VARIANTS, SASConfig, enabled_mask
@@ -70,7 +70,7 @@ class SASFrame(NamedTuple):
     flags: jax.Array  # [H, W, 4] bool
     tests: jax.Array  # [7, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
     comp: Compacted
-    rays2: jax.Array  # [4] refinement rays: primary, shadow, reflection, refraction
+    rays2: jax.Array  # [5] refinement rays: primary, shadow, reflection, refraction; and secondary rays dropped
     linear: jax.Array  # [H, W, 3]
     display: jax.Array  # [H, W, 3]
     status: int  # OR of `jaxss.trace.Status` bits over pass 1's and the refinement's rays
@@ -138,18 +138,24 @@ def render_sas(
         prep: the prepared scene.
         variant, tau, measure, normal_angle_deg, tests, jitter, seed: the method's parameters (`SAS_PARAMS`).
         repeats: timed frames after the warm-up (medians reported; 0: none, times are then NaN).
-        config: static settings that replace `measure`, `jitter` and `seed` (capacities, shading).
+        config: static settings (capacities, shading) whose `measure`, `jitter` and `seed` are used; giving
+            one of those parameters too, off its default and different from the config's, is an error.
         flags_override: [H, W, 4] flags to refine instead of the tests' (for tests and benchmarks).
 
     Returns:
         `RenderResult` with per-stage times, the flag and per-test maps, and the flagged fraction.
 
     Raises:
-        ParamError: a parameter of the wrong type or out of range.
+        ParamError: a parameter of the wrong type or out of range, or one that contradicts `config`.
     """
     given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
     given.update(jitter=jitter, seed=seed)
     p = parse_params("sas", SAS_PARAMS, given)
+    if config is not None:
+        defaults = {q.name: q.default for q in SAS_PARAMS}
+        for k in ("measure", "jitter", "seed"):
+            if p[k] != defaults[k] and p[k] != getattr(config, k):
+                raise ParamError(k, f"{p[k]!r} contradicts config.{k} = {getattr(config, k)!r}: give one of them")
     cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"])
     tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
     enabled = enabled_mask(p["variant"], p["tests"])
@@ -200,5 +206,6 @@ def render_sas(
             "flagged_quadrants": n_flag,
             "flagged_fraction": n_flag / (4 * h * w),
             "refine_calls": len(refine_plan(prep, out.comp, cfg)),
+            "dropped_branches": int(r1[4] + r2[4]),
         },
     )

@@ -27,7 +27,7 @@ class Pass1(NamedTuple):
     refract_obj: Int[Array, "H W"]  # ObjectID seen through the surface, -1 when none
     textured: Bool[Array, "H W"]
     normal: Float[Array, "H W 3"]  # shading normal facing the camera, 0 on background
-    rays: Int[Array, " 4"]  # rays traced: primary, shadow, reflection, refraction
+    rays: Int[Array, " 5"]  # rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
 
 
@@ -45,7 +45,7 @@ def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, 
     lin = img(res.rgb, 0.0)
     f = res.features
     c = res.counts
-    rays = jnp.stack([jnp.sum(pix >= 0, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
+    rays = jnp.stack([jnp.sum(pix >= 0, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
     return Pass1(
         lin,
         display(lin),

@@ -28,7 +28,7 @@ class Refined(NamedTuple):
     """What `refine` traced: per call, the quadrant ids [K, 16] and their mean colours [K, 16, 3]."""
 
     blocks: list  # [(quads [K, 16] int32, rgb [K, 16, 3]), ...], one entry per call
-    rays: jax.Array  # [4] rays traced: primary, shadow, reflection, refraction
+    rays: jax.Array  # [5] rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: int  # OR of `jaxss.trace.Status` bits over the rays of the flagged quadrants
 
 
@@ -81,7 +81,7 @@ def _refine(
     res = shade_camera_blocks(dev, tiles, frame, xy, btile, keep, effects, pair_capacity, config, valid_block)
     rgb = res.rgb.reshape(capacity, QUADS_PER_BLOCK, 4, 3).mean(axis=2)
     c = res.counts
-    rays = jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction])
+    rays = jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
     status = status_or(jnp.where(jnp.repeat(ok.reshape(-1), 4), res.status, 0))
     return quads, rgb, rays, status
 
@@ -127,7 +127,7 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
     Returns:
         `Refined`: the quadrant ids and mean colours per call, the rays traced and the status bits.
     """
-    outs, rays, status = [], jnp.zeros(4, jnp.int32), 0
+    outs, rays, status = [], jnp.zeros(5, jnp.int32), 0
     for start, cap, pcap in refine_plan(prep, comp, config):
         q, rgb, r, st = _refine(
             prep.dev,
