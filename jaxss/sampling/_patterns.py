@@ -60,10 +60,11 @@ def _mix32_device(x):
 
 
 def hash_uniform_device(seed: int, pixel, index, dim: int):
-    """The device twin of `hash_uniform`, bit for bit (usable inside `jit`; `seed` and `dim` static).
+    """The device twin of `hash_uniform`, bit for bit (usable inside `jit`; `dim` static).
 
     Args:
-        seed: the jitter seed.
+        seed: the jitter seed: a Python int, or a traced uint32 scalar (its low 32 bits), so one compiled
+            program serves every seed.
         pixel: int array of pixel numbers, broadcast against `index`.
         index: int array of sample indices.
         dim: 0 for x, 1 for y.
@@ -71,7 +72,8 @@ def hash_uniform_device(seed: int, pixel, index, dim: int):
     Returns:
         float32 values in [0, 1), the broadcast shape.
     """
-    h = _mix32_device(jnp.uint32(seed & 0xFFFFFFFF) ^ jnp.uint32((0x9E3779B9 * (dim + 1)) & 0xFFFFFFFF))
+    s = jnp.uint32(seed & 0xFFFFFFFF) if isinstance(seed, int) else jnp.asarray(seed).astype(jnp.uint32)
+    h = _mix32_device(s ^ jnp.uint32((0x9E3779B9 * (dim + 1)) & 0xFFFFFFFF))
     h = _mix32_device(h ^ pixel.astype(jnp.uint32))
     h = _mix32_device(h ^ (index.astype(jnp.uint32) * jnp.uint32(0x85EBCA6B)))
     return (h >> 8).astype(jnp.float32) * jnp.float32(1.0 / (1 << 24))

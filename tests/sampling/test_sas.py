@@ -120,8 +120,12 @@ def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_pr
     a = render_sas(shadows_prep, "both", config=cfg, repeats=0)
     b = render_sas(shadows_prep, "both", config=cfg, repeats=0)
     assert np.array_equal(a.image, b.image)
+    from jaxss.sampling.sas._refine import _refine
+
+    programs = _refine._cache_size()
     c = render_sas(shadows_prep, "both", config=SASConfig(jitter=True, seed=8), repeats=0)
     assert not np.array_equal(a.image, c.image)
+    assert _refine._cache_size() == programs  # the seed is traced: another seed compiles nothing
     _assert_cached_blend_equals(SampleCache(shadows_prep, cfg).render("both"), a)  # jittered samples cache too
     # All quadrants flagged with jitter = the 16-spp jittered sampler with the same seed, sample for sample.
     full = render_sas(shadows_prep, config=cfg, flags_override=np.ones((H, W, 4), bool), repeats=0)

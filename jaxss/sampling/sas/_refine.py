@@ -32,7 +32,7 @@ class Refined(NamedTuple):
     status: int  # OR of `jaxss.trace.Status` bits over the rays of the flagged quadrants
 
 
-def quadrant_ray_positions(qid, width: int, jitter: bool, seed: int):
+def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
     """The image-plane positions of the four refinement rays of quadrants.
 
     Ray k of quadrant (sx, sy) sits in cell (i, j) = (2 (sx > 0) + k % 2, 2 (sy > 0) + k // 2) of the pixel's
@@ -43,7 +43,7 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed: int):
         qid: [...] global quadrant ids pixel * 4 + q (>= 0).
         width: the image width (static).
         jitter: jitter inside the cells (static).
-        seed: the jitter seed (static).
+        seed: the jitter seed (an int, or a traced uint32 scalar).
 
     Returns:
         [..., 4, 2] positions in pixels, float32.
@@ -66,9 +66,10 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed: int):
     return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
 
 
-@partial(jax.jit, static_argnames=("effects", "capacity", "pair_capacity", "config", "width", "jitter", "seed"))
+# The seed is traced: one program per jitter setting serves every seed.
+@partial(jax.jit, static_argnames=("effects", "capacity", "pair_capacity", "config", "width", "jitter"))
 def _refine(
-    dev, tiles, frame, comp: Compacted, start, *, effects, capacity, pair_capacity, config, width, jitter, seed
+    dev, tiles, frame, comp: Compacted, start, seed, *, effects, capacity, pair_capacity, config, width, jitter
 ):
     quads = jax.lax.dynamic_slice_in_dim(comp.block_quads, start, capacity)  # [K, 16]
     btile = jax.lax.dynamic_slice_in_dim(comp.block_tile, start, capacity)
@@ -135,13 +136,13 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
             prep.frame,
             comp,
             jnp.int32(start),
+            jnp.uint32(config.seed & 0xFFFFFFFF),
             effects=prep.effects,
             capacity=cap,
             pair_capacity=pcap,
             config=config.shade,
             width=prep.width,
             jitter=config.jitter,
-            seed=config.seed,
         )
         outs.append((q, rgb))
         rays = rays + r
