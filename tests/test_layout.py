@@ -39,10 +39,6 @@ def _modules() -> dict[str, Path]:
 MODULES = _modules()
 
 
-def _is_package(name: str) -> bool:
-    return MODULES.get(name, Path()).name == "__init__.py"
-
-
 def _imports(name: str, path: Path) -> set[str]:
     """The jaxss modules that module `name` imports (a `from P import x` names P.x when that is a module)."""
     out = set()
@@ -50,11 +46,8 @@ def _imports(name: str, path: Path) -> set[str]:
         if isinstance(node, ast.Import):
             out |= {a.name for a in node.names if a.name.split(".")[0] == "jaxss"}
         elif isinstance(node, ast.ImportFrom):
-            if node.level:  # relative imports are not used in the house style; resolve them anyway
-                base = name.split(".")[: -node.level + (1 if _is_package(name) else 0) or None]
-                mod = ".".join(base + ([node.module] if node.module else []))
-            else:
-                mod = node.module or ""
+            assert not node.level, f"{name}: relative import (the house imports by absolute name)"
+            mod = node.module or ""
             if mod.split(".")[0] != "jaxss":
                 continue
             subs = {f"{mod}.{a.name}" for a in node.names if f"{mod}.{a.name}" in MODULES}
@@ -222,7 +215,8 @@ def test_the_docstring_check_can_fail():
     assert _doc_problem(good) is None
 
 
-def test_every_module_imports_in_a_fresh_interpreter_in_stage_order():
+def test_every_module_imports_in_a_fresh_interpreter():
+    # (the first import runs jaxss/__init__, which imports every stage; the stage order is checked above)
     order = sorted(
         (m for m in MODULES if m != "jaxss.cli.__main__"), key=lambda m: (STAGES.index(_stage(m) or "io"), m)
     )

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxss.sampling import METHODS
 from jaxss.study._sweep import read_rows
 from jaxss.trace import status_names
 
@@ -74,8 +75,6 @@ def setting_extras(run: dict) -> str:
     Returns:
         ``""`` when every other parameter has its default (or the method is unknown).
     """
-    from jaxss.sampling import METHODS
-
     method = METHODS.get(run["method"])
     if method is None:
         return ""

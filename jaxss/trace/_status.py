@@ -59,6 +59,5 @@ def status_or(words, axis=None):
         int32 array without those axes.
     """
     words = jnp.asarray(words, jnp.int32)
-    axes = tuple(range(words.ndim)) if axis is None else (axis,) if isinstance(axis, int) else tuple(axis)
-    axes = tuple(a % words.ndim for a in axes) if words.ndim else ()
-    return jax.lax.reduce(words, jnp.int32(0), jax.lax.bitwise_or, axes)
+    axes = range(words.ndim) if axis is None else [axis] if isinstance(axis, int) else axis
+    return jax.lax.reduce(words, jnp.int32(0), jax.lax.bitwise_or, tuple(a % words.ndim for a in axes))

@@ -20,7 +20,7 @@ from jaxss.sampling.sas._config import (
     SASConfig,
     enabled_mask,
 )
-from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, render_sas, sas_frame
+from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, method_record, render_sas, sas_frame
 from jaxss.sampling.sas._measures import (
     COLOR_MEASURES,
     LUMINANCE_FLOOR,
@@ -70,6 +70,7 @@ __all__ = [
     "luminance",
     "luminance_contrast",
     "max_channel",
+    "method_record",
     "pass1",
     "quadrant_ray_positions",
     "refine",

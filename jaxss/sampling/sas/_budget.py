@@ -64,7 +64,7 @@ class TimeBudget(NamedTuple):
 
 
 def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: float):
-    """Pass 1 once; returns tau -> flags [H, W, 4] (the quadrant tests only, no ray traced)."""
+    """Pass 1 once; returns (tau -> flags [H, W, 4], pass 1's status): the quadrant tests only, no ray traced."""
     parse_params("sas", SAS_PARAMS, dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg))
     enabled = jnp.asarray(enabled_mask(variant))
     ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
@@ -73,8 +73,7 @@ def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: floa
     def flags_at(tau):
         return flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
 
-    flags_at.status = int(p1.status)
-    return flags_at
+    return flags_at, int(p1.status)
 
 
 def budget_threshold(
@@ -107,7 +106,7 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
+    flags_at, status = _flags_at(prep, variant, measure, normal_angle_deg)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
@@ -116,10 +115,10 @@ def budget_threshold(
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
     floor = rpp(hi)
     if floor > rays_per_pixel:
-        return RayBudget(hi, floor, False, floor, flags_at.status)
+        return RayBudget(hi, floor, False, floor, status)
     lo_rpp = rpp(0.0)
     if lo_rpp <= rays_per_pixel:
-        return RayBudget(0.0, lo_rpp, True, floor, flags_at.status)
+        return RayBudget(0.0, lo_rpp, True, floor, status)
     lo = 0.0
     for _ in range(iterations):
         mid = 0.5 * (lo + hi)
@@ -127,7 +126,7 @@ def budget_threshold(
             hi = mid
         else:
             lo = mid
-    return RayBudget(hi, rpp(hi), True, floor, flags_at.status)
+    return RayBudget(hi, rpp(hi), True, floor, status)
 
 
 def budget_threshold_time(
@@ -171,7 +170,7 @@ def budget_threshold_time(
         raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    flags_at = _flags_at(prep, variant, measure, normal_angle_deg)
+    flags_at, status = _flags_at(prep, variant, measure, normal_angle_deg)
 
     def blocks(tau):
         return int(compact(prep, flags_at(tau)).n_blocks)
@@ -186,7 +185,7 @@ def budget_threshold_time(
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
     runs = [TimeRun(hi, blocks(hi), timer(hi))]
     if runs[0].seconds > seconds_per_frame:
-        return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs, flags_at.status)
+        return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs, status)
     b0 = blocks(0.0)
 
     def smallest_tau(max_blocks):
@@ -218,4 +217,4 @@ def budget_threshold_time(
             break
     # the smallest measured threshold within the budget (the floor is, so there is one)
     best = min((r for r in runs if r.seconds <= seconds_per_frame), key=lambda r: r.tau)
-    return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs, flags_at.status)
+    return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs, status)

@@ -22,8 +22,8 @@ from jaxss.render import Prepared, RenderResult
 from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._blend import blend_quadrants
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, SASConfig, enabled_mask
-from jaxss.sampling.sas._frame import SAS_PARAMS
+from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
+from jaxss.sampling.sas._frame import SAS_PARAMS, method_record
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants
@@ -82,12 +82,14 @@ class SampleCache:
         Raises:
             ParamError: a bad parameter.
         """
-        p = self._params(variant, tau, measure, normal_angle_deg, tests)
+        return self._flags(self._params(variant, tau, measure, normal_angle_deg, tests))
+
+    def _flags(self, p: dict):
         flags, _ = flag_quadrants(
             self.p1,
             jnp.float32(p["tau"]),
             jnp.float32(np.cos(np.radians(p["normal_angle_deg"]))),
-            jnp.asarray(enabled_mask(p["variant"], p["tests"])),
+            jnp.asarray(p["enabled"]),
             measure=p["measure"],
         )
         return flags
@@ -98,6 +100,7 @@ class SampleCache:
         p = parse_params("sas", SAS_PARAMS, given)
         if p["tau"] is None:
             p["tau"] = COLOR_MEASURES[p["measure"]].default_tau
+        p["enabled"] = enabled_mask(p["variant"], p["tests"])
         return p
 
     def render(
@@ -117,14 +120,10 @@ class SampleCache:
             `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``.
         """
         p = self._params(variant, tau, measure, normal_angle_deg, tests)
-        res = self.blend(self.flags(variant, tau, measure, normal_angle_deg, tests))
-        enabled = enabled_mask(p["variant"], p["tests"])
-        res.method.update(
-            variant=p["variant"],
-            tau=float(p["tau"]),
-            measure=p["measure"],
-            normal_angle_deg=p["normal_angle_deg"],
-            tests=[t for t, e in zip(TESTS, enabled, strict=True) if e],
+        res = self.blend(self._flags(p))
+        cfg = self.config
+        res.method = method_record(
+            p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["enabled"], cfg.jitter, cfg.seed
         )
         return res
 

@@ -119,6 +119,29 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times)
 
 
+def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed) -> dict:
+    """The `RenderResult.method` of an SAS setting: its parameters, `tau` resolved, the enabled tests by name.
+
+    Args:
+        variant, measure, normal_angle_deg, jitter, seed: the setting's parameters.
+        tau: the threshold used (the measure's default already filled in).
+        enabled: bool [7] over `TESTS`.
+
+    Returns:
+        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed"}``.
+    """
+    return {
+        "name": "sas",
+        "variant": variant,
+        "tau": float(tau),
+        "measure": measure,
+        "normal_angle_deg": normal_angle_deg,
+        "tests": [t for t, e in zip(TESTS, enabled, strict=True) if e],
+        "jitter": jitter,
+        "seed": seed,
+    }
+
+
 def render_sas(
     prep: Prepared,
     variant: str = "both",
@@ -181,16 +204,7 @@ def render_sas(
         raise RuntimeError(f"SAS traced {rays['primary']} camera rays for {n_flag} flagged quadrants")
     density = 1 + 4 * flags.sum(axis=-1).astype(np.int32)
     return RenderResult(
-        method={
-            "name": "sas",
-            "variant": p["variant"],
-            "tau": float(tau),
-            "measure": cfg.measure,
-            "normal_angle_deg": p["normal_angle_deg"],
-            "tests": [t for t, e in zip(TESTS, enabled, strict=True) if e],
-            "jitter": cfg.jitter,
-            "seed": cfg.seed,
-        },
+        method=method_record(p["variant"], tau, cfg.measure, p["normal_angle_deg"], enabled, cfg.jitter, cfg.seed),
         linear=np.asarray(out.linear),
         image=np.asarray(out.display),
         rays=rays,
