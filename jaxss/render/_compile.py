@@ -17,7 +17,7 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._effects import Effects, derive_effects
 from jaxss.scene import LightKind, Scene, TextureKind
-from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, real_dtype
+from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, real_dtype
 
 
 class DeviceScene(NamedTuple):
@@ -51,6 +51,7 @@ class DeviceScene(NamedTuple):
     ambient: Float[Array, " 3"]
     background: Float[Array, " 3"]
     scene_scale: Float[Array, ""]  # bounding-box diagonal, for scale-aware epsilons
+    light_tiles: tuple = ()  # per light: its `LightTiles` where `Effects.shadow_paths` says "light_tiles", else None
 
 
 @dataclass(frozen=True)
@@ -74,9 +75,12 @@ def _pad(x: np.ndarray, size: int, fill=0) -> np.ndarray:
 def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[DeviceScene, Effects, HostScene]:
     """Flatten the scene, build its BVH and upload everything (host side, once per scene).
 
+    Point lights that cast shadows also get their cube of cells (`jaxss.trace.build_light_tiles`, binned on
+    the device).
+
     Args:
         scene: the host scene.
-        config: the traversal settings the BVH must fit (leaf size, stack depth).
+        config: the traversal settings the BVH must fit (leaf size, stack depth) and the light-cell grid.
 
     Returns:
         (`DeviceScene` of traced arrays, the scene's static `Effects`, the `HostScene` kept on the host).
@@ -201,5 +205,11 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         background=jnp.asarray(f32(scene.background)),
         scene_scale=jnp.asarray(real_dtype()(np.linalg.norm(hi - lo))),
     )
+    effects = derive_effects(scene)
+    tiles = tuple(
+        build_light_tiles(vertices, faces_a, lt.position, config.light_grid) if path == "light_tiles" else None
+        for lt, path in zip(lights, effects.shadow_paths, strict=True)
+    )
+    dev = dev._replace(light_tiles=tiles)
     host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds)
-    return dev, derive_effects(scene), host
+    return dev, effects, host

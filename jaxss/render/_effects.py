@@ -9,14 +9,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from jaxss.scene import MaterialKind, Scene, TextureKind
+from jaxss.scene import LightKind, MaterialKind, Scene, TextureKind
 
 
 @dataclass(frozen=True)
 class Effects:
     """What a scene calls for; static for `jax.jit` (part of the compiled program).
 
-    shadows:     per light, whether it casts shadows (a shadow-ray traversal per True entry)
+    shadows:     per light, whether it casts shadows (a shadow-ray query per True entry)
+    shadow_paths: per light, how its shadow rays are traced: "light_tiles" (point lights: coherent bundles
+                 through the cells of a cube around the light), "bvh" (directional lights: the BVH any-hit
+                 query) or "none" (no shadow rays)
     reflection:  some material reflects (mirror, glass, or phong with reflectance > 0)
     refraction:  some material is glass
     depth:       secondary-ray levels traced: the scene's max_depth if it reflects or refracts, else 0
@@ -33,6 +36,7 @@ class Effects:
     textures: bool
     image_textures: bool
     lit: bool
+    shadow_paths: tuple[str, ...] = ()
 
     @property
     def any_shadows(self) -> bool:
@@ -48,6 +52,7 @@ class Effects:
         """The effects as a JSON-ready dict, for render records and reports."""
         return {
             "shadows": list(self.shadows),
+            "shadow_paths": list(self.shadow_paths),
             "reflection": self.reflection,
             "refraction": self.refraction,
             "depth": self.depth,
@@ -60,7 +65,8 @@ class Effects:
 def derive_effects(scene: Scene) -> Effects:
     """The effects `scene` calls for (SPEC section 2): only these are compiled and run.
 
-    Shadow rays only for lights that cast shadows onto lit materials; reflection and refraction levels only if
+    Shadow rays only for lights that cast shadows onto lit materials, towards point lights through the light's
+    cube of cells, towards directional lights through the BVH; reflection and refraction levels only if
     some material reflects or refracts, up to the scene's `max_depth`; texture lookups only for textured
     materials.
 
@@ -75,6 +81,10 @@ def derive_effects(scene: Scene) -> Effects:
     refract = any(m.refracts for m in mats)
     lit = any(m.code is not MaterialKind.UNLIT for m in mats) and len(scene.lights) > 0
     shadows = tuple(bool(light.shadows) and lit for light in scene.lights)
+    paths = tuple(
+        ("light_tiles" if light.code is LightKind.POINT else "bvh") if cast else "none"
+        for light, cast in zip(scene.lights, shadows, strict=True)
+    )
     return Effects(
         n_lights=len(scene.lights),
         shadows=shadows,
@@ -84,4 +94,5 @@ def derive_effects(scene: Scene) -> Effects:
         textures=any(m.texture is not None for m in mats),
         image_textures=any(m.texture is not None and m.texture.code is TextureKind.IMAGE for m in mats),
         lit=lit,
+        shadow_paths=paths,
     )

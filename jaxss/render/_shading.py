@@ -26,12 +26,12 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
+from jaxss.render._textures import texture as _texture
 from jaxss.scene import MaterialKind, TextureKind
-from jaxss.trace import Hit, TraceConfig, any_hit, closest_hit, offset_origin, status_or
+from jaxss.trace import EPS_LIGHT, Hit, TraceConfig, any_hit, closest_hit, light_occluded, offset_origin, status_or
 
 # Device codes of the material and texture kinds (plain ints: jnp compares against them).
 _UNLIT, _PHONG, _MIRROR, _GLASS = (int(MaterialKind[k]) for k in ("UNLIT", "PHONG", "MIRROR", "GLASS"))
-_CHECKER, _IMAGE = int(TextureKind.CHECKER), int(TextureKind.IMAGE)
 
 
 @dataclass(frozen=True)
@@ -74,40 +74,6 @@ def _normalize(v):
     return v * inv[..., None]
 
 
-def _texture(dev: DeviceScene, effects: Effects, mat, uv):
-    """Texel colour (linear RGB) at uv for material indices `mat`; 1 where the material has no texture."""
-    if not effects.textures:
-        return jnp.ones(uv.shape[:-1] + (3,), uv.dtype)
-    kind = dev.tex_kind[mat]
-    st = uv * dev.tex_scale[mat][..., None]
-    parity = (jnp.floor(st[..., 0]) + jnp.floor(st[..., 1])) % 2.0
-    checker = jnp.where((parity < 0.5)[..., None], dev.tex_a[mat], dev.tex_b[mat])
-    out = jnp.where((kind == _CHECKER)[..., None], checker, 1.0)
-    if effects.image_textures:
-        k = dev.tex_index[mat]
-        size = dev.image_size[k].astype(uv.dtype)  # (w, h)
-        fu = st[..., 0] - jnp.floor(st[..., 0])
-        fv = st[..., 1] - jnp.floor(st[..., 1])
-        # UV (0, 0) is the image's bottom-left; row 0 is its top. Bilinear, wrapping, no mip-maps.
-        x = fu * size[..., 0] - 0.5
-        y = (1.0 - fv) * size[..., 1] - 0.5
-        x0 = jnp.floor(x)
-        y0 = jnp.floor(y)
-        ax, ay = (x - x0)[..., None], (y - y0)[..., None]
-        w_i = dev.image_size[k, 0]
-        h_i = dev.image_size[k, 1]
-        xi0 = jnp.mod(x0.astype(jnp.int32), w_i)
-        yi0 = jnp.mod(y0.astype(jnp.int32), h_i)
-        xi1 = jnp.mod(xi0 + 1, w_i)
-        yi1 = jnp.mod(yi0 + 1, h_i)
-        img = dev.images
-        c00, c10 = img[k, yi0, xi0], img[k, yi0, xi1]
-        c01, c11 = img[k, yi1, xi0], img[k, yi1, xi1]
-        texel = (c00 * (1 - ax) + c10 * ax) * (1 - ay) + (c01 * (1 - ax) + c11 * ax) * ay
-        out = jnp.where((kind == _IMAGE)[..., None], texel, out)
-    return out
-
-
 class _Surface(NamedTuple):
     found: Array
     point: Array
@@ -119,6 +85,7 @@ class _Surface(NamedTuple):
     diffuse: Array
     textured: Array
     magnitude: Array  # [N, 3] per coordinate: max(|vertex coordinate|, triangle extent); scales the offset
+    tri: Array  # the hit triangle, -1 for none
 
 
 def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
@@ -152,7 +119,7 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
     # error for an origin near the plane (ulps of the triangle's extent seen from there).
     extent = jnp.max(jnp.max(tv, axis=-2) - jnp.min(tv, axis=-2), axis=-1, keepdims=True)
     mag = jnp.maximum(jnp.max(jnp.abs(tv), axis=-2), extent)
-    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag)
+    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag, hit.tri)
 
 
 def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
@@ -179,27 +146,39 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         cos_g = _dot(s.n_geo, l_dir)
         facing = lit_here & (cos_l > 0) & (cos_g > 0)
         per_light.append((l_dir, atten, cos_l, facing, jnp.sqrt(dist2), is_point))
-    # All shadow rays of this level in one batched any-hit query (one traversal loop, not one per light).
+    # Shadow rays towards point lights go through the light's cube of cells (one bundle per light); the others,
+    # and all of them under `TraceConfig.shadow_bvh`, in one batched BVH any-hit query.
     shadow_lights = [i for i in range(effects.n_lights) if effects.shadows[i]]
+    tc = config.trace
+    tiled = [i for i in shadow_lights if effects.shadow_paths[i] == "light_tiles" and not tc.shadow_bvh]
+    bvh_lights = [i for i in shadow_lights if i not in tiled]
     blocked = {}
     n_shadow = jnp.int32(0)
-    if shadow_lights:
-        origin = offset_origin(s.point, s.n_geo, s.magnitude)
+    origin = offset_origin(s.point, s.n_geo, s.magnitude) if shadow_lights else None
+    for i in tiled:
+        facing = per_light[i][3]
+        occ, _ = light_occluded(
+            dev.light_tiles[i], origin, s.tri, facing, rays_per_block=tc.light_block, chunk=tc.pair_chunk
+        )
+        blocked[i] = occ
+        status = status | dev.light_tiles[i].bins.status
+        n_shadow = n_shadow + jnp.sum(facing, dtype=jnp.int32)
+    if bvh_lights:
         oo, dd, tt, aa = [], [], [], []
-        for i in shadow_lights:
+        for i in bvh_lights:
             l_dir, _, _, facing, dist, is_point = per_light[i]
             # Point lights: stop just short of the light (relative epsilon); directional: unbounded.
-            tt.append(jnp.where(is_point, dist * (1.0 - 1e-5), jnp.inf))
+            tt.append(jnp.where(is_point, dist * (1.0 - EPS_LIGHT), jnp.inf))
             oo.append(origin)
             dd.append(l_dir)
             aa.append(facing)
         act = jnp.concatenate(aa)
         occ, occ_status = any_hit(
-            dev.geom, jnp.concatenate(oo), jnp.concatenate(dd), jnp.concatenate(tt), act, config=config.trace
+            dev.geom, jnp.concatenate(oo), jnp.concatenate(dd), jnp.concatenate(tt), act, config=tc
         )
-        status = status_or(occ_status.reshape(len(shadow_lights), n), axis=0)
-        n_shadow = jnp.sum(act, dtype=jnp.int32)
-        for k, i in enumerate(shadow_lights):
+        status = status | status_or(occ_status.reshape(len(bvh_lights), n), axis=0)
+        n_shadow = n_shadow + jnp.sum(act, dtype=jnp.int32)
+        for k, i in enumerate(bvh_lights):
             blocked[i] = occ[k * n : (k + 1) * n]
     for i in range(effects.n_lights):
         l_dir, atten, cos_l, facing, _, _ = per_light[i]

@@ -10,6 +10,7 @@ from jaxss.trace._bvh import BVH, build_bvh
 from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
 from jaxss.trace._geometry import Geometry, Hit, TraceConfig, build_geometry
 from jaxss.trace._intersect import OFFSET_ULPS, RayPre, offset_origin, precompute, safe_inverse, slab, triangle
+from jaxss.trace._light_tiles import EPS_LIGHT, EPS_SURFACE, LightTiles, build_light_tiles, light_occluded
 from jaxss.trace._pad import MIN_BUCKET, bucket
 from jaxss.trace._precision import real_dtype
 from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, mask_hits
@@ -39,8 +40,11 @@ __all__ = [
     "TILE",
     "CameraFrame",
     "CameraTiles",
+    "EPS_LIGHT",
+    "EPS_SURFACE",
     "Geometry",
     "Hit",
+    "LightTiles",
     "RayPre",
     "Status",
     "TileStats",
@@ -50,11 +54,13 @@ __all__ = [
     "build_bvh",
     "build_camera_tiles",
     "build_geometry",
+    "build_light_tiles",
     "camera_closest_hit",
     "camera_frame",
     "closest_hit",
     "closest_hit_bruteforce",
     "image_blocks",
+    "light_occluded",
     "mask_hits",
     "offset_origin",
     "pair_capacity",

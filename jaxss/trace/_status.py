@@ -19,11 +19,14 @@ class Status(enum.IntFlag):
     STEP_LIMIT: a BVH traversal stopped at `TraceConfig.max_steps` before it finished (the hit may be wrong).
     PAIR_OVERFLOW: a camera-tile query needed more (block, item) pairs than its capacity; the rays of the
         blocks beyond it report no hit (never a wrong one).
+    BIN_OVERFLOW: a device binning needed more (cell, triangle) entries than its capacity; its cell lists are
+        incomplete (planned capacities never overflow; the bit says a list was built for other data).
     """
 
     STACK_OVERFLOW = 1
     STEP_LIMIT = 2
     PAIR_OVERFLOW = 4
+    BIN_OVERFLOW = 8
 
 
 def status_names(word) -> list[str]:

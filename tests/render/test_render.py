@@ -61,8 +61,8 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     prep = prepare(scene, 16, 16)
     ok = render_grid(prep, 1, repeats=0)
     assert ok.status_names == [] and ok.rays["shadow"] > 0
-    # camera rays use the tile path (no step limit); only shadow rays traverse the BVH and can run out of steps
-    short = ShadeConfig(trace=TraceConfig(max_steps=2))
+    # camera rays use the tile path (no step limit); shadow rays on the BVH reference path can run out of steps
+    short = ShadeConfig(trace=TraceConfig(max_steps=2, shadow_bvh=True))
     r = render_grid(prep, 1, repeats=0, config=short)
     assert "step_limit" in r.status_names
     s = render_sas(prep, config=SASConfig(shade=short), flags_override=np.zeros((16, 16, 4), bool), repeats=0)

@@ -269,7 +269,7 @@ def test_status_words_decode_to_names_and_unknown_bits_are_errors():
     assert status_names(0) == []
     assert status_names(int(Status.STACK_OVERFLOW | Status.PAIR_OVERFLOW)) == ["stack_overflow", "pair_overflow"]
     assert status_names(np.int32(2)) == ["step_limit"]
-    assert [s.value for s in Status] == [1, 2, 4]  # one bit each, distinct
+    assert [s.value for s in Status] == [1, 2, 4, 8]  # one bit each, distinct
     with pytest.raises(ValueError, match="0x8"):
         status_names(8 | 1)
 

@@ -1,0 +1,260 @@
+"""Binning on the device, and the loop over (ray block, work item) pairs that coherent-ray paths share.
+
+A coherent bundle (camera rays from one eye, shadow rays towards one light) is traced without a BVH: the
+triangles are binned into 2-D cells of some projection of the bundle's rays (screen tiles, the faces of a cube
+around a point light, an orthographic grid across a directional light), each cell's list is cut into work items
+of `ITEM` triangles, rays of one cell are grouped into blocks, and every (block, item) pair tests all its
+triangles against all its rays at once.
+
+This module owns the projection-free parts, as jitted stages with fixed shapes:
+  - `bin_ranges`: triangles, given the rectangle of cells each covers, into per-cell item lists (expansion into
+    (cell, triangle) entries, one sort of packed keys, segment offsets). The entry capacity is static; a query
+    that needs more sets `Status.BIN_OVERFLOW` and is not to be used (`count_entries` plans it exactly).
+  - `bin_rays`: rays, given their cell, sorted by cell and cut into blocks of R consecutive rays.
+  - `pair_loop`: the (block, item) pairs in chunks of a static size, in a `while_loop` whose trip count is the
+    number of chunks the query needs, so no pair capacity has to be planned and only the last chunk is padded.
+It knows nothing of cameras, lights or what a "hit" means: the projection-specific modules supply the cells
+and the pair test.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+from jaxtyping import Array, Bool, Int
+
+from jaxss.trace._status import Status
+
+ITEM = 16  # triangles per work item
+
+
+class Bins(NamedTuple):
+    """Per-cell triangle lists on the device. NB cells, I item capacity; the dummy triangle never hits."""
+
+    cell_start: Int[Array, " NB1"]  # items of cell k are [cell_start[k], cell_start[k + 1])
+    item_tris: Int[Array, "I C"]  # triangle row per slot; empty slots name the dummy row
+    n_entries: Int[Array, ""]  # (cell, triangle) entries the binning needed
+    status: Int[Array, ""]  # Status.BIN_OVERFLOW when n_entries exceeded the capacity
+
+
+def _ranges_count(x0, x1, y0, y1, keep):
+    wx = jnp.where(keep, x1 - x0 + 1, 0)
+    wy = jnp.where(keep, y1 - y0 + 1, 0)
+    return jnp.maximum(wx, 0) * jnp.maximum(wy, 0), jnp.maximum(wx, 1)
+
+
+@jax.jit
+def count_entries(x0, x1, y0, y1, keep) -> Int[Array, ""]:
+    """The (cell, triangle) entries `bin_ranges` needs for these ranges (read it back to plan its capacity).
+
+    Args:
+        x0, x1, y0, y1: [Q] inclusive cell rectangles per range (int32).
+        keep: [Q] bool; ranges with False are not binned.
+
+    Returns:
+        A scalar int32.
+    """
+    cnt, _ = _ranges_count(x0, x1, y0, y1, keep)
+    return jnp.sum(cnt, dtype=jnp.int32)
+
+
+def _bits(n: int) -> int:
+    return max(1, int(n - 1).bit_length())
+
+
+def sort_packed(cell: Int[Array, " N"], payload: Int[Array, " N"], n_cells: int, n_payload: int):
+    """Sort by (cell, payload), both non-negative and below their bounds (static): one key sort when they fit.
+
+    One single-operand sort of packed 32-bit keys is several times faster than a sort with a payload on the
+    CPU. Cells equal to `n_cells` (a sentinel) sort last.
+
+    Returns:
+        (cells, payloads) in sorted order.
+    """
+    cb, pb = _bits(n_cells + 1), _bits(n_payload)
+    if cb + pb <= 32:
+        key = (cell.astype(jnp.uint32) << pb) | payload.astype(jnp.uint32)
+        key = jnp.sort(key)
+        return (key >> pb).astype(jnp.int32), (key & ((1 << pb) - 1)).astype(jnp.int32)
+    c, p = jax.lax.sort((cell, payload), num_keys=2)
+    return c, p
+
+
+@partial(jax.jit, static_argnames=("n_cells", "grid_w", "n_tris", "capacity", "order"))
+def bin_ranges(
+    base: Int[Array, " Q"],
+    x0: Int[Array, " Q"],
+    x1: Int[Array, " Q"],
+    y0: Int[Array, " Q"],
+    y1: Int[Array, " Q"],
+    owner: Int[Array, " Q"],
+    keep: Bool[Array, " Q"],
+    *,
+    n_cells: int,
+    grid_w: int,
+    n_tris: int,
+    capacity: int,
+    order: str = "rows",
+) -> Bins:
+    """Bin triangles into cells: range q lists triangle `owner[q]` in cells base + y * grid_w + x of its rectangle.
+
+    Args:
+        base: [Q] first cell of the range's grid (for several grids in one numbering, such as cube faces).
+        x0, x1, y0, y1: [Q] inclusive cell rectangle per range, within a grid of width `grid_w`.
+        owner: [Q] triangle row of each range (< n_tris).
+        keep: [Q] bool; False ranges are not listed.
+        n_cells: static number of cells.
+        grid_w: static grid width.
+        n_tris: static bound on the triangle rows; row `n_tris` is the dummy row of empty slots.
+        capacity: static (cell, triangle) entry capacity (`count_entries`, rounded up).
+        order: static: "rows" numbers a grid's cells row by row (base + y * grid_w + x), "morton" in Z-order
+            (base + morton(x, y); grid_w a power of two).
+
+    Returns:
+        `Bins` with triangles in ascending row order within each cell; `status` has `BIN_OVERFLOW` if the
+        entries exceeded `capacity` (then the lists are incomplete).
+    """
+    cnt, wx = _ranges_count(x0, x1, y0, y1, keep)
+    ends = jnp.cumsum(cnt, dtype=jnp.int32)
+    total = ends[-1]
+    e = jnp.arange(capacity, dtype=jnp.int32)
+    q = jnp.minimum(jnp.searchsorted(ends, e, side="right"), cnt.shape[0] - 1).astype(jnp.int32)
+    k = e - (ends[q] - cnt[q])
+    cx, cy = x0[q] + k % wx[q], y0[q] + k // wx[q]
+    cell = base[q] + (morton(cx, cy) if order == "morton" else cy * grid_w + cx)
+    valid = e < total
+    cell = jnp.where(valid, cell, n_cells)
+    tri = jnp.where(valid, owner[q], 0)
+    cell, tri = sort_packed(cell, tri, n_cells, n_tris)
+    first = jnp.searchsorted(cell, jnp.arange(n_cells + 1, dtype=jnp.int32), side="left").astype(jnp.int32)
+    per_cell = first[1:] - first[:-1]
+    items = (per_cell + ITEM - 1) // ITEM
+    cell_start = jnp.concatenate([jnp.zeros((1,), jnp.int32), jnp.cumsum(items, dtype=jnp.int32)])
+    i_cap = capacity // ITEM + n_cells
+    sc = jnp.minimum(cell, n_cells - 1)
+    rank = e - first[sc]
+    item = jnp.where(cell < n_cells, cell_start[sc] + rank // ITEM, i_cap)
+    item_tris = jnp.full((i_cap, ITEM), n_tris, jnp.int32).at[item, rank % ITEM].set(tri, mode="drop")
+    status = jnp.where(total > capacity, int(Status.BIN_OVERFLOW), 0).astype(jnp.int32)
+    return Bins(cell_start, item_tris, total, status)
+
+
+class RayBlocks(NamedTuple):
+    """Rays sorted by cell and cut into blocks of R consecutive rays. B = ceil(N / R) (static).
+
+    A block's rays fall into one or a few cells: each run of equal cells within a block is a work group (at
+    most N, compacted to the front), which pairs the block with the items of that cell.
+    """
+
+    ray: Int[Array, "B R"]  # the ray of each lane, -1 for an empty lane
+    group_cell: Int[Array, " N"]  # cell of each group (n_cells for unused slots)
+    group_block: Int[Array, " N"]  # block of each group, non-decreasing
+
+
+def morton(x: Int[Array, ...], y: Int[Array, ...]) -> Int[Array, ...]:
+    """The Morton (Z-order) index of cell (x, y), both below 2**15: neighbours in space stay near in the order."""
+
+    def spread(v):
+        v = v.astype(jnp.uint32) & 0x7FFF
+        v = (v | (v << 8)) & 0x00FF00FF
+        v = (v | (v << 4)) & 0x0F0F0F0F
+        v = (v | (v << 2)) & 0x33333333
+        return (v | (v << 1)) & 0x55555555
+
+    return (spread(x) | (spread(y) << 1)).astype(jnp.int32)
+
+
+def bin_rays(cell: Int[Array, " N"], active: Bool[Array, " N"], n_cells: int, r: int) -> RayBlocks:
+    """Sort the active rays by cell and cut them into blocks of `r` consecutive rays (call inside `jit`).
+
+    A block may span a few neighbouring cells; it is then tested against the items of every cell in its range
+    (extra tests, never missed ones). With cells numbered in Morton order, a block's range stays small. Rays
+    are sorted within runs of at most 2**(32 - bits(n_cells)) rays (a multiple of `r`), so the sort keys pack
+    the cell and the ray index into 32 bits; blocks never cross runs.
+
+    Args:
+        cell: [N] cell of each ray (0 <= cell < n_cells where active).
+        active: [N] bool; inactive rays are in no block.
+        n_cells: static number of cells.
+        r: static rays per block (a power of two).
+
+    Returns:
+        `RayBlocks` with ceil(N / r) blocks (more by at most one per run).
+    """
+    n = cell.shape[0]
+    cb = _bits(n_cells + 1)
+    run = max(r, min(1 << (32 - cb), 1 << _bits(n)))
+    n_runs = -(-n // run)
+    m = n_runs * run if n_runs > 1 else -(-n // r) * r
+    key = jnp.where(active, cell, n_cells)
+    key = jnp.concatenate([key, jnp.full((m - n,), n_cells, key.dtype)])
+    local = jnp.arange(m, dtype=jnp.int32) % (m // n_runs)
+    pb = _bits(m // n_runs)
+    packed = (key.astype(jnp.uint32) << pb) | local.astype(jnp.uint32)
+    packed = jnp.sort(packed.reshape(n_runs, -1), axis=1).reshape(-1)
+    sc = (packed >> pb).astype(jnp.int32)
+    ray = (packed & ((1 << pb) - 1)).astype(jnp.int32) + (jnp.arange(m, dtype=jnp.int32) // (m // n_runs)) * (
+        m // n_runs
+    )
+    ok = sc < n_cells
+    ray = jnp.where(ok, ray, -1).reshape(-1, r)
+    # Groups: a new one wherever the cell changes or a block begins (active rays only).
+    j = jnp.arange(m, dtype=jnp.int32)
+    prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), sc[:-1]])
+    start = ok & ((sc != prev) | (j % r == 0))
+    slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, m)
+    group_cell = jnp.full((m,), n_cells, jnp.int32).at[slot].set(sc, mode="drop")
+    group_block = jnp.full((m,), m // r - 1, jnp.int32).at[slot].set(j // r, mode="drop")
+    return RayBlocks(ray, group_cell, group_block)
+
+
+def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
+    """Run `test` over every (block, item) pair, `chunk` pairs per iteration, and combine per block by max.
+
+    Work group q covers items item_begin[q] ... item_begin[q] + n_items[q] - 1 for block owner[q]. The loop
+    runs as many iterations as the pairs need (a traced trip count): no pair capacity is planned and only the
+    last chunk is padded.
+
+    Args:
+        item_begin: [Q] first item of each group.
+        n_items: [Q] items of each group (0: none).
+        test: ``test(item [P], block [P], valid [P]) -> [P, R]`` int32 values per pair and lane, combined per
+            block with max; it must return 0 where `valid` is False.
+        init: [B, R] int32 initial values (zeros).
+        chunk: static pairs per iteration P.
+        owner: [Q] the block of each group, non-decreasing (default: group q is block q).
+
+    Returns:
+        ([B, R] the per-block max over its pairs, the number of pairs, the number of iterations).
+    """
+    ends = jnp.cumsum(n_items, dtype=jnp.int32)
+    total = ends[-1]
+    nq = n_items.shape[0]
+    b = init.shape[0]
+    if owner is None:
+        owner = jnp.arange(nq, dtype=jnp.int32)
+    n_iter = (total + chunk - 1) // chunk
+    local = jnp.arange(chunk, dtype=jnp.int32)
+
+    def body(i, acc):
+        pid = i * chunk + local
+        valid = pid < total
+        pq = jnp.minimum(jnp.searchsorted(ends, pid, side="right"), nq - 1).astype(jnp.int32)
+        item = jnp.where(valid, item_begin[pq] + pid - (ends[pq] - n_items[pq]), 0)
+        pb = owner[pq]
+        val = test(item, pb, valid)
+        # Pairs of one block are consecutive: combine within the chunk by local segment, then one update of
+        # distinct rows (no scatter contention).
+        # (blocks without pairs are skipped, so segments are numbered by rank, not by block distance).
+        first = jnp.concatenate([jnp.ones((1,), bool), pb[1:] != pb[:-1]])
+        seg = jnp.where(valid, jnp.cumsum(first, dtype=jnp.int32) - 1, chunk - 1)
+        part = jax.ops.segment_max(val, seg, num_segments=chunk, indices_are_sorted=True)
+        rows = jnp.full((chunk,), b, jnp.int32).at[jnp.where(valid & first, seg, chunk)].set(pb, mode="drop")
+        cur = acc[jnp.minimum(rows, b - 1)]
+        return acc.at[rows].set(jnp.maximum(cur, part), mode="drop")
+
+    acc = jax.lax.fori_loop(0, n_iter, body, init)
+    return acc, total, n_iter
