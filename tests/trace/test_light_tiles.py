@@ -88,10 +88,8 @@ def test_point_light_occlusion_agrees_with_float64_brute_force_and_the_bvh(soup)
     tie = np.any(near_edge | near_end, axis=1)
     wrong = (occ != truth) & ~tie
     assert not wrong.any(), np.nonzero(wrong)[0][:10]
-    assert occ[:256][act[:256]].all()
-    assert (
-        0.05 < occ[256:1280].mean() < 0.95
-    )  # the tiny triangles block some of the rays aimed at them  # rays through the fan's spokes (twin edges): no light leaks through
+    assert occ[:256][act[:256]].all()  # rays through the fan's spokes (twin edges): no light leaks through
+    assert 0.05 < occ[256:1280].mean() < 0.95  # the tiny triangles block some of the rays aimed at them
     assert 0.1 < occ.mean() < 0.9  # the soup blocks some rays and not others
     assert int(cnt["pairs"]) > 0 and int(cnt["lanes"]) >= int(cnt["pairs"])
     # the BVH reference on the same segments (from the origin towards the light)
