@@ -5,9 +5,11 @@ Usage:  python experiments/bench_tracer.py [--size 512] [--repeats 5] [--rays N]
 Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) for:
   camera     closest hit of one ray per pixel centre: the tile fast path end to end (host binning, transfer,
              trace) and the trace alone; the BVH on the same rays for reference
-  shadow     any hit from the camera hits towards the point light (BVH)
+  shadow     any hit from the camera hits towards the point light, built as the shader builds them (same
+             offset origins and bounds): the light-tile path and the BVH
   incoherent closest hit of random rays (origins uniform in the scene bounds, directions uniform) (BVH)
-and embreex (one thread, `pip install .[bench]`) on the same rays, with the agreement of the hits.
+and embreex (one thread, `pip install .[bench]`) on the same rays, with the agreement of the hits: any agreement
+below 99.9% fails the benchmark (exit status 1).
 Performance claims are ratios from one run on one machine; the header names device, JAX version and commit.
 """
 
@@ -22,19 +24,23 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxss.io import provenance
-from jaxss.render import compile_scene, time_runs
+from jaxss.render import compile_scene, shadow_rays, time_runs
 from jaxss.scene import get_scene
 from jaxss.trace import (
+    TraceConfig,
     any_hit,
     build_camera_tiles,
     camera_closest_hit,
     camera_frame,
     closest_hit,
     image_blocks,
-    offset_origin,
+    light_occluded,
+    mask_hits,
     plan_pair_capacity,
     ray_directions,
 )
+
+MIN_AGREEMENT = 0.999  # any agreement below this fails the benchmark (its rays or its paths are wrong)
 
 
 def median_time(fn, repeats):
@@ -81,6 +87,14 @@ def main(argv=None):
     emb = embree_scene(host.vertices, host.faces)
     rows = []
 
+    failures = []
+
+    def agree(what, fraction):
+        ok = fraction >= MIN_AGREEMENT
+        print(f"#   agreement {what}: {fraction * 100:.3f}%{'' if ok else '  BELOW ' + str(MIN_AGREEMENT * 100) + '%'}")
+        if not ok:
+            failures.append((what, float(fraction)))
+
     def row(kind, impl, n, secs, extra=""):
         rows.append({"kind": kind, "impl": impl, "rays": n, "seconds": secs, "mrays_s": n / secs / 1e6})
         print(f"{kind:11s} {impl:34s} {n:9d} rays {secs * 1e3:9.2f} ms {n / secs / 1e6:8.3f} Mrays/s {extra}")
@@ -118,40 +132,52 @@ def main(argv=None):
         res, s_emb, _ = median_time(lambda: emb.run(o_np, d_np, output=1), args.repeats)
         row("camera", "embreex (1 thread)", n_cam, s_emb)
         prim = res["primID"]
-        print(
-            f"#   agreement with embreex: hit/miss {np.mean((prim >= 0) == (tri_tiles >= 0)) * 100:.3f}%, "
-            f"triangle {np.mean(prim == tri_tiles) * 100:.3f}%"
-        )
-    print(f"#   tiles vs BVH: triangle {np.mean(np.asarray(bvh_cam.tri)[valid] == tri_tiles) * 100:.3f}%")
+        agree("camera: tiles vs embreex, hit/miss", np.mean((prim >= 0) == (tri_tiles >= 0)))
+        agree("camera: tiles vs embreex, triangle", np.mean(prim == tri_tiles))
+    agree("camera: tiles vs BVH, triangle", np.mean(np.asarray(bvh_cam.tri)[valid] == tri_tiles))
 
-    # --- shadow rays from the camera hits towards the first point light ---------------------------------
+    # --- shadow rays from the camera hits towards the first point light, built exactly as the shader does ----
     lights = [i for i, lt in enumerate(scene.lights) if lt.kind == "point"]
     if lights:
-        lp = jnp.asarray(np.asarray(scene.lights[lights[0]].position, np.float32))
+        li = lights[0]
         hit = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), cam_hit)
-        found = hit.tri >= 0
-        tv = geom.tri_verts[jnp.maximum(hit.tri, 0)]
-        b0 = (1 - hit.b1 - hit.b2)[:, None]
-        p = tv[:, 0] * b0 + tv[:, 1] * hit.b1[:, None] + tv[:, 2] * hit.b2[:, None]
-        n = hit.normal * jnp.where((jnp.sum(hit.normal * dirs, -1) < 0), 1.0, -1.0)[:, None]
-        so = offset_origin(p, n)
-        to_l = lp - so
-        dist = jnp.sqrt(jnp.sum(to_l * to_l, -1))
-        sd = to_l / jnp.where(dist > 0, dist, 1.0)[:, None]
-        active = found & jnp.asarray(valid)
-        tmax = dist * (1 - 1e-5)
-        c_a = compile_time(any_hit, geom, so, sd, tmax, active)
-        (occ, _), s_sh, _ = median_time(lambda: any_hit(geom, so, sd, tmax, active), args.repeats)
-        n_sh = int(active.sum())
+        hit = mask_hits(hit, jnp.asarray(valid))
+        sr = shadow_rays(dev, effects, orig, dirs, hit, li)
+        n_sh = int(sr.active.sum())
+        lt = dev.light_tiles[li]
+        tc = TraceConfig()
+
+        def tiles_shadow():
+            return light_occluded(
+                lt, sr.origin, sr.own_tri, sr.active, rays_per_block=tc.light_block, chunk=tc.pair_chunk
+            )
+
+        c_l = compile_time(
+            light_occluded, lt, sr.origin, sr.own_tri, sr.active, rays_per_block=tc.light_block, chunk=tc.pair_chunk
+        )
+        (occ_t, cnt), s_lt, _ = median_time(tiles_shadow, args.repeats)
+        row("shadow", "jaxss light tiles", n_sh, s_lt, f"(compile {c_l:.1f} s)")
+        print(
+            f"#   light cells: {lt.grid}^2 per face, {int(lt.bins.n_entries)} (cell, triangle) entries; "
+            f"{int(cnt['pairs'])} pairs, {int(cnt['lanes']) / max(n_sh, 1):.0f} ray-triangle lanes per ray"
+        )
+        c_a = compile_time(any_hit, geom, sr.origin, sr.direction, sr.t_max, sr.active)
+        (occ_b, _), s_sh, _ = median_time(
+            lambda: any_hit(geom, sr.origin, sr.direction, sr.t_max, sr.active), args.repeats
+        )
         row("shadow", "jaxss BVH any_hit", n_sh, s_sh, f"(compile {c_a:.1f} s)")
+        act = np.asarray(sr.active)
+        occ_t, occ_b = np.asarray(occ_t)[act], np.asarray(occ_b)[act]
+        agree("shadow: light tiles vs BVH", np.mean(occ_t == occ_b))
+        print(f"#   occluded: {occ_b.mean() * 100:.2f}% of {n_sh} rays")
         if emb is not None:
-            act = np.asarray(active)
-            so_np, sd_np, tm_np = np.asarray(so)[act], np.asarray(sd)[act], np.asarray(tmax)[act]
+            so_np, sd_np = np.asarray(sr.origin)[act], np.asarray(sr.direction)[act]
+            tm_np = np.asarray(sr.t_max)[act]
             occ_e, s_e, _ = median_time(
                 lambda: emb.run(so_np, sd_np, dists=tm_np.copy(), query="OCCLUDED"), args.repeats
             )
             row("shadow", "embreex (1 thread)", n_sh, s_e)
-            print(f"#   agreement with embreex: {np.mean((occ_e >= 0) == np.asarray(occ)[act]) * 100:.3f}%")
+            agree("shadow: BVH vs embreex", np.mean((occ_e >= 0) == occ_b))
 
     # --- incoherent rays ---------------------------------------------------------------------------------
     n_inc = args.rays or w * h
@@ -168,7 +194,7 @@ def main(argv=None):
     if emb is not None:
         res, s_e, _ = median_time(lambda: emb.run(io, idr, output=1), args.repeats)
         row("incoherent", "embreex (1 thread)", n_inc, s_e)
-        print(f"#   agreement with embreex: triangle {np.mean(res['primID'] == np.asarray(inc.tri)) * 100:.3f}%")
+        agree("incoherent: BVH vs embreex, triangle", np.mean(res["primID"] == np.asarray(inc.tri)))
 
     # A harder incoherent set: origins inside the largest object's bounds (the mesh, not the floor).
     big = max(scene.objects, key=lambda o: o.n_triangles)
@@ -181,7 +207,7 @@ def main(argv=None):
     if emb is not None:
         res, s_e, _ = median_time(lambda: emb.run(io2, idr, output=1), args.repeats)
         row("incoherent", f"embreex, origins in {big.name} box", n_inc, s_e)
-        print(f"#   agreement with embreex: triangle {np.mean(res['primID'] == np.asarray(inc2.tri)) * 100:.3f}%")
+        agree("incoherent (box): BVH vs embreex, triangle", np.mean(res["primID"] == np.asarray(inc2.tri)))
 
     by = {(r["kind"], r["impl"]): r for r in rows}
     if emb is not None:
@@ -189,6 +215,7 @@ def main(argv=None):
         for kind, impl in [
             ("camera", "jaxss tiles, end to end"),
             ("camera", "jaxss tiles, trace only"),
+            ("shadow", "jaxss light tiles"),
             ("shadow", "jaxss BVH any_hit"),
             ("incoherent", "jaxss BVH closest_hit"),
             ("incoherent", f"jaxss BVH, origins in {big.name} box"),
@@ -200,7 +227,13 @@ def main(argv=None):
     if args.json:
         from jaxss.io import atomic
 
-        atomic.write_json(args.json, {"rows": rows, **provenance.record(), "size": args.size, "scene": args.scene})
+        atomic.write_json(
+            args.json,
+            {"rows": rows, "failures": failures, **provenance.record(), "size": args.size, "scene": args.scene},
+        )
+    if failures:
+        print(f"# FAILED: agreement below {MIN_AGREEMENT * 100}%: " + ", ".join(w for w, _ in failures))
+        return 1
     return 0
 
 

@@ -7,6 +7,7 @@ half-written file behind.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from jaxss.cli._commands import (
@@ -25,6 +26,12 @@ from jaxss.scene import DEFAULT_SCENE, SceneError
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``jaxss`` and its subcommands."""
     p = argparse.ArgumentParser(prog="jaxss", description="Selective and adaptive supersampling experiments")
+    p.add_argument(
+        "--no-compile-cache",
+        action="store_true",
+        help="do not keep compiled programs on disk (default: kept under the jaxss cache folder, $JAXSS_CACHE/xla; "
+        "JAXSS_COMPILE_CACHE=0 turns it off too)",
+    )
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("render", help="render a scene to a PNG (and a JSON record beside it)")
     r.add_argument("scene", nargs="?", help="a built-in scene name or a scene .toml file")
@@ -80,10 +87,40 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def enable_compile_cache(enabled: bool = True) -> str | None:
+    """Keep compiled programs on disk so a second run of the same scene and size starts without compiling.
+
+    JAX's persistent compilation cache, under the jaxss cache folder (``$JAXSS_CACHE/xla``, default
+    ``~/.cache/jaxss/xla``). A folder already set for JAX (``JAX_COMPILATION_CACHE_DIR``) is kept.
+
+    Args:
+        enabled: False (``--no-compile-cache``), or the environment variable ``JAXSS_COMPILE_CACHE=0``, leaves
+            the cache off.
+
+    Returns:
+        The cache folder in use, or None when off.
+    """
+    import jax
+
+    from jaxss.sampling import cache_dir
+
+    if not enabled or os.environ.get("JAXSS_COMPILE_CACHE", "1") == "0":
+        return None
+    current = jax.config.jax_compilation_cache_dir
+    if current:
+        return str(current)
+    folder = cache_dir() / "xla"
+    folder.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    return str(folder)
+
+
 def main(argv=None) -> int:
     """Run ``jaxss`` with `argv` (default: the process's arguments); returns the exit status (2: bad input)."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    enable_compile_cache(not args.no_compile_cache)
     try:
         return args.func(args)
     except (SceneError, ValueError, OSError) as exc:

@@ -12,7 +12,15 @@ from jaxss.render._effects import Effects, derive_effects
 from jaxss.render._prepare import Prepared, prepare
 from jaxss.render._result import RAY_KINDS, RenderResult
 from jaxss.render._samples import render_samples, shade_camera_blocks, time_runs, trace_blocks
-from jaxss.render._shading import Features, RayCounts, ShadeConfig, ShadeResult, reflect, shade
+from jaxss.render._shading import (
+    Features,
+    RayCounts,
+    ShadeConfig,
+    ShadeResult,
+    reflect,
+    shade,
+)
+from jaxss.render._surface import ShadowRays, shadow_rays
 
 __all__ = [
     "RAY_KINDS",
@@ -25,6 +33,7 @@ __all__ = [
     "RenderResult",
     "ShadeConfig",
     "ShadeResult",
+    "ShadowRays",
     "compile_scene",
     "derive_effects",
     "display",
@@ -33,6 +42,7 @@ __all__ = [
     "render_samples",
     "shade",
     "shade_camera_blocks",
+    "shadow_rays",
     "time_runs",
     "to_uint8",
     "trace_blocks",

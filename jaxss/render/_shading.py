@@ -26,9 +26,18 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
-from jaxss.render._textures import texture as _texture
-from jaxss.scene import MaterialKind, TextureKind
-from jaxss.trace import EPS_LIGHT, Hit, TraceConfig, any_hit, closest_hit, light_occluded, offset_origin, status_or
+from jaxss.render._surface import _dot, _light_at, _normalize, _Surface, _surface
+from jaxss.scene import MaterialKind
+from jaxss.trace import (
+    EPS_LIGHT,
+    Hit,
+    TraceConfig,
+    any_hit,
+    closest_hit,
+    light_occluded,
+    offset_origin,
+    status_or,
+)
 
 # Device codes of the material and texture kinds (plain ints: jnp compares against them).
 _UNLIT, _PHONG, _MIRROR, _GLASS = (int(MaterialKind[k]) for k in ("UNLIT", "PHONG", "MIRROR", "GLASS"))
@@ -63,65 +72,6 @@ class RayCounts(NamedTuple):
     dropped: Array | int = 0  # glass splits beyond `ShadeConfig.max_streams`: the lighter branch, not traced
 
 
-def _dot(a, b):
-    return a[..., 0] * b[..., 0] + a[..., 1] * b[..., 1] + a[..., 2] * b[..., 2]
-
-
-def _normalize(v):
-    n2 = _dot(v, v)
-    ok = n2 > 0
-    inv = jnp.where(ok, jax.lax.rsqrt(jnp.where(ok, n2, 1.0)), 0.0)
-    return v * inv[..., None]
-
-
-class _Surface(NamedTuple):
-    found: Array
-    point: Array
-    n_geo: Array  # geometric normal facing the incoming ray
-    n_sh: Array  # shading normal facing the incoming ray
-    entering: Array  # the ray arrives on the front (outward) side
-    mat: Array
-    kind: Array
-    diffuse: Array
-    textured: Array
-    magnitude: Array  # [N, 3] per coordinate: max(|vertex coordinate|, triangle extent); scales the offset
-    tri: Array  # the hit triangle, -1 for none
-
-
-def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
-    found = hit.tri >= 0
-    tri = jnp.maximum(hit.tri, 0)
-    b0 = (1.0 - hit.b1 - hit.b2)[..., None]
-    # The hit point from barycentrics, not o + t d: its error is then a few ulps of the vertex coordinates,
-    # which is what the origin offset of secondary rays is scaled by (`jaxss.trace.offset_origin`).
-    tv = dev.geom.tri_verts[tri]
-    p = tv[..., 0, :] * b0 + tv[..., 1, :] * hit.b1[..., None] + tv[..., 2, :] * hit.b2[..., None]
-    p = jnp.where(found[..., None], p, o)
-    ng = hit.normal
-    entering = _dot(ng, d) < 0
-    sgn = jnp.where(entering, 1.0, -1.0)[..., None]
-    vn = dev.vnormal[tri]
-    ns = _normalize(vn[..., 0, :] * b0 + vn[..., 1, :] * hit.b1[..., None] + vn[..., 2, :] * hit.b2[..., None])
-    ns = jnp.where((_dot(ns, ns) > 0)[..., None], ns, ng)
-    obj = jnp.maximum(hit.obj, 0)
-    mat = dev.obj_material[obj]
-    kind = jnp.where(found, dev.mat_kind[mat], -1)
-    if effects.textures:
-        uvs = dev.uv[tri]
-        uv = uvs[..., 0, :] * b0 + uvs[..., 1, :] * hit.b1[..., None] + uvs[..., 2, :] * hit.b2[..., None]
-        texel = _texture(dev, effects, mat, uv)
-        textured = found & (dev.tex_kind[mat] != int(TextureKind.NONE))
-    else:
-        texel = 1.0
-        textured = jnp.zeros_like(found)
-    diffuse = dev.mat_color[mat] * texel
-    # The offset must clear the interpolation error (ulps of each coordinate) and the intersection test's own
-    # error for an origin near the plane (ulps of the triangle's extent seen from there).
-    extent = jnp.max(jnp.max(tv, axis=-2) - jnp.min(tv, axis=-2), axis=-1, keepdims=True)
-    mag = jnp.maximum(jnp.max(jnp.abs(tv), axis=-2), extent)
-    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag, hit.tri)
-
-
 def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
     """Lambert + Blinn-Phong from every light, with shadow rays where the light casts shadows.
 
@@ -134,18 +84,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     status = jnp.zeros((n,), jnp.int32)
     if not effects.lit or effects.n_lights == 0:
         return rgb, mask, jnp.int32(0), status
-    lit_here = s.found & ((s.kind == _PHONG) | (s.kind == _MIRROR) | (s.kind == _GLASS))
-    per_light = []
-    for i in range(effects.n_lights):
-        is_point = dev.light_is_point[i]
-        to_light = jnp.where(is_point, dev.light_pos[i] - s.point, -dev.light_dir[i][None, :])
-        dist2 = _dot(to_light, to_light)
-        l_dir = _normalize(to_light)
-        atten = jnp.where(is_point, 1.0 / jnp.where(dist2 > 0, dist2, 1.0), 1.0)
-        cos_l = _dot(s.n_sh, l_dir)
-        cos_g = _dot(s.n_geo, l_dir)
-        facing = lit_here & (cos_l > 0) & (cos_g > 0)
-        per_light.append((l_dir, atten, cos_l, facing, jnp.sqrt(dist2), is_point))
+    per_light = [_light_at(dev, s, i) for i in range(effects.n_lights)]
     # Shadow rays towards point lights go through the light's cube of cells (one bundle per light); the others,
     # and all of them under `TraceConfig.shadow_bvh`, in one batched BVH any-hit query.
     shadow_lights = [i for i in range(effects.n_lights) if effects.shadows[i]]

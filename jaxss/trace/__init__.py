@@ -9,7 +9,16 @@ only through `jaxss.scene.Camera` (camera rays and their screen tiles).
 from jaxss.trace._bvh import BVH, build_bvh
 from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
 from jaxss.trace._geometry import Geometry, Hit, TraceConfig, build_geometry
-from jaxss.trace._intersect import OFFSET_ULPS, RayPre, offset_origin, precompute, safe_inverse, slab, triangle
+from jaxss.trace._intersect import (
+    OFFSET_ULPS,
+    RayPre,
+    offset_magnitude,
+    offset_origin,
+    precompute,
+    safe_inverse,
+    slab,
+    triangle,
+)
 from jaxss.trace._light_tiles import EPS_LIGHT, EPS_SURFACE, LightTiles, build_light_tiles, light_occluded
 from jaxss.trace._pad import MIN_BUCKET, bucket
 from jaxss.trace._precision import real_dtype
@@ -62,6 +71,7 @@ __all__ = [
     "image_blocks",
     "light_occluded",
     "mask_hits",
+    "offset_magnitude",
     "offset_origin",
     "pair_capacity",
     "pairs_needed",

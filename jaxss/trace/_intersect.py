@@ -196,7 +196,19 @@ def slab(pre: RayPre, lo, hi, t_max):
 OFFSET_ULPS = 8.0
 
 
-def offset_origin(p: jax.Array, n: jax.Array, magnitude: jax.Array | None = None) -> jax.Array:
+def offset_magnitude(tri_verts: jax.Array) -> jax.Array:
+    """The per-coordinate magnitude that `offset_origin` scales by, for points on triangles `tri_verts` [..., 3, 3].
+
+    Returns:
+        [..., 3]: max over the corners of |coordinate|, and at least the triangle's extent (its largest side of
+        the bounding box), so the offset clears both the interpolation error of a hit point and the watertight
+        test's own error for an origin that close to the plane.
+    """
+    extent = jnp.max(jnp.max(tri_verts, axis=-2) - jnp.min(tri_verts, axis=-2), axis=-1, keepdims=True)
+    return jnp.maximum(jnp.max(jnp.abs(tri_verts), axis=-2), extent)
+
+
+def offset_origin(p: jax.Array, n: jax.Array, magnitude: jax.Array) -> jax.Array:
     """Move a hit point off its surface, to the side the normal n points to.
 
     A hit point interpolated from the vertices has an error of a few ulps of the coordinates in each, so its
@@ -212,13 +224,12 @@ def offset_origin(p: jax.Array, n: jax.Array, magnitude: jax.Array | None = None
         n: [..., 3] normals facing the side the new ray leaves from (flip it for transmission); only the signs
             of its components are used.
         magnitude: [..., 3] the largest absolute value of each coordinate over the hit triangle's vertices, at
-            least the triangle's extent (default: |p|).
+            least the triangle's extent: `offset_magnitude` of the hit triangle. Required: |p| alone leaves a
+            point near a coordinate plane (or one far from its triangle's other corners) on its own surface.
 
     Returns:
         [..., 3] the offset points, dtype of `p`; a coordinate whose offset is not finite keeps its value in `p`.
     """
-    if magnitude is None:
-        magnitude = jnp.abs(p)
     fi = jnp.finfo(p.dtype)
     step = OFFSET_ULPS * fi.eps * jnp.maximum(magnitude, fi.tiny)  # >= 8 ulps of any |p_k| <= magnitude_k
     q = p + jnp.sign(n) * step

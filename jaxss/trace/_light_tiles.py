@@ -85,6 +85,7 @@ def _face_cells(rel, grid):
     return face, cx, cy
 
 
+@jax.jit
 def _records(verts, faces_idx, light):
     """[T + 1, 13] shadow-test records (see the module docstring); degenerate and edge-on triangles never hit."""
     rel = verts - light[None, :]

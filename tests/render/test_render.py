@@ -61,6 +61,11 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     prep = prepare(scene, 16, 16)
     ok = render_grid(prep, 1, repeats=0)
     assert ok.status_names == [] and ok.rays["shadow"] > 0
+    # the point light's shadow rays go through its cube of cells; the BVH reference path gives the same image
+    assert prep.effects.shadow_paths == ("light_tiles",)
+    ref = render_grid(prep, 1, repeats=0, config=ShadeConfig(trace=TraceConfig(shadow_bvh=True)))
+    assert ref.rays == ok.rays
+    assert np.array_equal(ok.linear, ref.linear)
     # camera rays use the tile path (no step limit); shadow rays on the BVH reference path can run out of steps
     short = ShadeConfig(trace=TraceConfig(max_steps=2, shadow_bvh=True))
     r = render_grid(prep, 1, repeats=0, config=short)

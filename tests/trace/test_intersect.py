@@ -117,7 +117,7 @@ def test_offset_origin_leaves_the_surface_on_the_normal_side(scale):
     p = (rng.normal(size=(1000, 3)) * scale).astype(np.float32)
     n = rng.normal(size=(1000, 3))
     n = (n / np.linalg.norm(n, axis=1, keepdims=True)).astype(np.float32)
-    q = np.asarray(ix.offset_origin(jnp.asarray(p), jnp.asarray(n)), np.float64)
+    q = np.asarray(ix.offset_origin(jnp.asarray(p), jnp.asarray(n), jnp.abs(jnp.asarray(p))), np.float64)
     side = np.einsum("ij,ij->i", q - p.astype(np.float64), n.astype(np.float64))
     assert np.all(side > 0)
     # and only a small step, relative to the scale
