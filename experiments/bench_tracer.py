@@ -3,8 +3,8 @@
 Usage:  python experiments/bench_tracer.py [--size 512] [--repeats 5] [--rays N] [--json out/bench_tracer.json]
 
 Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) for:
-  camera     closest hit of one ray per pixel centre: the tile fast path end to end (host binning, transfer,
-             trace) and the trace alone; the BVH on the same rays for reference
+  camera     closest hit of one ray per pixel centre: the tile fast path end to end (device binning and
+             trace; with the host reference binning beside it) and the trace alone; the BVH on the same rays
   shadow     any hit from the camera hits towards the point light, built as the shader builds them (same
              offset origins and bounds): the light-tile path and the BVH
   incoherent closest hit of random rays (origins uniform in the scene bounds, directions uniform) (BVH)
@@ -32,6 +32,7 @@ from jaxss.trace import (
     build_camera_tiles,
     camera_closest_hit,
     camera_frame,
+    camera_tiles,
     closest_hit,
     image_blocks,
     light_occluded,
@@ -103,7 +104,7 @@ def main(argv=None):
     frame = camera_frame(scene.camera, w, h)
     offsets = np.array([[0.5, 0.5]])
     xy_np, bt_np, pix_np = image_blocks(w, h, offsets)
-    tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
+    tiles, stats = camera_tiles(geom, frame, w, h)
     cap = plan_pair_capacity(np.asarray(tiles.tile_start), bt_np)
     xy, bt = jnp.asarray(xy_np), jnp.asarray(bt_np)
     c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt, cap)
@@ -113,12 +114,18 @@ def main(argv=None):
     valid = pix_np.ravel() >= 0
     n_cam = int(valid.sum())
 
-    def camera_end_to_end():
+    def camera_end_to_end():  # what a new camera costs: device binning (one count read back), then the trace
+        tl, _ = camera_tiles(geom, frame, w, h)
+        return camera_closest_hit(geom, tl, frame, xy, bt, cap)
+
+    def camera_host_binning():  # the host reference binning, for comparison
         tl, _ = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
-        return camera_closest_hit(geom, tl, frame, jnp.asarray(xy_np), jnp.asarray(bt_np), cap)
+        return camera_closest_hit(geom, tl, frame, xy, bt, cap)
 
     cam_hit, s_e2e, _ = median_time(camera_end_to_end, args.repeats)
     row("camera", "jaxss tiles, end to end", n_cam, s_e2e)
+    _, s_h2e, _ = median_time(camera_host_binning, args.repeats)
+    row("camera", "jaxss tiles, host binning + trace", n_cam, s_h2e)
     _, s_tr, _ = median_time(lambda: camera_closest_hit(geom, tiles, frame, xy, bt, cap), args.repeats)
     row("camera", "jaxss tiles, trace only", n_cam, s_tr)
     dirs = ray_directions(frame, xy).reshape(-1, 3)

@@ -1,7 +1,8 @@
 """A scene made ready for one camera and resolution: compiled to the device and binned into screen tiles.
 
-This module owns the host work done once per (scene, resolution): `compile_scene` (BVH, device tables,
-`Effects`) and the camera's screen-tile binning. Every render, sampling method and study takes a `Prepared`.
+This module owns the work done once per (scene, resolution): `compile_scene` (BVH, device tables, light
+cells, `Effects`) and the camera's screen-tile binning (device passes, `jaxss.trace.camera_tiles`). Every
+render, sampling method and study takes a `Prepared`.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from jaxss.render._compile import DeviceScene, HostScene, compile_scene
 from jaxss.render._effects import Effects
 from jaxss.scene import Scene, SceneError
-from jaxss.trace import CameraFrame, CameraTiles, TileStats, TraceConfig, build_camera_tiles, camera_frame
+from jaxss.trace import CameraFrame, CameraTiles, TileStats, TraceConfig, camera_frame, camera_tiles
 
 
 class Prepared(NamedTuple):
@@ -52,16 +53,6 @@ def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceCon
     if scene.n_triangles == 0:
         raise SceneError(f"{scene.source or scene.name}: the scene is empty (no triangles): nothing to render")
     dev, effects, host = compile_scene(scene, trace)
-    tiles, stats = build_camera_tiles(host.vertices, host.faces, scene.camera, width, height)
-    return Prepared(
-        scene,
-        dev,
-        effects,
-        host,
-        tiles,
-        stats,
-        np.asarray(tiles.tile_start),
-        camera_frame(scene.camera, width, height),
-        width,
-        height,
-    )
+    frame = camera_frame(scene.camera, width, height)
+    tiles, stats = camera_tiles(dev.geom, frame, width, height)  # binned on the device
+    return Prepared(scene, dev, effects, host, tiles, stats, np.asarray(tiles.tile_start), frame, width, height)

@@ -8,6 +8,7 @@ only through `jaxss.scene.Camera` (camera rays and their screen tiles).
 
 from jaxss.trace._bvh import BVH, build_bvh
 from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
+from jaxss.trace._camera_bins import camera_tiles, trace_camera
 from jaxss.trace._geometry import Geometry, Hit, TraceConfig, build_geometry
 from jaxss.trace._intersect import (
     OFFSET_ULPS,
@@ -66,6 +67,7 @@ __all__ = [
     "build_light_tiles",
     "camera_closest_hit",
     "camera_frame",
+    "camera_tiles",
     "closest_hit",
     "closest_hit_bruteforce",
     "image_blocks",
@@ -84,5 +86,6 @@ __all__ = [
     "slab",
     "status_names",
     "status_or",
+    "trace_camera",
     "triangle",
 ]

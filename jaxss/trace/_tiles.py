@@ -31,6 +31,7 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.scene import Camera
 from jaxss.trace import _intersect as ix
+from jaxss.trace._bundle import ITEM
 from jaxss.trace._camera import CameraFrame, project_points, ray_directions
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket
@@ -39,7 +40,6 @@ from jaxss.trace._status import Status
 
 TILE = 8  # tile edge in pixels
 RAYS_PER_BLOCK = TILE * TILE
-ITEM = 16  # triangles per work item
 _SLOT_BITS = 4  # log2(ITEM): the slot index lives in the low bits of the packed key
 _MARGIN_PX = 1e-3
 

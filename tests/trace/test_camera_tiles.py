@@ -16,18 +16,21 @@ from jaxss.trace import (
     build_camera_tiles,
     camera_closest_hit,
     camera_frame,
+    camera_tiles,
     closest_hit,
     image_blocks,
     pairs_needed,
     project_points,
     ray_directions,
+    trace_camera,
 )
 
 
-def tile_hits(v, f, cam, w, h, offsets, capacity=None):
+def tile_hits(v, f, cam, w, h, offsets, capacity=None, device=True):
+    """Tile-path hits (device binning, as `prepare` does; `device=False`: the host reference) and BVH hits."""
     g = geometry(v, f)
-    tiles, _ = build_camera_tiles(v, f, cam, w, h)
     frame = camera_frame(cam, w, h)
+    tiles = camera_tiles(g, frame, w, h)[0] if device else build_camera_tiles(v, f, cam, w, h)[0]
     xy, bt, pix = image_blocks(w, h, offsets)
     need = pairs_needed(np.asarray(tiles.tile_start), bt)
     cap = bucket(max(need, 1)) if capacity is None else capacity
@@ -128,3 +131,45 @@ def test_pair_overflow_is_reported_never_wrong(bunny_mesh):
     # Blocks within the capacity are exact.
     np.testing.assert_array_equal(a[~over] >= 0, b[~over] >= 0)
     assert a_shape == st.shape
+
+
+def test_device_binning_lists_what_the_host_reference_lists(bunny_mesh):
+    """The jitted binning `prepare` uses gives the host reference's tile lists, entry for entry."""
+    v, f = bunny_mesh
+    g = geometry(v, f)
+    for cam, (w, h) in [
+        (Camera(position=(0.3, 0.2, 1.6), look_at=(0.0, 0.0, 0.0), fov_deg=40), (40, 24)),
+        (Camera(position=(0.0, 0.05, 0.12), look_at=(0.0, 0.1, 0.0), fov_deg=70), (33, 17)),  # inside the bounds
+    ]:
+        host, hs = build_camera_tiles(v, f, cam, w, h)
+        dev, ds = camera_tiles(g, camera_frame(cam, w, h), w, h)
+        assert (hs.n_tiles, hs.n_items, hs.n_pairs_listed, hs.max_items_per_tile) == (
+            ds.n_tiles, ds.n_items, ds.n_pairs_listed, ds.max_items_per_tile,
+        )  # fmt: skip
+        np.testing.assert_array_equal(np.asarray(host.tile_start), np.asarray(dev.tile_start))
+        n, t = ds.n_items, f.shape[0]
+        a, b = np.asarray(host.item_tris)[:n], np.asarray(dev.item_tris)[:n]
+        np.testing.assert_array_equal(np.where(a < t, a, -1), np.where(b < t, b, -1))  # dummy rows differ in index
+
+
+def test_trace_camera_gives_every_sample_of_every_pixel(bunny_mesh):
+    v, f = bunny_mesh
+    g = geometry(v, f)
+    cam = Camera(position=(0.3, 0.2, 1.6), look_at=(0.0, 0.0, 0.0), fov_deg=40)
+    w, h = 20, 12
+    offsets = np.array([[0.25, 0.25], [0.75, 0.5]])
+    frame = camera_frame(cam, w, h)
+    hit = trace_camera(g, frame, w, h, offsets)
+    assert hit.tri.shape == (h, w, 2) and hit.normal.shape == (h, w, 2, 3)
+    ys, xs = np.mgrid[0:h, 0:w]
+    xy = np.stack([xs[..., None] + offsets[None, None, :, 0], ys[..., None] + offsets[None, None, :, 1]], -1)
+    dirs = ray_directions(frame, jnp.asarray(xy, jnp.float32)).reshape(-1, 3)
+    ref = closest_hit(g, jnp.broadcast_to(frame.origin, dirs.shape), dirs)
+    compare(jax_flat(hit), ref)
+    assert (np.asarray(hit.tri) >= 0).mean() > 0.2
+
+
+def jax_flat(hit):
+    import jax
+
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[3:]), hit)

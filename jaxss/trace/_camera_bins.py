@@ -1,0 +1,172 @@
+"""Camera-tile binning on the device: the jitted stages that `prepare` runs for a new camera.
+
+`camera_tiles` computes the same per-tile triangle lists as the host reference `build_camera_tiles` (which
+stays the tested reference) as device passes: edge planes and screen boxes of every triangle, an exact count of
+the (tile, triangle) entries, then the shared binning stage of `jaxss.trace._bundle`. `trace_camera` is the
+public call that traces a camera's rays (every pixel, any sub-pixel offsets) through this path.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.trace._bundle import bin_ranges, count_entries
+from jaxss.trace._camera import CameraFrame
+from jaxss.trace._geometry import Geometry, Hit
+from jaxss.trace._pad import bucket
+from jaxss.trace._tiles import (
+    _MARGIN_PX,
+    RAYS_PER_BLOCK,
+    TILE,
+    CameraTiles,
+    TileStats,
+    camera_closest_hit,
+    image_blocks,
+    plan_pair_capacity,
+)
+
+
+def _canonical_edge_normal(rel_p, rel_q, p, q):
+    """rel_p x rel_q, computed once per edge: from its lexicographically lower end, negated for the other order.
+
+    rel_p x rel_q = rel_p x (q - p), with the short edge vector taken in world space (accurate in float32 for a
+    small triangle far from the camera); twin edges of neighbouring triangles get exactly negated normals
+    whatever the hardware's fused multiply-adds do.
+    """
+    lower = (p[..., 0] < q[..., 0]) | (
+        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
+    )
+    a = jnp.where(lower[..., None], rel_p, rel_q)
+    e = jnp.where(lower[..., None], q - p, p - q)
+    n = jnp.stack(
+        [a[..., 1] * e[..., 2] - a[..., 2] * e[..., 1],
+         a[..., 2] * e[..., 0] - a[..., 0] * e[..., 2],
+         a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]],
+        axis=-1,
+    )  # fmt: skip
+    return jnp.where(lower[..., None], n, -n)
+
+
+@partial(jax.jit, static_argnames=("width", "height"))
+def _camera_ranges(tri_verts, frame: CameraFrame, width: int, height: int):
+    ntx, nty = -(-width // TILE), -(-height // TILE)
+    v = tri_verts  # [T, 3, 3] world space
+    rel = v - frame.origin
+    a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
+    wa, wb, wc = v[:, 0], v[:, 1], v[:, 2]
+    n_bc = _canonical_edge_normal(b, c, wb, wc)
+    n_ca = _canonical_edge_normal(c, a, wc, wa)
+    n_ab = _canonical_edge_normal(a, b, wa, wb)
+    e1, e2 = wb - wa, wc - wa
+    nrm = jnp.stack(
+        [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],
+         e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
+         e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]],
+        axis=-1,
+    )  # fmt: skip
+    vol = a[:, 0] * nrm[:, 0] + a[:, 1] * nrm[:, 1] + a[:, 2] * nrm[:, 2]
+    ok = (vol != 0) & jnp.isfinite(vol)
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, vol, 1.0), 0.0)
+    bad = ~jnp.isfinite(inv) | (inv == 0) | ~jnp.all(jnp.isfinite(jnp.concatenate([n_bc, n_ca, n_ab], -1)), -1)
+    planes = jnp.concatenate([n_bc, n_ca, n_ab, inv[:, None]], -1)
+    planes = jnp.where(bad[:, None], 0.0, planes)
+    planes = jnp.concatenate([planes, jnp.zeros((1, 10), planes.dtype)], 0)
+    # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
+    k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
+    k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
+    z = rel @ frame.forward
+    zs = jnp.where(z > 0, z, 1.0)
+    x = ((rel @ frame.right) / (zs * k2r) + 1.0) * 0.5 * width
+    y = (1.0 - (rel @ frame.up) / (zs * k2u)) * 0.5 * height
+    front = jnp.all(z > 0, -1)
+    behind = jnp.all(z <= 0, -1)
+    keep = ~behind & ~bad
+    inf = jnp.inf
+    xmin = jnp.where(front, jnp.min(x, -1), -inf)
+    xmax = jnp.where(front, jnp.max(x, -1), inf)
+    ymin = jnp.where(front, jnp.min(y, -1), -inf)
+    ymax = jnp.where(front, jnp.max(y, -1), inf)
+    keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
+    keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
+    # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
+    cell = lambda u, n: jnp.clip(jnp.floor(u / TILE), 0, n - 1).astype(jnp.int32)  # noqa: E731
+    x0, x1 = cell(xmin - _MARGIN_PX, ntx), cell(xmax + _MARGIN_PX, ntx)
+    y0, y1 = cell(ymin - _MARGIN_PX, nty), cell(ymax + _MARGIN_PX, nty)
+    t = tri_verts.shape[0]
+    return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep)
+
+
+def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) -> tuple[CameraTiles, TileStats]:
+    """Bin the scene's triangles into the camera's screen tiles on the device: the binning `prepare` uses.
+
+    The same lists as `build_camera_tiles` (the host reference: each triangle, in ascending order, in every
+    8 x 8-pixel tile its screen bounding box touches, cut into items of 16), computed as jitted stages: edge
+    planes and screen boxes, the (tile, triangle) count (read back once to size the entry capacity, rounded up
+    to a power of two so similar cameras share programs), then expansion, one sort of packed keys and segment
+    offsets (`jaxss.trace._bundle.bin_ranges`). Edge planes are computed in the working precision on the
+    device, once per edge and negated for its twin, so the test stays watertight.
+
+    Args:
+        geom: the scene geometry on the device (its `tri_verts` in triangle order).
+        frame: the camera, from `camera_frame`.
+        width, height: the image size in pixels.
+
+    Returns:
+        (tiles, stats) as `build_camera_tiles` returns them; `stats.seconds` is the wall time of the binning.
+    """
+    import time
+
+    t0 = time.perf_counter()
+    planes, ranges = _camera_ranges(geom.tri_verts, frame, width, height)
+    need = int(count_entries(*ranges[1:5], ranges[6]))
+    ntx, nty = -(-width // TILE), -(-height // TILE)
+    t = geom.tri_verts.shape[0]
+    bins = bin_ranges(*ranges, n_cells=ntx * nty, grid_w=ntx, n_tris=t, capacity=bucket(max(need, 1)))
+    tiles = CameraTiles(planes=planes, item_tris=bins.item_tris, tile_start=bins.cell_start, origin=frame.origin)
+    start = np.asarray(bins.cell_start)
+    per_tile = np.diff(start)
+    stats = TileStats(ntx * nty, int(start[-1]), need, int(per_tile.max(initial=0)), time.perf_counter() - t0)
+    return tiles, stats
+
+
+def trace_camera(
+    geom: Geometry,
+    frame: CameraFrame,
+    width: int,
+    height: int,
+    offsets,
+    tiles: CameraTiles | None = None,
+) -> Hit:
+    """Closest hits of a camera's rays through every pixel at the sub-pixel `offsets`, on the camera-tile path.
+
+    The one call for camera rays: bins the triangles on the device (unless `tiles` are given), lays the rays
+    out in tile blocks, plans the exact pair capacity and traces; nothing is dropped (`Status.PAIR_OVERFLOW`
+    cannot occur with the planned capacity).
+
+    Args:
+        geom: the scene geometry on the device.
+        frame: the camera, from `camera_frame(camera, width, height)`.
+        width, height: the image size in pixels.
+        offsets: sub-pixel positions in [0, 1)^2: [S, 2] for every pixel, or [H * W, S, 2] per pixel.
+        tiles: this camera's tiles, from `camera_tiles` (binned here when None).
+
+    Returns:
+        A `Hit` with leaves [H, W, S] (normal [H, W, S, 3]): sample s of pixel (x, y) at [y, x, s]; t along the
+        unit direction from the camera position.
+    """
+    if tiles is None:
+        tiles, _ = camera_tiles(geom, frame, width, height)
+    xy, bt, pix = image_blocks(width, height, offsets)
+    s = xy.shape[0] // (-(-width // TILE) * -(-height // TILE))
+    cap = plan_pair_capacity(np.asarray(tiles.tile_start), bt)
+    hit = camera_closest_hit(geom, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    # Where sample s of each pixel landed: block b holds sample b % S, lane l pixel pix[b, l].
+    b, lane = np.nonzero(pix >= 0)
+    where = np.empty(width * height * s, np.int64)
+    where[pix[b, lane].astype(np.int64) * s + b % s] = b * RAYS_PER_BLOCK + lane
+    idx = jnp.asarray(where)
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[idx].reshape((height, width, s) + a.shape[2:]), hit)
