@@ -35,9 +35,12 @@ lint: setup
 	$(BIN)/ruff check jaxss tests experiments
 	$(BIN)/ruff format --check jaxss tests experiments
 
+# Tracer throughput by ray kind and whole frames, beside embreex and Mitsuba 3 (its LLVM variant where Debian's
+# libllvm19 is installed, else its scalar variant); exits non-zero when any hit agreement is below 99.9%.
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
-	$(BIN)/python experiments/bench_tracer.py
+	$(BIN)/python experiments/bench_tracer.py --json experiments/results/bench_tracer.json
+	$(BIN)/python experiments/bench_frame.py --json experiments/results/bench_frame.json
 
 clean:
 	rm -rf out .pytest_cache .cache/xla

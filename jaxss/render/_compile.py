@@ -207,7 +207,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
     )
     effects = derive_effects(scene)
     tiles = tuple(
-        build_light_tiles(vertices, faces_a, lt.position, config.light_grid) if path == "light_tiles" else None
+        build_light_tiles(geom.tri_verts, lt.position, config.light_grid) if path == "light_tiles" else None
         for lt, path in zip(lights, effects.shadow_paths, strict=True)
     )
     dev = dev._replace(light_tiles=tiles)

@@ -54,6 +54,7 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_c
         The flat `ShadeResult` over B * R rays.
     """
     hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity, block_valid=block_valid)
+    hit = jax.lax.optimization_barrier(hit)  # the hit record once, not re-fused into each consumer
     hit = mask_hits(hit, keep)
     flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
     d = ray_directions(frame, xy).reshape(-1, 3)

@@ -20,7 +20,7 @@ from jaxss.trace._intersect import (
     slab,
     triangle,
 )
-from jaxss.trace._light_tiles import EPS_LIGHT, EPS_SURFACE, LightTiles, build_light_tiles, light_occluded
+from jaxss.trace._light_tiles import EPS_LIGHT, EPS_SURFACE, LightTiles, build_light_tiles, light_grid, light_occluded
 from jaxss.trace._pad import MIN_BUCKET, bucket
 from jaxss.trace._precision import real_dtype
 from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, mask_hits
@@ -71,6 +71,7 @@ __all__ = [
     "closest_hit",
     "closest_hit_bruteforce",
     "image_blocks",
+    "light_grid",
     "light_occluded",
     "mask_hits",
     "offset_magnitude",

@@ -258,3 +258,31 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
 
     acc = jax.lax.fori_loop(0, n_iter, body, init)
     return acc, total, n_iter
+
+
+def canonical_edge_normal(rel_p, rel_q, p, q):
+    """rel_p x rel_q, computed once per edge: from its lexicographically lower end, negated for the other order.
+
+    rel_p x rel_q = rel_p x (q - p), with the short edge vector taken in world space (accurate in float32 for a
+    small triangle far from the shared origin); twin edges of neighbouring triangles get exactly negated normals
+    whatever the hardware's fused multiply-adds do, which keeps the shared-origin edge test watertight.
+
+    Args:
+        rel_p, rel_q: [..., 3] the edge's ends relative to the shared origin.
+        p, q: [..., 3] the same ends in world space.
+
+    Returns:
+        [..., 3] the edge-plane normal.
+    """
+    lower = (p[..., 0] < q[..., 0]) | (
+        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
+    )
+    a = jnp.where(lower[..., None], rel_p, rel_q)
+    e = jnp.where(lower[..., None], q - p, p - q)
+    n = jnp.stack(
+        [a[..., 1] * e[..., 2] - a[..., 2] * e[..., 1],
+         a[..., 2] * e[..., 0] - a[..., 0] * e[..., 2],
+         a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]],
+        axis=-1,
+    )  # fmt: skip
+    return jnp.where(lower[..., None], n, -n)

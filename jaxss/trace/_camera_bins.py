@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss.trace._bundle import bin_ranges, count_entries
+from jaxss.trace._bundle import bin_ranges, canonical_edge_normal, count_entries
 from jaxss.trace._camera import CameraFrame
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket
@@ -30,27 +30,6 @@ from jaxss.trace._tiles import (
 )
 
 
-def _canonical_edge_normal(rel_p, rel_q, p, q):
-    """rel_p x rel_q, computed once per edge: from its lexicographically lower end, negated for the other order.
-
-    rel_p x rel_q = rel_p x (q - p), with the short edge vector taken in world space (accurate in float32 for a
-    small triangle far from the camera); twin edges of neighbouring triangles get exactly negated normals
-    whatever the hardware's fused multiply-adds do.
-    """
-    lower = (p[..., 0] < q[..., 0]) | (
-        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
-    )
-    a = jnp.where(lower[..., None], rel_p, rel_q)
-    e = jnp.where(lower[..., None], q - p, p - q)
-    n = jnp.stack(
-        [a[..., 1] * e[..., 2] - a[..., 2] * e[..., 1],
-         a[..., 2] * e[..., 0] - a[..., 0] * e[..., 2],
-         a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]],
-        axis=-1,
-    )  # fmt: skip
-    return jnp.where(lower[..., None], n, -n)
-
-
 @partial(jax.jit, static_argnames=("width", "height"))
 def _camera_ranges(tri_verts, frame: CameraFrame, width: int, height: int):
     ntx, nty = -(-width // TILE), -(-height // TILE)
@@ -58,9 +37,9 @@ def _camera_ranges(tri_verts, frame: CameraFrame, width: int, height: int):
     rel = v - frame.origin
     a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
     wa, wb, wc = v[:, 0], v[:, 1], v[:, 2]
-    n_bc = _canonical_edge_normal(b, c, wb, wc)
-    n_ca = _canonical_edge_normal(c, a, wc, wa)
-    n_ab = _canonical_edge_normal(a, b, wa, wb)
+    n_bc = canonical_edge_normal(b, c, wb, wc)
+    n_ca = canonical_edge_normal(c, a, wc, wa)
+    n_ab = canonical_edge_normal(a, b, wa, wb)
     e1, e2 = wb - wa, wc - wa
     nrm = jnp.stack(
         [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],

@@ -28,7 +28,7 @@ class TraceConfig:
     max_leaf: int = 4
     lanes: int = 8192  # rays in flight per wavefront iteration
     reference: bool = False  # True: the plain vmapped per-ray loop instead of the wavefront scheduler
-    light_grid: int = 128  # cells per cube-face edge around a point light (shadow rays as bundles)
+    light_grid: int | None = None  # cells per cube-face edge around a point light; None: `light_grid(T)`
     light_block: int = 32  # shadow rays per block on that path
     pair_chunk: int = 512  # (block, item) pairs per loop iteration on that path
     shadow_bvh: bool = False  # True: shadow rays towards point lights through the BVH (the reference path)

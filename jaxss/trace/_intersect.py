@@ -197,7 +197,10 @@ OFFSET_ULPS = 8.0
 
 
 def offset_magnitude(tri_verts: jax.Array) -> jax.Array:
-    """The per-coordinate magnitude that `offset_origin` scales by, for points on triangles `tri_verts` [..., 3, 3].
+    """The per-coordinate magnitude that `offset_origin` scales by, for points on triangles `tri_verts`.
+
+    Args:
+        tri_verts: [..., 3, 3] the corners of each point's triangle.
 
     Returns:
         [..., 3]: max over the corners of |coordinate|, and at least the triangle's extent (its largest side of

@@ -8,11 +8,11 @@ camera path, with any-hit semantics.
 
 The test. With a, b, c the corners relative to L, a segment from L along d = o - L (o the shadow ray's origin)
 crosses the triangle's interior when the three edge-plane products d . (b x c), d . (c x a), d . (a x b) share
-the sign of V = a . (b x c). Each edge's normal is computed once for the edge in one orientation (lower vertex
-index first, as p x (q - p)) and negated for the other, so twin edges of neighbouring triangles carry exactly
-negated normals and the decision is watertight. Where it crosses is taken from the triangle's plane,
-N = (b - a) x (c - a) and w = N . a (oriented w >= 0): the crossing is at t = w / (N . d) along d, t = 1 at o.
-The ray is occluded when
+the sign of V = a . (b x c). Each edge's normal is computed once for the edge in one orientation (from its
+lexicographically lower end, as p x (q - p)) and negated for the other, so twin edges of neighbouring
+triangles carry exactly negated normals and the decision is watertight. Where it crosses is taken from the
+triangle's plane, N = (b - a) x (c - a) and w = N . a (oriented w >= 0): the crossing is at t = w / (N . d)
+along d, t = 1 at o. The ray is occluded when
 some triangle crosses it with t in (EPS_LIGHT, 1 - EPS_SURFACE): the first bound is the BVH shader's own
 relative epsilon at the light, the second keeps the shaded surface's own neighbourhood out, which float32
 cannot resolve from the light at 8 ulps of offset. The triangle the ray starts on is skipped by index.
@@ -31,7 +31,16 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxss.trace._bundle import ITEM, Bins, bin_ranges, bin_rays, count_entries, morton, pair_loop
+from jaxss.trace._bundle import (
+    ITEM,
+    Bins,
+    bin_ranges,
+    bin_rays,
+    canonical_edge_normal,
+    count_entries,
+    morton,
+    pair_loop,
+)
 from jaxss.trace._pad import bucket
 
 EPS_LIGHT = 1e-5  # relative: crossings this close to the light are ignored (as the BVH shader's t_max does)
@@ -86,33 +95,27 @@ def _face_cells(rel, grid):
 
 
 @jax.jit
-def _records(verts, faces_idx, light):
+def _records(tri_verts, light):
     """[T + 1, 13] shadow-test records (see the module docstring); degenerate and edge-on triangles never hit."""
-    rel = verts - light[None, :]
-    f = faces_idx
+    v = tri_verts
+    rel = v - light
     cols = []
     for i, j in ((1, 2), (2, 0), (0, 1)):  # edge opposite corner 0, 1, 2
-        lo = jnp.minimum(f[:, i], f[:, j])
-        hi = jnp.maximum(f[:, i], f[:, j])
-        # p x q = p x (q - p): the short edge vector, taken in world space, keeps the normal accurate in float32
-        # for a small triangle far from the light (p x q of two long, nearly parallel vectors cancels).
-        nrm = _cross(rel[lo], verts[hi] - verts[lo])
-        cols.append(jnp.where((f[:, i] < f[:, j])[:, None], nrm, -nrm))
-    a, b, c = rel[f[:, 0]], rel[f[:, 1]], rel[f[:, 2]]
-    n_plane = _cross(b - a, c - a)
+        cols.append(canonical_edge_normal(rel[:, i], rel[:, j], v[:, i], v[:, j]))
+    a = rel[:, 0]
+    n_plane = _cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
     w = _dot(n_plane, a)
     sgn = jnp.where(w < 0, -1.0, 1.0)[:, None]
     ok = (w != 0) & jnp.isfinite(w) & jnp.all(jnp.isfinite(n_plane), -1)
     rec = jnp.concatenate([cols[0] * sgn, cols[1] * sgn, cols[2] * sgn, n_plane * sgn, (w * sgn[:, 0])[:, None]], -1)
     rec = jnp.where(ok[:, None], rec, 0.0)  # w = 0: never crosses (see `_cross_test`)
-    return jnp.concatenate([rec, jnp.zeros((1, 13), rec.dtype)], 0)
+    return jnp.concatenate([rec, jnp.zeros((1, 13), rec.dtype)], 0), ok
 
 
 @partial(jax.jit, static_argnames=("grid",))
-def _light_ranges(verts, faces_idx, light, grid):
-    rel = verts - light[None, :]
-    tri = rel[faces_idx]  # [T, 3, 3]
-    t = faces_idx.shape[0]
+def _light_ranges(tri_verts, ok, light, grid):
+    tri = tri_verts - light  # [T, 3, 3]
+    t = tri.shape[0]
     base, x0, x1, y0, y1, keep = [], [], [], [], [], []
     for axis, (ma, ua, va) in enumerate(_AXES):
         for neg in (0, 1):
@@ -134,7 +137,8 @@ def _light_ranges(verts, faces_idx, light, grid):
             y0.append(cell(vmin - _MARGIN))
             y1.append(cell(vmax + _MARGIN))
             keep.append(
-                any_pos
+                ok
+                & any_pos
                 & (umax >= -1 - _MARGIN)
                 & (umin <= 1 + _MARGIN)
                 & (vmax >= -1 - _MARGIN)
@@ -147,28 +151,36 @@ def _light_ranges(verts, faces_idx, light, grid):
     return st(base), st(x0), st(x1), st(y0), st(y1), owner, st(keep)
 
 
-def build_light_tiles(vertices, faces, light, grid: int = 128) -> LightTiles:
+def light_grid(n_triangles: int, limit: int = 128) -> int:
+    """The default cells per cube-face edge for `n_triangles`: sqrt(T) / 2 up to a power of two, 8 to `limit`."""
+    g = 8
+    while g < limit and g < (n_triangles**0.5) / 2:
+        g *= 2
+    return g
+
+
+def build_light_tiles(tri_verts, light, grid: int | None = None) -> LightTiles:
     """Bin the scene's triangles into the cube of cells around a point light (on the device, once per light).
 
     Args:
-        vertices: [V, 3] world-space vertices (float32 on the device).
-        faces: [T, 3] vertex indices per triangle.
+        tri_verts: [T, 3, 3] world-space corners in triangle order (`Geometry.tri_verts`: padded to a bucket,
+            degenerate rows never hit), float32 on the device; row k of the records is triangle k.
         light: [3] the light's position.
-        grid: cells per cube-face edge (static; a power of two, for the Morton order of cells).
+        grid: cells per cube-face edge (static; a power of two, for the Morton order of cells); None:
+            `light_grid(T)`.
 
     Returns:
         `LightTiles`; the entry capacity is planned from an exact count, so `bins.status` is 0.
     """
-    v = jnp.asarray(vertices, jnp.float32)
-    f = jnp.asarray(faces, jnp.int32).reshape(-1, 3)
+    tv = jnp.asarray(tri_verts, jnp.float32).reshape(-1, 3, 3)
     lp = jnp.asarray(light, jnp.float32)
-    ranges = _light_ranges(v, f, lp, grid)
+    t = tv.shape[0]
+    g = light_grid(t) if grid is None else int(grid)
+    records, ok = _records(tv, lp)
+    ranges = _light_ranges(tv, ok, lp, g)
     need = int(count_entries(*ranges[1:5], ranges[6]))
-    t = f.shape[0]
-    bins = bin_ranges(
-        *ranges, n_cells=6 * grid * grid, grid_w=grid, n_tris=t, capacity=bucket(max(need, 1)), order="morton"
-    )
-    return LightTiles(lp, _records(v, f, lp), bins)
+    bins = bin_ranges(*ranges, n_cells=6 * g * g, grid_w=g, n_tris=t, capacity=bucket(max(need, 1)), order="morton")
+    return LightTiles(lp, records, bins)
 
 
 def _cross_test(rec, d, own_tri, tris):

@@ -72,7 +72,7 @@ def soup():
 
 def test_point_light_occlusion_agrees_with_float64_brute_force_and_the_bvh(soup):
     v, f, light, o = soup
-    lt = build_light_tiles(v, f, light, GRID)
+    lt = build_light_tiles(v[f], light, GRID)
     assert int(lt.bins.status) == 0
     act = np.ones(o.shape[0], bool)
     act[::7] = False
@@ -106,7 +106,7 @@ def test_point_light_occlusion_agrees_with_float64_brute_force_and_the_bvh(soup)
 
 def test_the_own_triangle_is_skipped_and_the_segment_ends_before_the_light(soup):
     v, f, light, _ = soup
-    lt = build_light_tiles(v, f, light, GRID)
+    lt = build_light_tiles(v[f], light, GRID)
     # origins 1e-3 of the way *behind* their triangle's centroid: the own triangle crosses the segment at
     # t = 1 - 1e-3, and is skipped by index
     c = v[f[:300]].mean(1)
@@ -128,7 +128,7 @@ def test_the_own_triangle_is_skipped_and_the_segment_ends_before_the_light(soup)
     # a triangle around the light itself does not occlude (crossings at t <= EPS_LIGHT are the light's own)
     cap_v = np.concatenate([v, light + np.array([[-1e-7, -1e-7, 0], [1e-7, 0, 0], [0, 1e-7, 0]])])
     cap_f = np.concatenate([f, [[v.shape[0], v.shape[0] + 1, v.shape[0] + 2]]])
-    lt2 = build_light_tiles(cap_v, cap_f, light, GRID)
+    lt2 = build_light_tiles(cap_v[cap_f], light, GRID)
     occ2, _ = light_occluded(lt2, jnp.asarray(o, jnp.float32), jnp.asarray(own), jnp.ones(300, bool))
     assert np.array_equal(np.asarray(occ2)[clear], expect[clear])
 
@@ -138,7 +138,7 @@ def test_hard_case_scales_agree_with_the_bvh(scale, soup):
     """A whole scene scaled by 1e-4 ... 1e5: the same occlusion as the BVH on every ray outside the ties."""
     v, f, light, o = soup
     v, light, o = v * scale, light * scale, o * scale
-    lt = build_light_tiles(v, f, light, GRID)
+    lt = build_light_tiles(v[f], light, GRID)
     act = jnp.ones(o.shape[0], bool)
     occ, _ = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), act)
     geom, _ = build_geometry(v, f, np.zeros(f.shape[0], np.int32), np.arange(f.shape[0], dtype=np.int32))

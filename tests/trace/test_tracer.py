@@ -270,8 +270,8 @@ def test_status_words_decode_to_names_and_unknown_bits_are_errors():
     assert status_names(int(Status.STACK_OVERFLOW | Status.PAIR_OVERFLOW)) == ["stack_overflow", "pair_overflow"]
     assert status_names(np.int32(2)) == ["step_limit"]
     assert [s.value for s in Status] == [1, 2, 4, 8]  # one bit each, distinct
-    with pytest.raises(ValueError, match="0x8"):
-        status_names(8 | 1)
+    with pytest.raises(ValueError, match="0x10"):
+        status_names(16 | 1)
 
 
 def test_status_words_combine_by_or_never_by_max():
