@@ -26,10 +26,9 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
-from jaxss.render._surface import _dot, _light_at, _normalize, _Surface, _surface
+from jaxss.render._surface import _dot, _light_at, _normalize, _Surface, _surface, shadow_t_max
 from jaxss.scene import MaterialKind
 from jaxss.trace import (
-    EPS_LIGHT,
     Hit,
     TraceConfig,
     any_hit,
@@ -106,8 +105,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         oo, dd, tt, aa = [], [], [], []
         for i in bvh_lights:
             l_dir, _, _, facing, dist, is_point = per_light[i]
-            # Point lights: stop just short of the light (relative epsilon); directional: unbounded.
-            tt.append(jnp.where(is_point, dist * (1.0 - EPS_LIGHT), jnp.inf))
+            tt.append(shadow_t_max(dist, is_point))
             oo.append(origin)
             dd.append(l_dir)
             aa.append(facing)

@@ -94,6 +94,11 @@ def _light_at(dev: DeviceScene, s: _Surface, i: int):
     return l_dir, atten, cos_l, facing, jnp.sqrt(dist2), is_point
 
 
+def shadow_t_max(dist, is_point):
+    """The shadow ray's bound: point lights, the distance shortened by EPS_LIGHT (relative); directional, inf."""
+    return jnp.where(is_point, dist * (1.0 - EPS_LIGHT), jnp.inf)
+
+
 class ShadowRays(NamedTuple):
     """The shadow rays the shader traces towards one light, for N hits."""
 
@@ -128,5 +133,4 @@ def shadow_rays(
     """
     s = _surface(dev, effects, origins, directions, hit)
     l_dir, _, _, facing, dist, is_point = _light_at(dev, s, light)
-    t_max = jnp.where(is_point, dist * (1.0 - EPS_LIGHT), jnp.inf)
-    return ShadowRays(offset_origin(s.point, s.n_geo, s.magnitude), l_dir, t_max, facing, s.tri)
+    return ShadowRays(offset_origin(s.point, s.n_geo, s.magnitude), l_dir, shadow_t_max(dist, is_point), facing, s.tri)

@@ -56,7 +56,10 @@ def cache_dir() -> Path:
 
 
 def scene_key(prep: Prepared) -> str:
-    """A digest of everything that determines the image: geometry, materials, lights, camera, resolution.
+    """A digest of everything that determines the image: geometry, materials, lights, camera, resolution, effects.
+
+    The effects include how each light's shadow rays are traced (`Effects.shadow_paths`), so a reference made
+    on one shadow path is not read back for another.
 
     Args:
         prep: the prepared scene.
@@ -78,6 +81,7 @@ def scene_key(prep: Prepared) -> str:
             if a is not None:
                 h.update(np.ascontiguousarray(a).tobytes())
     h.update(f"{prep.width}x{prep.height}".encode())
+    h.update(repr(sorted(prep.effects.record().items())).encode())
     return h.hexdigest()[:16]
 
 
