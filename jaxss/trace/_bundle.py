@@ -83,7 +83,7 @@ def sort_packed(cell: Int[Array, " N"], payload: Int[Array, " N"], n_cells: int,
     return c, p
 
 
-@partial(jax.jit, static_argnames=("n_cells", "grid_w", "n_tris", "capacity", "order"))
+@partial(jax.jit, static_argnames=("n_cells", "n_tris", "capacity", "order"))
 def bin_ranges(
     base: Int[Array, " Q"],
     x0: Int[Array, " Q"],
@@ -107,7 +107,7 @@ def bin_ranges(
         owner: [Q] triangle row of each range (< n_tris).
         keep: [Q] bool; False ranges are not listed.
         n_cells: static number of cells.
-        grid_w: static grid width.
+        grid_w: the grid width (traced: one program serves grids of any width).
         n_tris: static bound on the triangle rows; row `n_tris` is the dummy row of empty slots.
         capacity: static (cell, triangle) entry capacity (`count_entries`, rounded up).
         order: static: "rows" numbers a grid's cells row by row (base + y * grid_w + x), "morton" in Z-order

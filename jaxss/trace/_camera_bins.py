@@ -8,8 +8,6 @@ public call that traces a camera's rays (every pixel, any sub-pixel offsets) thr
 
 from __future__ import annotations
 
-from functools import partial
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -30,9 +28,12 @@ from jaxss.trace._tiles import (
 )
 
 
-@partial(jax.jit, static_argnames=("width", "height"))
-def _camera_ranges(tri_verts, frame: CameraFrame, width: int, height: int):
-    ntx, nty = -(-width // TILE), -(-height // TILE)
+@jax.jit
+def _camera_ranges(tri_verts, frame: CameraFrame):
+    # The image size is traced (frame.size): one program serves every resolution.
+    width, height = frame.size[0], frame.size[1]
+    ntx = jnp.ceil(width / TILE).astype(jnp.int32)
+    nty = jnp.ceil(height / TILE).astype(jnp.int32)
     v = tri_verts  # [T, 3, 3] world space
     rel = v - frame.origin
     a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
@@ -95,18 +96,22 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
         width, height: the image size in pixels.
 
     Returns:
-        (tiles, stats) as `build_camera_tiles` returns them; `stats.seconds` is the wall time of the binning.
+        (tiles, stats) as `build_camera_tiles` returns them, except that `tile_start` is padded with empty tiles
+        to a bucket of tiles (its first NT + 1 entries are the host reference's); `stats.seconds` is the wall
+        time of the binning.
     """
     import time
 
     t0 = time.perf_counter()
-    planes, ranges = _camera_ranges(geom.tri_verts, frame, width, height)
+    planes, ranges = _camera_ranges(geom.tri_verts, frame)
     need = int(count_entries(*ranges[1:5], ranges[6]))
     ntx, nty = -(-width // TILE), -(-height // TILE)
     t = geom.tri_verts.shape[0]
-    bins = bin_ranges(*ranges, n_cells=ntx * nty, grid_w=ntx, n_tris=t, capacity=bucket(max(need, 1)))
+    # Cells padded to a bucket (the extra ones stay empty), so images of similar size share the program.
+    n_cells = bucket(ntx * nty, minimum=16)
+    bins = bin_ranges(*ranges, n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=bucket(max(need, 1)))
     tiles = CameraTiles(planes=planes, item_tris=bins.item_tris, tile_start=bins.cell_start, origin=frame.origin)
-    start = np.asarray(bins.cell_start)
+    start = np.asarray(bins.cell_start)[: ntx * nty + 1]
     per_tile = np.diff(start)
     stats = TileStats(ntx * nty, int(start[-1]), need, int(per_tile.max(initial=0)), time.perf_counter() - t0)
     return tiles, stats

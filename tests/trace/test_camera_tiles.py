@@ -146,7 +146,9 @@ def test_device_binning_lists_what_the_host_reference_lists(bunny_mesh):
         assert (hs.n_tiles, hs.n_items, hs.n_pairs_listed, hs.max_items_per_tile) == (
             ds.n_tiles, ds.n_items, ds.n_pairs_listed, ds.max_items_per_tile,
         )  # fmt: skip
-        np.testing.assert_array_equal(np.asarray(host.tile_start), np.asarray(dev.tile_start))
+        nt = hs.n_tiles
+        np.testing.assert_array_equal(np.asarray(host.tile_start), np.asarray(dev.tile_start)[: nt + 1])
+        assert np.all(np.asarray(dev.tile_start)[nt:] == ds.n_items)  # padding tiles are empty
         n, t = ds.n_items, f.shape[0]
         a, b = np.asarray(host.item_tris)[:n], np.asarray(dev.item_tris)[:n]
         np.testing.assert_array_equal(np.where(a < t, a, -1), np.where(b < t, b, -1))  # dummy rows differ in index
