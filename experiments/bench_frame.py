@@ -3,7 +3,8 @@
 Usage:  python experiments/bench_frame.py [--size 512] [--repeats 5] [--spp 1 16] [--json out/bench_frame.json]
 
 Each round times one frame of every renderer in turn (A B C A B C ...), so the machine's noise falls on all of
-them alike; medians and the min-max spread over the rounds are printed, with ratios from the same run.
+them alike; medians and the min-max spread over the rounds are printed, with ratios from the same run, and the
+camera + shadow rays traced where the renderer counts them (Mitsuba does not: n/a).
   jaxss     `render_samples`' per-frame work: camera rays on the tile path, Lambert/Phong shading, shadow rays
             through the light's cube of cells; the camera binning is timed apart (it is per camera, not per frame)
   embreex   one thread: the same camera rays, closest hit, shadow rays from the shader's offset origins, Lambert
@@ -155,7 +156,7 @@ def mitsuba_frame(prep, spp, folder):
 
     def frame():
         img = mi.render(msc, spp=spp)
-        return np.asarray(img), prep.width * prep.height * spp * 2
+        return np.asarray(img), None  # Mitsuba does not report the rays it traced
 
     return (frame, variant), None
 
@@ -206,9 +207,10 @@ def main(argv=None):
                 med = float(np.median(ts))
                 rows.append({"spp": spp, "renderer": name, "median_s": med, "min_s": min(ts), "max_s": max(ts),
                              "rays": rays[name]})  # fmt: skip
+                mrays = "   n/a" if rays[name] is None else f"{rays[name] / 1e6:6.2f}"
                 print(
                     f"spp {spp:3d} {name:22s} {med * 1e3:9.1f} ms (min {min(ts) * 1e3:.1f}, max {max(ts) * 1e3:.1f})"
-                    f"  {rays[name] / 1e6:6.2f} Mrays  jaxss is {med / base:5.2f}x its speed"
+                    f"  {mrays} Mrays  jaxss is {med / base:5.2f}x its speed"
                 )
     if args.json:
         from jaxss.io import atomic

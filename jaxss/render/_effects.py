@@ -36,7 +36,7 @@ class Effects:
     textures: bool
     image_textures: bool
     lit: bool
-    shadow_paths: tuple[str, ...] = ()
+    shadow_paths: tuple[str, ...]
 
     @property
     def any_shadows(self) -> bool:

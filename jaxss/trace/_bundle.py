@@ -2,9 +2,8 @@
 
 A coherent bundle (camera rays from one eye, shadow rays towards one light) is traced without a BVH: the
 triangles are binned into 2-D cells of some projection of the bundle's rays (screen tiles, the faces of a cube
-around a point light, an orthographic grid across a directional light), each cell's list is cut into work items
-of `ITEM` triangles, rays of one cell are grouped into blocks, and every (block, item) pair tests all its
-triangles against all its rays at once.
+around a point light), each cell's list is cut into work items of `ITEM` triangles, rays are grouped into
+blocks by cell, and every (block, item) pair tests all its triangles against all its rays at once.
 
 This module owns the projection-free parts, as jitted stages with fixed shapes:
   - `bin_ranges`: triangles, given the rectangle of cells each covers, into per-cell item lists (expansion into
@@ -170,9 +169,10 @@ def morton(x: Int[Array, ...], y: Int[Array, ...]) -> Int[Array, ...]:
 def bin_rays(cell: Int[Array, " N"], active: Bool[Array, " N"], n_cells: int, r: int) -> RayBlocks:
     """Sort the active rays by cell and cut them into blocks of `r` consecutive rays (call inside `jit`).
 
-    A block may span a few neighbouring cells; it is then tested against the items of every cell in its range
-    (extra tests, never missed ones). With cells numbered in Morton order, a block's range stays small. Rays
-    are sorted within runs of at most 2**(32 - bits(n_cells)) rays (a multiple of `r`), so the sort keys pack
+    A block may hold rays of a few cells: each run of one cell within a block is a group, which pairs the whole
+    block with that cell's items (extra tests for the block's other rays, never missed ones). With cells
+    numbered in Morton order, neighbouring rays share cells and a block has few groups. Rays are sorted within
+    runs of at most 2**(32 - bits(n_cells)) rays (a multiple of `r`), so the sort keys pack
     the cell and the ray index into 32 bits; blocks never cross runs.
 
     Args:
@@ -191,18 +191,16 @@ def bin_rays(cell: Int[Array, " N"], active: Bool[Array, " N"], n_cells: int, r:
     m = n_runs * run if n_runs > 1 else -(-n // r) * r
     key = jnp.where(active, cell, n_cells)
     key = jnp.concatenate([key, jnp.full((m - n,), n_cells, key.dtype)])
-    local = jnp.arange(m, dtype=jnp.int32) % (m // n_runs)
-    pb = _bits(m // n_runs)
-    packed = (key.astype(jnp.uint32) << pb) | local.astype(jnp.uint32)
-    packed = jnp.sort(packed.reshape(n_runs, -1), axis=1).reshape(-1)
+    run_len = m // n_runs
+    j = jnp.arange(m, dtype=jnp.int32)
+    pb = _bits(run_len)
+    packed = (key.astype(jnp.uint32) << pb) | (j % run_len).astype(jnp.uint32)
+    packed = jnp.sort(packed.reshape(n_runs, run_len), axis=1).reshape(-1)
     sc = (packed >> pb).astype(jnp.int32)
-    ray = (packed & ((1 << pb) - 1)).astype(jnp.int32) + (jnp.arange(m, dtype=jnp.int32) // (m // n_runs)) * (
-        m // n_runs
-    )
+    ray = (packed & ((1 << pb) - 1)).astype(jnp.int32) + (j // run_len) * run_len
     ok = sc < n_cells
     ray = jnp.where(ok, ray, -1).reshape(-1, r)
     # Groups: a new one wherever the cell changes or a block begins (active rays only).
-    j = jnp.arange(m, dtype=jnp.int32)
     prev = jnp.concatenate([jnp.full((1,), -1, jnp.int32), sc[:-1]])
     start = ok & ((sc != prev) | (j % r == 0))
     slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, m)
