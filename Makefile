@@ -18,10 +18,7 @@ demo: setup
 
 # Two test workers share compiled programs through JAX's persistent compilation cache, kept per checkout in
 # .cache/xla (a fresh clone starts with it empty; later runs reuse it).
-# Programs that compile in under a second (JAX's default threshold) are kept too: the binning stages are many
-# and small, and each worker would otherwise compile them again.
-PYTEST := JAX_COMPILATION_CACHE_DIR=$(CURDIR)/.cache/xla JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0.1 \
-	$(BIN)/python -m pytest -q -n 2 --dist worksteal
+PYTEST := JAX_COMPILATION_CACHE_DIR=$(CURDIR)/.cache/xla $(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 # The whole suite, slow tests included (CI runs this).
 test: setup
