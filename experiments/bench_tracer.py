@@ -6,7 +6,9 @@ Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) fo
   camera     closest hit of one ray per pixel centre: the tile fast path end to end (device binning and
              trace; with the host reference binning beside it) and the trace alone; the BVH on the same rays
   shadow     any hit from the camera hits towards the point light, built as the shader builds them (same
-             offset origins and bounds): the light-tile path and the BVH
+             offset origins and bounds): the light-tile path and the BVH; and towards a directional light
+             (from the point light to the scene's centre: the same hits lit from that side): the sun-tile
+             path and the BVH
   incoherent closest hit of random rays (origins uniform in the scene bounds, directions uniform) (BVH)
 and embreex (one thread, `pip install .[bench]`) on the same rays, with the agreement of the hits: any agreement
 below 99.9% fails the benchmark (exit status 1).
@@ -30,6 +32,7 @@ from jaxss.trace import (
     TraceConfig,
     any_hit,
     build_camera_tiles,
+    build_sun_tiles,
     camera_closest_hit,
     camera_frame,
     camera_tiles,
@@ -39,6 +42,7 @@ from jaxss.trace import (
     mask_hits,
     plan_pair_capacity,
     ray_directions,
+    sun_occluded,
 )
 
 MIN_AGREEMENT = 0.999  # any agreement below this fails the benchmark (its rays or its paths are wrong)
@@ -186,6 +190,43 @@ def main(argv=None):
             row("shadow", "embreex (1 thread)", n_sh, s_e)
             agree("shadow: BVH vs embreex", np.mean((occ_e >= 0) == occ_b))
 
+        # A directional light from the point light's side, on the same camera hits: the shader's own shadow rays
+        # (same offset origins; direction towards the light, t_max = inf, facing it).
+        lo_b, hi_b = scene.bounds()
+        to_sun = np.asarray(scene.lights[li].position) - 0.5 * (np.asarray(lo_b) + np.asarray(hi_b))
+        to_sun = jnp.asarray(to_sun / np.linalg.norm(to_sun), jnp.float32)
+        sun_dev = dev._replace(
+            light_is_point=dev.light_is_point.at[li].set(False), light_dir=dev.light_dir.at[li].set(-to_sun)
+        )
+        su = shadow_rays(sun_dev, effects, orig, dirs, hit, li)
+        s_org, s_dir, s_act = su.origin, su.direction, su.active
+        n_sun = int(s_act.sum())
+        t0 = time.perf_counter()
+        st = jax.block_until_ready(build_sun_tiles(geom.tri_verts, to_sun))
+        b_sun = time.perf_counter() - t0
+
+        def sun_shadow():
+            return sun_occluded(st, s_org, hit.tri, s_act, rays_per_block=tc.light_block, chunk=tc.pair_chunk)
+
+        c_u = compile_time(sun_occluded, st, s_org, hit.tri, s_act, rays_per_block=tc.light_block, chunk=tc.pair_chunk)
+        (occ_u, cnt_u), s_u, _ = median_time(sun_shadow, args.repeats)
+        row("sun", "jaxss sun tiles", n_sun, s_u, f"(compile {c_u:.1f} s)")
+        print(
+            f"#   sun cells: {st.grid}^2, {int(st.bins.n_entries)} (cell, triangle) entries, binned in {b_sun:.2f} s "
+            f"(with compile); {int(cnt_u['pairs'])} pairs, {int(cnt_u['lanes']) / max(n_sun, 1):.0f} lanes per ray"
+        )
+        (occ_ub, _), s_ub, _ = median_time(lambda: any_hit(geom, s_org, s_dir, su.t_max, s_act), args.repeats)
+        row("sun", "jaxss BVH any_hit", n_sun, s_ub)
+        sa = np.asarray(s_act)
+        occ_u, occ_ub = np.asarray(occ_u)[sa], np.asarray(occ_ub)[sa]
+        agree("sun: sun tiles vs BVH", np.mean(occ_u == occ_ub))
+        print(f"#   occluded: {occ_ub.mean() * 100:.2f}% of {n_sun} rays")
+        if emb is not None:
+            uo_np, ud_np = np.asarray(s_org)[sa], np.asarray(s_dir)[sa]
+            occ_ue, s_ue, _ = median_time(lambda: emb.run(uo_np, ud_np, query="OCCLUDED"), args.repeats)
+            row("sun", "embreex (1 thread)", n_sun, s_ue)
+            agree("sun: BVH vs embreex", np.mean((occ_ue >= 0) == occ_ub))
+
     # --- incoherent rays ---------------------------------------------------------------------------------
     n_inc = args.rays or w * h
     lo, hi = scene.bounds()
@@ -224,6 +265,8 @@ def main(argv=None):
             ("camera", "jaxss tiles, trace only"),
             ("shadow", "jaxss light tiles"),
             ("shadow", "jaxss BVH any_hit"),
+            ("sun", "jaxss sun tiles"),
+            ("sun", "jaxss BVH any_hit"),
             ("incoherent", "jaxss BVH closest_hit"),
             ("incoherent", f"jaxss BVH, origins in {big.name} box"),
         ]:

@@ -17,7 +17,7 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._effects import Effects, derive_effects
 from jaxss.scene import LightKind, Scene, TextureKind
-from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, real_dtype
+from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, build_sun_tiles, real_dtype
 
 
 class DeviceScene(NamedTuple):
@@ -51,7 +51,7 @@ class DeviceScene(NamedTuple):
     ambient: Float[Array, " 3"]
     background: Float[Array, " 3"]
     scene_scale: Float[Array, ""]  # bounding-box diagonal, for scale-aware epsilons
-    light_tiles: tuple = ()  # per light: its `LightTiles` where `Effects.shadow_paths` says "light_tiles", else None
+    light_tiles: tuple = ()  # per light: its `LightTiles` or `SunTiles` as `Effects.shadow_paths` says, else None
 
 
 @dataclass(frozen=True)
@@ -75,8 +75,8 @@ def _pad(x: np.ndarray, size: int, fill=0) -> np.ndarray:
 def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[DeviceScene, Effects, HostScene]:
     """Flatten the scene, build its BVH and upload everything (host side, once per scene).
 
-    Point lights that cast shadows also get their cube of cells (`jaxss.trace.build_light_tiles`, binned on
-    the device).
+    Lights that cast shadows also get their cells, binned on the device: point lights a cube of cells around
+    them (`jaxss.trace.build_light_tiles`), directional lights a grid across them (`build_sun_tiles`).
 
     Args:
         scene: the host scene.
@@ -207,8 +207,12 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
     )
     effects = derive_effects(scene)
     tiles = tuple(
-        build_light_tiles(geom.tri_verts, lt.position, config.light_grid) if path == "light_tiles" else None
-        for lt, path in zip(lights, effects.shadow_paths, strict=True)
+        build_light_tiles(geom.tri_verts, lt.position, config.light_grid)
+        if path == "light_tiles"
+        else build_sun_tiles(geom.tri_verts, -dev.light_dir[i], config.light_grid)
+        if path == "sun_tiles"
+        else None
+        for i, (lt, path) in enumerate(zip(lights, effects.shadow_paths, strict=True))
     )
     dev = dev._replace(light_tiles=tiles)
     host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds)

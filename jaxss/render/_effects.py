@@ -18,8 +18,9 @@ class Effects:
 
     shadows:     per light, whether it casts shadows (a shadow-ray query per True entry)
     shadow_paths: per light, how its shadow rays are traced: "light_tiles" (point lights: coherent bundles
-                 through the cells of a cube around the light), "bvh" (directional lights: the BVH any-hit
-                 query) or "none" (no shadow rays)
+                 through the cells of a cube around the light), "sun_tiles" (directional lights: parallel
+                 bundles through a grid across the light) or "none" (no shadow rays); `TraceConfig.shadow_bvh`
+                 sends them all through the BVH any-hit query instead (the reference)
     reflection:  some material reflects (mirror, glass, or phong with reflectance > 0)
     refraction:  some material is glass
     depth:       secondary-ray levels traced: the scene's max_depth if it reflects or refracts, else 0
@@ -82,7 +83,7 @@ def derive_effects(scene: Scene) -> Effects:
     lit = any(m.code is not MaterialKind.UNLIT for m in mats) and len(scene.lights) > 0
     shadows = tuple(bool(light.shadows) and lit for light in scene.lights)
     paths = tuple(
-        ("light_tiles" if light.code is LightKind.POINT else "bvh") if cast else "none"
+        ("light_tiles" if light.code is LightKind.POINT else "sun_tiles") if cast else "none"
         for light, cast in zip(scene.lights, shadows, strict=True)
     )
     return Effects(

@@ -36,6 +36,7 @@ from jaxss.trace import (
     light_occluded,
     offset_origin,
     status_or,
+    sun_occluded,
 )
 
 # Device codes of the material and texture kinds (plain ints: jnp compares against them).
@@ -61,6 +62,9 @@ class Features(NamedTuple):
     normal: Float[Array, "N 3"]  # shading normal of the primary hit (facing the camera), 0 on background
 
 
+_BUNDLES = {"light_tiles": light_occluded, "sun_tiles": sun_occluded}  # `Effects.shadow_paths` -> any-hit query
+
+
 class RayCounts(NamedTuple):
     """Rays actually traced, by kind (device scalars), and the secondary rays dropped at the stream limit."""
 
@@ -84,20 +88,19 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     if not effects.lit or effects.n_lights == 0:
         return rgb, mask, jnp.int32(0), status
     per_light = [_light_at(dev, s, i) for i in range(effects.n_lights)]
-    # Shadow rays towards point lights go through the light's cube of cells (one bundle per light); the others,
-    # and all of them under `TraceConfig.shadow_bvh`, in one batched BVH any-hit query.
+    # Shadow rays go through the light's cells (one bundle per light: a cube around a point light, a grid across
+    # a directional one); under `TraceConfig.shadow_bvh`, all of them in one batched BVH any-hit query.
     shadow_lights = [i for i in range(effects.n_lights) if effects.shadows[i]]
     tc = config.trace
-    tiled = [i for i in shadow_lights if effects.shadow_paths[i] == "light_tiles" and not tc.shadow_bvh]
+    tiled = [i for i in shadow_lights if effects.shadow_paths[i] in _BUNDLES and not tc.shadow_bvh]
     bvh_lights = [i for i in shadow_lights if i not in tiled]
     blocked = {}
     n_shadow = jnp.int32(0)
     origin = offset_origin(s.point, s.n_geo, s.magnitude) if shadow_lights else None
     for i in tiled:
         facing = per_light[i][3]
-        occ, _ = light_occluded(
-            dev.light_tiles[i], origin, s.tri, facing, rays_per_block=tc.light_block, chunk=tc.pair_chunk
-        )
+        occluded = _BUNDLES[effects.shadow_paths[i]]
+        occ, _ = occluded(dev.light_tiles[i], origin, s.tri, facing, rays_per_block=tc.light_block, chunk=tc.pair_chunk)
         blocked[i] = occ
         status = status | dev.light_tiles[i].bins.status
         n_shadow = n_shadow + jnp.sum(facing, dtype=jnp.int32)

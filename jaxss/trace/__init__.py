@@ -25,6 +25,7 @@ from jaxss.trace._pad import MIN_BUCKET, bucket
 from jaxss.trace._precision import real_dtype
 from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, mask_hits
 from jaxss.trace._status import Status, status_names, status_or
+from jaxss.trace._sun_tiles import TIE_ULPS, SunTiles, build_sun_tiles, sun_occluded
 from jaxss.trace._tiles import (
     ITEM,
     RAYS_PER_BLOCK,
@@ -57,6 +58,8 @@ __all__ = [
     "LightTiles",
     "RayPre",
     "Status",
+    "SunTiles",
+    "TIE_ULPS",
     "TileStats",
     "TraceConfig",
     "any_hit",
@@ -65,6 +68,7 @@ __all__ = [
     "build_camera_tiles",
     "build_geometry",
     "build_light_tiles",
+    "build_sun_tiles",
     "camera_closest_hit",
     "camera_frame",
     "camera_tiles",
@@ -87,6 +91,7 @@ __all__ = [
     "slab",
     "status_names",
     "status_or",
+    "sun_occluded",
     "trace_camera",
     "triangle",
 ]

@@ -12,6 +12,7 @@ This module owns the projection-free parts, as jitted stages with fixed shapes:
   - `bin_rays`: rays, given their cell, sorted by cell and cut into blocks of R consecutive rays.
   - `pair_loop`: the (block, item) pairs in chunks of a static size, in a `while_loop` whose trip count is the
     number of chunks the query needs, so no pair capacity has to be planned and only the last chunk is padded.
+  - `bundle_occluded`: any-hit queries of a binned bundle (shadow rays) from the three stages above.
 It knows nothing of cameras, lights or what a "hit" means: the projection-specific modules supply the cells
 and the pair test.
 """
@@ -284,3 +285,46 @@ def canonical_edge_normal(rel_p, rel_q, p, q):
         axis=-1,
     )  # fmt: skip
     return jnp.where(lower[..., None], n, -n)
+
+
+def bundle_occluded(bins: Bins, cell, active, cross, *, n_cells: int, dummy: int, rays_per_block: int, chunk: int):
+    """Any-hit over a binned bundle: whether some triangle of each ray's cell crosses it (call inside `jit`).
+
+    Args:
+        bins: the triangles' `Bins` over `n_cells` cells.
+        cell: [N] each ray's cell (in the numbering of `bins`).
+        active: [N] bool; inactive rays are in no block and report False.
+        cross: ``cross(tris [P, C], rays [P, R]) -> [P, C, R] bool``, whether triangle row tris[p, c] crosses
+            ray rays[p, r] (-1 for an empty lane, which must give False; so must row `dummy`).
+        n_cells: static number of cells.
+        dummy: the dummy triangle row of empty slots.
+        rays_per_block: static rays per block R.
+        chunk: static (block, item) pairs per loop iteration.
+
+    Returns:
+        (occluded [N] bool, counters: ``pairs``, ``lanes`` (ray-triangle tests computed, padding included),
+        ``groups`` and ``iterations`` as device scalars).
+    """
+    blocks = bin_rays(cell, active, n_cells, rays_per_block)
+    ray = blocks.ray
+    cs = bins.cell_start
+    gc = jnp.minimum(blocks.group_cell, n_cells - 1)
+    live = blocks.group_cell < n_cells
+    begin = cs[gc]
+    n_items = jnp.where(live, cs[gc + 1] - begin, 0)
+
+    def test(item, pb, valid):
+        tris = jnp.minimum(jnp.where(valid[:, None], bins.item_tris[item], dummy), dummy)  # [P, C]
+        return jnp.any(cross(tris, ray[pb]), axis=1).astype(jnp.int32)
+
+    init = jnp.zeros(ray.shape, jnp.int32)
+    occ_blk, n_pairs, n_iter = pair_loop(begin, n_items, test, init, chunk, owner=blocks.group_block)
+    n = cell.shape[0]
+    occ = jnp.zeros((n + 1,), jnp.int32).at[jnp.where(ray >= 0, ray, n)].max(occ_blk)[:n] > 0
+    counters = {
+        "pairs": n_pairs,
+        "lanes": n_iter * chunk * rays_per_block * ITEM,
+        "groups": jnp.sum(live, dtype=jnp.int32),
+        "iterations": n_iter,
+    }
+    return occ & active, counters

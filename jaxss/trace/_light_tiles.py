@@ -32,14 +32,12 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
 from jaxss.trace._bundle import (
-    ITEM,
     Bins,
     bin_ranges,
-    bin_rays,
+    bundle_occluded,
     canonical_edge_normal,
     count_entries,
     morton,
-    pair_loop,
 )
 from jaxss.trace._pad import bucket
 
@@ -224,35 +222,22 @@ def light_occluded(
         ``blocks`` and ``iterations`` as device scalars).
     """
     g = lt.grid
-    n_cells = 6 * g * g
     d_all = origins - lt.light[None, :]
     face, cx, cy = _face_cells(d_all, g)
-    blocks = bin_rays(face * g * g + morton(cx, cy), active, n_cells, rays_per_block)
-    ray = blocks.ray
-    cs = lt.bins.cell_start
-    gc = jnp.minimum(blocks.group_cell, n_cells - 1)
-    live = blocks.group_cell < n_cells
-    begin = cs[gc]
-    n_items = jnp.where(live, cs[gc + 1] - begin, 0)
-    safe = jnp.maximum(ray, 0)
-    d_blk = jnp.where((ray >= 0)[..., None], d_all[safe], 0.0)  # [B, R, 3]
-    own_blk = jnp.where(ray >= 0, own_tri[safe], -2)
-    dummy = lt.records.shape[0] - 1
 
-    def test(item, pb, valid):
-        tris = jnp.where(valid[:, None], lt.bins.item_tris[item], dummy)  # [P, C]
-        tris = jnp.minimum(tris, dummy)
-        hit = _cross_test(lt.records[tris], d_blk[pb], own_blk[pb], tris)
-        return jnp.any(hit, axis=1).astype(jnp.int32)
+    def cross(tris, rays):
+        ok = rays >= 0
+        safe = jnp.maximum(rays, 0)
+        d = jnp.where(ok[..., None], d_all[safe], 0.0)  # [P, R, 3]: an empty lane's zero segment never crosses
+        return _cross_test(lt.records[tris], d, jnp.where(ok, own_tri[safe], -2), tris)
 
-    init = jnp.zeros(ray.shape, jnp.int32)
-    occ_blk, n_pairs, n_iter = pair_loop(begin, n_items, test, init, chunk, owner=blocks.group_block)
-    n = origins.shape[0]
-    occ = jnp.zeros((n + 1,), jnp.int32).at[jnp.where(ray >= 0, ray, n)].max(occ_blk)[:n] > 0
-    counters = {
-        "pairs": n_pairs,
-        "lanes": n_iter * chunk * rays_per_block * ITEM,
-        "groups": jnp.sum(live, dtype=jnp.int32),
-        "iterations": n_iter,
-    }
-    return occ & active, counters
+    return bundle_occluded(
+        lt.bins,
+        face * g * g + morton(cx, cy),
+        active,
+        cross,
+        n_cells=6 * g * g,
+        dummy=lt.records.shape[0] - 1,
+        rays_per_block=rays_per_block,
+        chunk=chunk,
+    )

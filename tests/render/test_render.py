@@ -56,13 +56,17 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     bv, bf, _, _ = primitives.box((1.0, 1.0, 1.0))
     box = Object("box", primitives.apply_transform(primitives.transform_matrix(translate=(0, 0.5, 0)), bv)[0], bf)
     scene = Scene(
-        "lit", Camera(position=(0, 4, 6), look_at=(0, 0, 0)), (floor, box), (Light("point", position=(0, 5, 0)),)
+        "lit",
+        Camera(position=(0, 4, 6), look_at=(0, 0, 0)),
+        (floor, box),
+        (Light("point", position=(0, 5, 0)), Light("directional", direction=(-0.4, -1.0, -0.3), color=(0.5,) * 3)),
     )
     prep = prepare(scene, 16, 16)
     ok = render_grid(prep, 1, repeats=0)
     assert ok.status_names == [] and ok.rays["shadow"] > 0
-    # the point light's shadow rays go through its cube of cells; the BVH reference path gives the same image
-    assert prep.effects.shadow_paths == ("light_tiles",)
+    # the point light's shadow rays go through its cube of cells, the directional light's through its grid; the
+    # BVH reference path gives the same image
+    assert prep.effects.shadow_paths == ("light_tiles", "sun_tiles")
     ref = render_grid(prep, 1, repeats=0, config=ShadeConfig(trace=TraceConfig(shadow_bvh=True)))
     assert ref.rays == ok.rays
     assert np.array_equal(ok.linear, ref.linear)
