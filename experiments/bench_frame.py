@@ -32,7 +32,7 @@ from jaxss.io import provenance
 from jaxss.render import ShadeConfig, prepare, trace_blocks
 from jaxss.sampling._patterns import grid_offsets
 from jaxss.scene import get_scene
-from jaxss.trace import camera_tiles, image_blocks, offset_magnitude, offset_origin, plan_pair_capacity, ray_directions
+from jaxss.trace import camera_tiles, image_blocks, offset_magnitude, offset_origin, ray_directions
 
 
 def jaxss_frame(prep, spp):
@@ -44,8 +44,7 @@ def jaxss_frame(prep, spp):
     for i0 in range(0, spp, chunk):
         xy, bt, pix = image_blocks(w, h, offs[i0 : i0 + chunk])
         groups.append((jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix)))
-    cap = plan_pair_capacity(prep.tile_start, np.asarray(groups[0][1]))
-    kw = dict(effects=prep.effects, pair_capacity=cap, config=ShadeConfig(), n_pixels=w * h)
+    kw = dict(effects=prep.effects, config=ShadeConfig(), n_pixels=w * h)
 
     def frame():
         outs = [trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw) for xy, bt, pix in groups]

@@ -94,7 +94,7 @@ def main(argv=None):
         name = scenes[0]
         prep = prepare(get_scene(name), args.size, args.size)
         print(f"\n## refinement time against flagged quadrants ({name}, random flags)")
-        print(f"{'flagged':>8s} {'quadrants':>10s} {'calls':>5s} {'refine s':>9s} {'frame s':>8s} {'refine/100%':>11s}")
+        print(f"{'flagged':>8s} {'quadrants':>10s} {'iters':>5s} {'refine s':>9s} {'frame s':>8s} {'refine/100%':>11s}")
         rng = np.random.default_rng(0)
         for frac in (0.01, 0.05, 0.10, 0.25, 0.50, 1.00):
             flags = rng.uniform(size=(args.size, args.size, 4)) < frac
@@ -107,14 +107,14 @@ def main(argv=None):
                     "quadrants": int(flags.sum()),
                     "refine_seconds": res.stage_seconds["refinement"],
                     "frame_seconds": res.stage_seconds["frame"],
-                    "calls": res.extra["refine_calls"],
+                    "iterations": res.extra["refine_iterations"],
                 }
             )
         full = scaling[-1]["refine_seconds"]
         for s in scaling:
             s["share_of_full"] = s["refine_seconds"] / full
             print(
-                f"{100 * s['fraction']:7.0f}% {s['quadrants']:10d} {s['calls']:5d} {s['refine_seconds']:9.3f} "
+                f"{100 * s['fraction']:7.0f}% {s['quadrants']:10d} {s['iterations']:5d} {s['refine_seconds']:9.3f} "
                 f"{s['frame_seconds']:8.3f} {s['share_of_full']:11.3f}"
             )
     if args.json:

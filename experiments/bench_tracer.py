@@ -40,7 +40,6 @@ from jaxss.trace import (
     image_blocks,
     light_occluded,
     mask_hits,
-    plan_pair_capacity,
     ray_directions,
     sun_occluded,
 )
@@ -109,9 +108,8 @@ def main(argv=None):
     offsets = np.array([[0.5, 0.5]])
     xy_np, bt_np, pix_np = image_blocks(w, h, offsets)
     tiles, stats = camera_tiles(geom, frame, w, h)
-    cap = plan_pair_capacity(np.asarray(tiles.tile_start), bt_np)
     xy, bt = jnp.asarray(xy_np), jnp.asarray(bt_np)
-    c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt, cap)
+    c_s = compile_time(camera_closest_hit, geom, tiles, frame, xy, bt)
     print(
         f"# camera tiles: {stats.n_items} items, {stats.n_pairs_listed} (tile, triangle) entries, compile {c_s:.2f} s"
     )
@@ -120,17 +118,17 @@ def main(argv=None):
 
     def camera_end_to_end():  # what a new camera costs: device binning (one count read back), then the trace
         tl, _ = camera_tiles(geom, frame, w, h)
-        return camera_closest_hit(geom, tl, frame, xy, bt, cap)
+        return camera_closest_hit(geom, tl, frame, xy, bt)
 
     def camera_host_binning():  # the host reference binning, for comparison
         tl, _ = build_camera_tiles(host.vertices, host.faces, scene.camera, w, h)
-        return camera_closest_hit(geom, tl, frame, xy, bt, cap)
+        return camera_closest_hit(geom, tl, frame, xy, bt)
 
     cam_hit, s_e2e, _ = median_time(camera_end_to_end, args.repeats)
     row("camera", "jaxss tiles, end to end", n_cam, s_e2e)
     _, s_h2e, _ = median_time(camera_host_binning, args.repeats)
     row("camera", "jaxss tiles, host binning + trace", n_cam, s_h2e)
-    _, s_tr, _ = median_time(lambda: camera_closest_hit(geom, tiles, frame, xy, bt, cap), args.repeats)
+    _, s_tr, _ = median_time(lambda: camera_closest_hit(geom, tiles, frame, xy, bt), args.repeats)
     row("camera", "jaxss tiles, trace only", n_cam, s_tr)
     dirs = ray_directions(frame, xy).reshape(-1, 3)
     orig = jnp.broadcast_to(frame.origin, dirs.shape)

@@ -27,14 +27,13 @@ from jaxss.trace import (
     camera_closest_hit,
     image_blocks,
     mask_hits,
-    plan_pair_capacity,
     ray_directions,
     real_dtype,
     status_or,
 )
 
 
-def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_capacity, config, block_valid=None):
+def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, config, block_valid=None, groups=None):
     """Camera rays through `xy`, traced on the tile path and shaded (call inside `jit`).
 
     Args:
@@ -46,14 +45,15 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_c
         keep: [B, R] bool; rays where it is False are computed (fixed shapes) but treated as misses, so they
             spawn no shadow or secondary rays.
         effects: the static `Effects`.
-        pair_capacity: static (block, item) pair capacity (`jaxss.trace.plan_pair_capacity`).
         config: static `ShadeConfig`.
         block_valid: optional [B] bool; padding blocks (False) get no work items.
+        groups: optional (group_tile, group_block) for blocks whose rays lie in several tiles
+            (`jaxss.trace.camera_closest_hit`).
 
     Returns:
         The flat `ShadeResult` over B * R rays.
     """
-    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, pair_capacity, block_valid=block_valid)
+    hit = camera_closest_hit(dev.geom, tiles, frame, xy, block_tile, block_valid=block_valid, groups=groups)
     hit = jax.lax.optimization_barrier(hit)  # the hit record once, not re-fused into each consumer
     hit = mask_hits(hit, keep)
     flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
@@ -62,7 +62,7 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, pair_c
     return shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
 
 
-@partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "n_pixels"))
+@partial(jax.jit, static_argnames=("effects", "config", "n_pixels"))
 def trace_blocks(
     dev: DeviceScene,
     tiles: CameraTiles,
@@ -72,7 +72,6 @@ def trace_blocks(
     pixel,
     *,
     effects: Effects,
-    pair_capacity: int,
     config: ShadeConfig,
     n_pixels: int,
 ):
@@ -82,14 +81,14 @@ def trace_blocks(
         dev, tiles, frame, xy, block_tile: as for `shade_camera_blocks` (xy [B, 64, 2], block_tile [B]).
         pixel: [B, 64] the pixel (y * W + x) of each sample, or -1 for positions outside the image: those
             are traced (fixed shapes) but neither shaded further, summed nor counted.
-        effects, pair_capacity, config: static, as for `shade_camera_blocks`.
+        effects, config: static, as for `shade_camera_blocks`.
         n_pixels: static W * H.
 
     Returns:
         (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], `RayCounts`, OR of `Status` bits).
     """
     # clamped positions outside the image get no secondary or shadow rays
-    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
     pix = pixel.reshape(-1)
     keep = pix >= 0
     idx = jnp.where(keep, pix, n_pixels)
@@ -181,10 +180,7 @@ def render_samples(
             pix = np.where((which < nr)[:, None], pix, -1)
         return xy, bt, pix
 
-    # Every group has the same tiles, so the same pair count: one capacity for all calls.
-    _, bt0_np, _ = image_blocks(w, h, np.zeros((chunk, 2), real_dtype()))
-    cap = plan_pair_capacity(prep.tile_start, bt0_np)
-    kw = dict(effects=prep.effects, pair_capacity=cap, config=config, n_pixels=w * h)
+    kw = dict(effects=prep.effects, config=config, n_pixels=w * h)
 
     # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
     # (references), which bounds memory.
@@ -231,5 +227,5 @@ def render_samples(
         run_seconds_all=times,
         stage_seconds={"frame": run_s},
         status=status,
-        extra={"pair_capacity": cap, "samples_per_call": chunk, "dropped_branches": dropped},
+        extra={"samples_per_call": chunk, "dropped_branches": dropped},
     )

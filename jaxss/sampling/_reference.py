@@ -19,7 +19,7 @@ import numpy as np
 from jaxss.io import atomic
 from jaxss.render import Prepared
 from jaxss.sampling._uniform import render_jittered
-from jaxss.trace import camera_closest_hit, image_blocks, plan_pair_capacity, status_names
+from jaxss.trace import camera_closest_hit, image_blocks, status_names
 
 REFERENCE_SPP = 256
 # The reference's jitter seed, apart from the seeds methods use (0, 1, ...), so that no method's samples are
@@ -137,16 +137,15 @@ def centre_object_ids(prep: Prepared) -> np.ndarray:
         [H, W] int32, -1 for background.
 
     Raises:
-        RuntimeError: the query reports a status bit (its pair capacity is planned so that none is set).
+        RuntimeError: the query reports a status bit (the camera-tile path sets none, so this is a bug).
     """
     xy, bt, pix = image_blocks(prep.width, prep.height, np.array([[0.5, 0.5]], np.float32))
-    cap = plan_pair_capacity(prep.tile_start, bt)
-    hit = camera_closest_hit(prep.dev.geom, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    hit = camera_closest_hit(prep.dev.geom, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt))
     obj = np.full(prep.width * prep.height, -1, np.int32)
     p = pix.ravel()
     keep = p >= 0
     obj[p[keep]] = np.asarray(hit.obj).ravel()[keep]
     status = int(np.bitwise_or.reduce(np.asarray(hit.status).ravel()[keep]))
-    if status:  # the capacity is planned to hold every pair, so this is a bug, never a quiet wrong ObjectID
+    if status:  # never a quiet wrong ObjectID
         raise RuntimeError(f"pixel-centre ObjectIDs of {prep.scene.name}: status {status_names(status)}")
     return obj.reshape(prep.height, prep.width)

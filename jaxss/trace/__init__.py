@@ -27,6 +27,7 @@ from jaxss.trace._queries import any_hit, closest_hit, closest_hit_bruteforce, m
 from jaxss.trace._status import Status, status_names, status_or
 from jaxss.trace._sun_tiles import TIE_ULPS, SunTiles, build_sun_tiles, sun_occluded
 from jaxss.trace._tiles import (
+    CAMERA_CHUNK,
     ITEM,
     RAYS_PER_BLOCK,
     TILE,
@@ -35,14 +36,13 @@ from jaxss.trace._tiles import (
     build_camera_tiles,
     camera_closest_hit,
     image_blocks,
-    pair_capacity,
     pairs_needed,
-    plan_pair_capacity,
 )
 from jaxss.trace._traverse import LOOPS_PER_QUERY
 
 __all__ = [
     "BVH",
+    "CAMERA_CHUNK",
     "ITEM",
     "LOOPS_PER_QUERY",
     "MIN_BUCKET",
@@ -80,9 +80,7 @@ __all__ = [
     "mask_hits",
     "offset_magnitude",
     "offset_origin",
-    "pair_capacity",
     "pairs_needed",
-    "plan_pair_capacity",
     "precompute",
     "project_points",
     "ray_directions",

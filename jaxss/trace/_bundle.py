@@ -211,28 +211,33 @@ def bin_rays(cell: Int[Array, " N"], active: Bool[Array, " N"], n_cells: int, r:
 
 
 def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
-    """Run `test` over every (block, item) pair, `chunk` pairs per iteration, and combine per block by max.
+    """Run `test` over every (block, item) pair, `chunk` pairs per iteration, and combine per block.
 
     Work group q covers items item_begin[q] ... item_begin[q] + n_items[q] - 1 for block owner[q]. The loop
     runs as many iterations as the pairs need (a traced trip count): no pair capacity is planned and only the
     last chunk is padded.
 
+    Two ways to combine: `test` returns one [P, R] int array, combined per block by max; or a pair (key,
+    payload) of [P, R] arrays, combined per block lexicographically: the largest key, with the payload of the
+    earliest pair (in group, then item order) that has it (so a closest hit keeps its triangle).
+
     Args:
         item_begin: [Q] first item of each group.
         n_items: [Q] items of each group (0: none).
-        test: ``test(item [P], block [P], valid [P]) -> [P, R]`` int32 values per pair and lane, combined per
-            block with max; it must return 0 where `valid` is False.
-        init: [B, R] int32 initial values (zeros).
+        test: ``test(item [P], block [P], valid [P])`` -> values (or (key, payload)) [P, R] per pair and lane;
+            values (keys) must be 0 where `valid` is False and are never below 0.
+        init: [B, R] initial values (zeros), or a pair (keys [B, R] of zeros, payloads [B, R]).
         chunk: static pairs per iteration P.
         owner: [Q] the block of each group, non-decreasing (default: group q is block q).
 
     Returns:
-        ([B, R] the per-block max over its pairs, the number of pairs, the number of iterations).
+        (the per-block result shaped like `init`, the number of pairs, the number of iterations).
     """
     ends = jnp.cumsum(n_items, dtype=jnp.int32)
     total = ends[-1]
     nq = n_items.shape[0]
-    b = init.shape[0]
+    keyed = isinstance(init, tuple)
+    b = (init[0] if keyed else init).shape[0]
     if owner is None:
         owner = jnp.arange(nq, dtype=jnp.int32)
     n_iter = (total + chunk - 1) // chunk
@@ -245,15 +250,29 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
         item = jnp.where(valid, item_begin[pq] + pid - (ends[pq] - n_items[pq]), 0)
         pb = owner[pq]
         val = test(item, pb, valid)
+        key = val[0] if keyed else val
         # Pairs of one block are consecutive: combine within the chunk by local segment, then one update of
         # distinct rows (no scatter contention).
         # (blocks without pairs are skipped, so segments are numbered by rank, not by block distance).
         first = jnp.concatenate([jnp.ones((1,), bool), pb[1:] != pb[:-1]])
         seg = jnp.where(valid, jnp.cumsum(first, dtype=jnp.int32) - 1, chunk - 1)
-        part = jax.ops.segment_max(val, seg, num_segments=chunk, indices_are_sorted=True)
+        part = jax.ops.segment_max(key, seg, num_segments=chunk, indices_are_sorted=True)
         rows = jnp.full((chunk,), b, jnp.int32).at[jnp.where(valid & first, seg, chunk)].set(pb, mode="drop")
-        cur = acc[jnp.minimum(rows, b - 1)]
-        return acc.at[rows].set(jnp.maximum(cur, part), mode="drop")
+        safe_rows = jnp.minimum(rows, b - 1)
+        if not keyed:
+            return acc.at[rows].set(jnp.maximum(acc[safe_rows], part), mode="drop")
+        # the earliest pair of each segment that holds the segment's largest key, and its payload
+        best = key == part[seg]
+        at = jax.ops.segment_min(
+            jnp.where(best, local[:, None], chunk), seg, num_segments=chunk, indices_are_sorted=True
+        )
+        pay = jnp.take_along_axis(val[1], jnp.minimum(at, chunk - 1), axis=0)
+        cur_k, cur_p = acc[0][safe_rows], acc[1][safe_rows]
+        better = part > cur_k  # earlier chunks hold earlier pairs: they keep a tie
+        return (
+            acc[0].at[rows].set(jnp.where(better, part, cur_k), mode="drop"),
+            acc[1].at[rows].set(jnp.where(better, pay, cur_p), mode="drop"),
+        )
 
     acc = jax.lax.fori_loop(0, n_iter, body, init)
     return acc, total, n_iter

@@ -24,7 +24,6 @@ from jaxss.trace._tiles import (
     TileStats,
     camera_closest_hit,
     image_blocks,
-    plan_pair_capacity,
 )
 
 
@@ -128,8 +127,7 @@ def trace_camera(
     """Closest hits of a camera's rays through every pixel at the sub-pixel `offsets`, on the camera-tile path.
 
     The one call for camera rays: bins the triangles on the device (unless `tiles` are given), lays the rays
-    out in tile blocks, plans the exact pair capacity and traces; nothing is dropped (`Status.PAIR_OVERFLOW`
-    cannot occur with the planned capacity).
+    out in tile blocks and traces every (block, item) pair; nothing is dropped.
 
     Args:
         geom: the scene geometry on the device.
@@ -146,8 +144,7 @@ def trace_camera(
         tiles, _ = camera_tiles(geom, frame, width, height)
     xy, bt, pix = image_blocks(width, height, offsets)
     s = xy.shape[0] // (-(-width // TILE) * -(-height // TILE))
-    cap = plan_pair_capacity(np.asarray(tiles.tile_start), bt)
-    hit = camera_closest_hit(geom, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    hit = camera_closest_hit(geom, tiles, frame, jnp.asarray(xy), jnp.asarray(bt))
     # Where sample s of each pixel landed: block b holds sample b % S, lane l pixel pix[b, l].
     b, lane = np.nonzero(pix >= 0)
     where = np.empty(width * height * s, np.int64)

@@ -17,15 +17,13 @@ class Status(enum.IntFlag):
 
     STACK_OVERFLOW: a BVH traversal pushed onto a full stack and skipped a subtree (the hit may be wrong).
     STEP_LIMIT: a BVH traversal stopped at `TraceConfig.max_steps` before it finished (the hit may be wrong).
-    PAIR_OVERFLOW: a camera-tile query needed more (block, item) pairs than its capacity; the rays of the
-        blocks beyond it report no hit (never a wrong one).
     BIN_OVERFLOW: a device binning needed more (cell, triangle) entries than its capacity; its cell lists are
         incomplete (planned capacities never overflow; the bit says a list was built for other data).
     """
 
     STACK_OVERFLOW = 1
     STEP_LIMIT = 2
-    PAIR_OVERFLOW = 4
+    # 4 is unused (it was a camera-tile pair capacity, which the pair loop no longer has)
     BIN_OVERFLOW = 8
 
 
@@ -36,7 +34,7 @@ def status_names(word) -> list[str]:
         word: a status word (int, or a NumPy/JAX integer scalar).
 
     Returns:
-        For example ``["stack_overflow", "pair_overflow"]``; ``[]`` for 0.
+        For example ``["stack_overflow", "bin_overflow"]``; ``[]`` for 0.
 
     Raises:
         ValueError: `word` has bits set that no `Status` names.

@@ -3,8 +3,9 @@
 Camera rays (pixel centres and every sub-pixel sample of supersampling) share one origin, so the image itself
 is the acceleration structure. On the host, triangles are projected and each is listed in the 8 x 8-pixel
 tiles its screen bounding box touches; each tile's list is cut into work items of `C` triangles. On the
-device, rays come in blocks of `R` rays that all lie in one tile; every (block, item) pair tests all C x R
-combinations at once and a segment max combines the items of a block.
+device, rays come in blocks of `R` rays that lie in one tile (or in a few, as groups); every (block, item) pair
+tests all C x R combinations at once, in a loop over chunks of pairs, and a segment max combines the items of
+a block.
 
 The shared origin removes the division from the test: with the vertices a, b, c relative to the camera, each
 triangle stores its three edge-plane normals b x c, c x a, a x b and 1 / V, V = a . (b x c). A unit direction d
@@ -31,17 +32,17 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.scene import Camera
 from jaxss.trace import _intersect as ix
-from jaxss.trace._bundle import ITEM
+from jaxss.trace._bundle import ITEM, pair_loop
 from jaxss.trace._camera import CameraFrame, project_points, ray_directions
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket
 from jaxss.trace._precision import real_dtype
-from jaxss.trace._status import Status
 
 TILE = 8  # tile edge in pixels
 RAYS_PER_BLOCK = TILE * TILE
 _SLOT_BITS = 4  # log2(ITEM): the slot index lives in the low bits of the packed key
 _MARGIN_PX = 1e-3
+CAMERA_CHUNK = 256  # (block, item) pairs per loop iteration: 256 x 16 x 64 ray-triangle tests
 
 
 class CameraTiles(NamedTuple):
@@ -54,7 +55,7 @@ class CameraTiles(NamedTuple):
 
 
 class TileStats(NamedTuple):
-    """Host-side numbers about a binning (for reports and capacity planning)."""
+    """Host-side numbers about a binning (for reports)."""
 
     n_tiles: int
     n_items: int
@@ -226,109 +227,94 @@ def pairs_needed(tile_start: np.ndarray, block_tile: np.ndarray) -> int:
         block_tile: [B] the tile of each block of the query.
 
     Returns:
-        The number of pairs; `camera_closest_hit` needs a `pair_capacity` at least this large.
+        The number of pairs `camera_closest_hit` tests for that query.
     """
     start = np.asarray(tile_start)
     bt = np.asarray(block_tile)
     return int((start[bt + 1] - start[bt]).sum())
 
 
-def pair_capacity(n_pairs: int) -> int:
-    """The static `pair_capacity` for a camera-tile query of `n_pairs` pairs: the one planner of every caller.
-
-    Rounded up to a bucket (a power of two), so queries of similar size share one compiled program.
-
-    Args:
-        n_pairs: the pairs the query needs (`pairs_needed`, or a difference of `Compacted.pair_prefix`).
-
-    Returns:
-        A capacity >= max(n_pairs, 1).
-    """
-    return bucket(max(int(n_pairs), 1))
-
-
-def plan_pair_capacity(tile_start: np.ndarray, block_tile: np.ndarray) -> int:
-    """`pair_capacity(pairs_needed(tile_start, block_tile))`: the capacity that traces every pair of the query."""
-    return pair_capacity(pairs_needed(tile_start, block_tile))
-
-
-@partial(jax.jit, static_argnames=("pair_capacity",))
+@partial(jax.jit, static_argnames=("chunk",))
 def camera_closest_hit(
     geom: Geometry,
     tiles: CameraTiles,
     frame: CameraFrame,
     xy: Float[Array, "B R 2"],
     block_tile: Int[Array, " B"],
-    pair_capacity: int,
     block_valid=None,
+    groups=None,
+    chunk: int = CAMERA_CHUNK,
 ) -> Hit:
     """Closest hit of camera rays through image-plane positions `xy`, block b lying in tile `block_tile[b]`.
+
+    Every (block, work item) pair is tested, `chunk` pairs per loop iteration, in a loop whose trip count is
+    the number of pairs (traced): one program serves any camera and any number of pairs, and nothing is dropped.
 
     Args:
         geom: the scene geometry on the device (its triangle table gives the hit's t, barycentrics, ids and
             normal).
-        tiles: the camera's tile lists, from `build_camera_tiles` for the same camera and resolution.
+        tiles: the camera's tile lists (`camera_tiles`, or the host reference `build_camera_tiles`).
         frame: the camera, from `camera_frame`.
         xy: [B, R, 2] image-plane positions in pixel units (y down); every position of a block must lie in its
-            tile's closed pixel range.
-        block_tile: [B] the tile of each block.
-        pair_capacity: static bound on the (block, item) pairs (see `pairs_needed`, `pair_capacity`); if the
-            query needs more, the rays of the blocks beyond it get `Status.PAIR_OVERFLOW` and no hit, never a
-            wrong one.
+            tile's closed pixel range (or in one of its groups' tiles, with `groups`).
+        block_tile: [B] the tile of each block (ignored with `groups`).
         block_valid: optional [B] bool; blocks with False (padding) are not tested and get no hit.
+        groups: optional (group_tile [Q], group_block [Q]) for blocks whose rays lie in several tiles: group q
+            pairs block group_block[q] (non-decreasing) with the items of tile group_tile[q] (-1: none), and each
+            ray must lie in one of its block's group tiles.
+        chunk: static (block, item) pairs per loop iteration.
 
     Returns:
         A `Hit` with [B, R] leaves (normal [B, R, 3]); t along the unit ray direction from the camera position;
         a miss has t = inf, ids -1, barycentrics and normal 0; `steps` is 0.
     """
     b, r = xy.shape[0], xy.shape[1]
-    p = pair_capacity
     dirs = ray_directions(frame, xy)  # [B, R, 3]
-    n_items = tiles.tile_start[block_tile + 1] - tiles.tile_start[block_tile]
-    if block_valid is not None:  # padding blocks get no work items (and so no hits)
-        n_items = jnp.where(block_valid, n_items, 0)
-    ends = jnp.cumsum(n_items, dtype=jnp.int32)
-    begins = ends - n_items
-    pid = jnp.arange(p, dtype=jnp.int32)
-    # Block of each pair: a marker at every block's first pair, then a prefix sum (empty blocks share their
-    # successor's marker position, so pairs go to the last of them, the one that owns them). Loop-free.
-    marks = jnp.zeros((p,), jnp.int32).at[begins].add(1, mode="drop")
-    pb = jnp.clip(jnp.cumsum(marks, dtype=jnp.int32) - 1, 0, b - 1)
-    valid = pid < ends[-1]
-    item = tiles.tile_start[block_tile[pb]] + pid - begins[pb]
-    item = jnp.where(valid, item, 0)
-    tri_ids = jnp.where(valid[:, None], tiles.item_tris[item], tiles.planes.shape[0] - 1)  # [P, C]
-    pl = tiles.planes[tri_ids]  # [P, C, 10]
-    d = dirs[pb]  # [P, R, 3]
-
-    def dots(j):
-        return (
-            pl[:, :, None, j] * d[:, None, :, 0]
-            + pl[:, :, None, j + 1] * d[:, None, :, 1]
-            + pl[:, :, None, j + 2] * d[:, None, :, 2]
-        )
-
-    inv_v = pl[:, :, None, 9]
-    al, be, ga = dots(0) * inv_v, dots(3) * inv_v, dots(6) * inv_v
-    s = al + be + ga
-    hit = (al >= 0) & (be >= 0) & (ga >= 0) & (s > 0) & jnp.isfinite(s)
-    # Nearest hit, ties to the lowest slot: one max over a key made of 1/t's float bits with the low bits
-    # replaced by the (inverted) slot. Hits whose 1/t share the high bits (a 2**-19-wide bucket in float32)
-    # tie. A two-pass rule (nearest, then lowest index within a tolerance) was 3x slower here.
-    it = jnp.int64 if s.dtype == jnp.float64 else jnp.int32
-    slot = jnp.arange(ITEM, dtype=it)[None, :, None]
+    if groups is None:
+        g_tile, owner = block_tile, None
+        if block_valid is not None:
+            g_tile = jnp.where(block_valid, g_tile, -1)
+    else:
+        g_tile, owner = groups
+        if block_valid is not None:
+            g_tile = jnp.where(block_valid[groups[1]], g_tile, -1)
+    safe = jnp.maximum(g_tile, 0)
+    begin = tiles.tile_start[safe]
+    n_items = jnp.where(g_tile >= 0, tiles.tile_start[safe + 1] - begin, 0)
+    dummy = tiles.planes.shape[0] - 1
+    dt = dirs.dtype
+    it = jnp.int64 if dt == jnp.float64 else jnp.int32
     low = (1 << _SLOT_BITS) - 1
-    key = jnp.where(hit, (jax.lax.bitcast_convert_type(s, it) & ~low) | (low - slot), 0)
-    key = jnp.max(key, axis=1)  # [P, R]
-    best = jax.ops.segment_max(key, pb, num_segments=b, indices_are_sorted=True)  # [B, R]
-    best = jnp.maximum(best, 0)
-    win = (key == best[pb]) & (key > 0)
-    big = jnp.int32(p)
-    win_p = jax.ops.segment_min(jnp.where(win, pid[:, None], big), pb, num_segments=b, indices_are_sorted=True)
+
+    def test(item, pb, valid):
+        tri_ids = jnp.where(valid[:, None], tiles.item_tris[item], dummy)  # [P, C]
+        pl = tiles.planes[tri_ids]  # [P, C, 10]
+        d = dirs[pb]  # [P, R, 3]
+
+        def dots(j):
+            return (
+                pl[:, :, None, j] * d[:, None, :, 0]
+                + pl[:, :, None, j + 1] * d[:, None, :, 1]
+                + pl[:, :, None, j + 2] * d[:, None, :, 2]
+            )
+
+        inv_v = pl[:, :, None, 9]
+        al, be, ga = dots(0) * inv_v, dots(3) * inv_v, dots(6) * inv_v
+        s = al + be + ga
+        hit = (al >= 0) & (be >= 0) & (ga >= 0) & (s > 0) & jnp.isfinite(s)
+        # Nearest hit, ties to the lowest slot: one max over a key made of 1/t's float bits with the low bits
+        # replaced by the (inverted) slot. Hits whose 1/t share the high bits (a 2**-19-wide bucket in float32)
+        # tie. A two-pass rule (nearest, then lowest index within a tolerance) was 3x slower here.
+        slot = jnp.arange(ITEM, dtype=it)[None, :, None]
+        key = jnp.where(hit, (jax.lax.bitcast_convert_type(s, it) & ~low) | (low - slot), 0)
+        key = jnp.max(key, axis=1)  # [P, R]
+        c = (low - (key & low)).astype(jnp.int32)
+        return key, jnp.take_along_axis(tri_ids, c, axis=1)
+
+    init = (jnp.zeros((b, r), it), jnp.full((b, r), -1, jnp.int32))
+    (best, tri), _, _ = pair_loop(begin, n_items, test, init, chunk, owner=owner)
     found = best > 0
-    win_p = jnp.where(found, jnp.minimum(win_p, p - 1), 0)
-    c = (low - (best & low)).astype(jnp.int32)
-    tri = jnp.where(found, tri_ids[win_p, c], -1)
+    tri = jnp.where(found, tri, -1)
 
     # The shared-origin test decides hit or miss (watertight), but its t and barycentrics are poorly
     # conditioned for triangles that subtend a tiny angle. Recompute them for the winner with the watertight
@@ -348,11 +334,6 @@ def camera_closest_hit(
     t_out = jnp.where(ok, t_w, inv_s)
     b1_out = jnp.where(ok, b1_w, b1 * inv_s)
     b2_out = jnp.where(ok, b2_w, g1 * inv_s)
-    overflow = pid[-1] < ends[-1] - 1  # some pairs were not tested
-    blk_over = overflow & (ends > p)  # blocks with at least one untested item
-    status = jnp.broadcast_to(jnp.where(blk_over, int(Status.PAIR_OVERFLOW), 0)[:, None], (b, r)).astype(jnp.int32)
-    found = found & (status == 0)
-    tri = jnp.where(found, tri, -1)
     safe = jnp.maximum(tri, 0)
     return Hit(
         t=jnp.where(found, t_out, jnp.inf),
@@ -362,6 +343,6 @@ def camera_closest_hit(
         b1=jnp.where(found, b1_out, 0.0),
         b2=jnp.where(found, b2_out, 0.0),
         normal=jnp.where(found[..., None], geom.tri_normal[safe], 0.0),
-        status=status,
+        status=jnp.zeros((b, r), jnp.int32),
         steps=jnp.zeros((b, r), jnp.int32),
     )

@@ -76,4 +76,4 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     assert "step_limit" in r.status_names
     s = render_sas(prep, config=SASConfig(shade=short), flags_override=np.zeros((16, 16, 4), bool), repeats=0)
     assert "step_limit" in s.status_names  # from pass 1: nothing was refined
-    assert s.extra["refine_calls"] == 0
+    assert s.extra["refine_iterations"] == 0

@@ -108,7 +108,7 @@ def _count_loops(scene):
 
     prep = prepare(scene, 16, 16)
     xy, bt, pix = image_blocks(16, 16, np.array([[0.5, 0.5]]))
-    fn = functools.partial(trace_blocks, effects=prep.effects, pair_capacity=1024, config=ShadeConfig(), n_pixels=256)
+    fn = functools.partial(trace_blocks, effects=prep.effects, config=ShadeConfig(), n_pixels=256)
     jaxpr = jax.make_jaxpr(fn)(prep.dev, prep.tiles, prep.frame, jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix))
     return count_while_loops(jaxpr.jaxpr), prep.effects
 
@@ -130,8 +130,8 @@ def count_while_loops(jaxpr) -> int:
 
 
 def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for_it():
-    """Counted from the traced program itself: every BVH query is LOOPS_PER_QUERY while loops, every shadow query
-    through a point light's cells one (its pair loop)."""
+    """Counted from the traced program itself: the camera rays' tile query is one loop (its pair loop), every BVH
+    query LOOPS_PER_QUERY while loops, every shadow query through a point light's cells one (its pair loop)."""
     diffuse = Material("phong", color=(0.5, 0.5, 0.5))
     shadowless = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=False)])
     shadowed = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=True)])
@@ -150,11 +150,12 @@ def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for
     n2, e2 = _count_loops(mirror)
     n3, e3 = _count_loops(glass)
     bvh = LOOPS_PER_QUERY
-    assert (e0.depth, e0.any_shadows) == (0, False) and n0 == 0  # camera rays use the tile path: no loop
-    assert (e1.depth, e1.shadow_paths) == (0, ("light_tiles",)) and n1 == 1  # one shadow query, no BVH
+    cam = 1  # camera rays use the tile path: its pair loop, no BVH
+    assert (e0.depth, e0.any_shadows) == (0, False) and n0 == cam
+    assert (e1.depth, e1.shadow_paths) == (0, ("light_tiles",)) and n1 == cam + 1  # one shadow query, no BVH
     # mirror, depth 3: shadow rays at each of 4 levels + 3 secondary traversals
-    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == 4 + 3 * bvh
-    assert (e3.depth, e3.refraction) == (2, True) and n3 == 2 * bvh  # no shadows: only the 2 secondary levels
+    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == cam + 4 + 3 * bvh
+    assert (e3.depth, e3.refraction) == (2, True) and n3 == cam + 2 * bvh  # no shadows: the 2 secondary levels
 
 
 def test_effects_follow_the_materials_and_lights():
@@ -179,7 +180,7 @@ def test_shading_is_jit_stable_across_scenes_with_the_same_effects():
     s2 = plane_scene(Material("phong", color=(0.9, 0.1, 0.1)), l2)
     xy, bt, pix = image_blocks(16, 16, np.array([[0.5, 0.5]]))
     args = (jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(pix))
-    kw = dict(pair_capacity=1024, config=ShadeConfig(), n_pixels=256)
+    kw = dict(config=ShadeConfig(), n_pixels=256)
     p1, p2 = prepare(s1, 16, 16), prepare(s2, 16, 16)
     out1 = trace_blocks(p1.dev, p1.tiles, p1.frame, *args, effects=p1.effects, **kw)
     size = trace_blocks._cache_size()

@@ -89,30 +89,34 @@ def test_rays_counted_equal_the_flagged_quadrants_and_the_rays_traced(shadows_pr
     assert 0 < n < flags.size
     assert r.rays_per_pixel == pytest.approx(1 + 4 * n / (W * H))
     np.testing.assert_array_equal(r.density, 1 + 4 * flags.sum(-1))
-    # The compacted blocks hold each flagged quadrant exactly once: 4 rays each are what refinement traces.
+    # The compaction lists each flagged quadrant exactly once, densely, with its tile, in tile order: 4 rays
+    # each are what refinement traces.
     comp = compact(shadows_prep, jnp.asarray(flags))
-    q = np.asarray(comp.block_quads)
-    q = q[q >= 0]
+    q, qt = np.asarray(comp.quads), np.asarray(comp.quad_tile)
+    assert np.all(q[n:] == -1) and np.all(qt[n:] == -1) and np.all(q[:n] >= 0)
+    q, qt = q[:n], qt[:n]
     assert len(q) == len(np.unique(q)) == n == int(comp.n_flagged)
+    assert int(comp.n_blocks) == -(-n // 16)
     np.testing.assert_array_equal(np.sort(q), np.flatnonzero(flags.reshape(-1)))
-    # every block lies in one tile: all its quadrants' pixels are in the block's tile
-    bq = np.asarray(comp.block_quads)[: int(comp.n_blocks)]
-    bt = np.asarray(comp.block_tile)[: int(comp.n_blocks)]
-    px = (bq // 4) % W
-    py = (bq // 4) // W
-    tile = (py // 8) * (W // 8) + px // 8
-    assert np.all((bq < 0) | (tile == bt[:, None]))
+    px = (q // 4) % W
+    py = (q // 4) // W
+    np.testing.assert_array_equal(qt, (py // 8) * (W // 8) + px // 8)
+    assert np.all(np.diff(qt) >= 0)
     assert r.maps["tests"].shape == (len(TESTS), H, W, 4)
     np.testing.assert_array_equal(r.maps["tests"].any(axis=0), flags)
 
 
-def test_overflow_of_the_refinement_capacity_still_refines_every_quadrant(shadows_prep):
-    small = SASConfig(capacity_fractions=(1 / 128,))
+def test_refinement_in_chunks_of_one_block_gives_the_same_frame(shadows_prep):
+    """The loop over chunks of blocks (and so blocks that straddle tiles) changes the work's layout, not the image."""
+    small = SASConfig(refine_blocks=1)
     a = render_sas(shadows_prep, "both", config=small, repeats=0)
     b = render_sas(shadows_prep, "both", repeats=0)
-    assert a.extra["refine_calls"] > b.extra["refine_calls"] >= 1
-    np.testing.assert_allclose(a.linear, b.linear, atol=1e-6)
-    assert a.rays == b.rays
+    assert a.extra["refine_iterations"] > b.extra["refine_iterations"] >= 1
+    assert a.extra["refine_iterations"] == -(-a.extra["flagged_quadrants"] // 16)
+    assert b.extra["refine_lanes"] >= 4 * b.extra["flagged_quadrants"]
+    # programs of other shapes vectorise the shading differently: the last bit of a colour may differ
+    np.testing.assert_allclose(a.linear, b.linear, rtol=1e-6, atol=1e-7)
+    assert a.rays == b.rays and a.status == b.status == 0
 
 
 def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_prep):

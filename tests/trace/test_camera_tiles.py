@@ -11,8 +11,6 @@ from jaxss.scene import Camera
 from jaxss.trace import (
     RAYS_PER_BLOCK,
     TILE,
-    Status,
-    bucket,
     build_camera_tiles,
     camera_closest_hit,
     camera_frame,
@@ -26,15 +24,15 @@ from jaxss.trace import (
 )
 
 
-def tile_hits(v, f, cam, w, h, offsets, capacity=None, device=True):
+def tile_hits(v, f, cam, w, h, offsets, chunk=None, device=True):
     """Tile-path hits (device binning, as `prepare` does; `device=False`: the host reference) and BVH hits."""
     g = geometry(v, f)
     frame = camera_frame(cam, w, h)
     tiles = camera_tiles(g, frame, w, h)[0] if device else build_camera_tiles(v, f, cam, w, h)[0]
     xy, bt, pix = image_blocks(w, h, offsets)
     need = pairs_needed(np.asarray(tiles.tile_start), bt)
-    cap = bucket(max(need, 1)) if capacity is None else capacity
-    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), cap)
+    kw = {} if chunk is None else {"chunk": chunk}
+    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), **kw)
     dirs = ray_directions(frame, jnp.asarray(xy)).reshape(-1, 3)
     ref = closest_hit(g, jnp.broadcast_to(frame.origin, dirs.shape), dirs)
     return hit, ref, pix, need
@@ -112,25 +110,44 @@ def test_tiles_are_watertight_at_projected_vertices_and_edges(icosphere):
     # One block per position (padded with copies): simple, and every position lies in its block's tile.
     xy = np.repeat(np.stack([px, py], -1)[order][:, None, :], RAYS_PER_BLOCK, axis=1).astype(np.float32)
     bt = tile[order]
-    need = pairs_needed(np.asarray(tiles.tile_start), bt)
-    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), bucket(need))
+    hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt))
     assert xy.shape[0] > 500
     assert np.all(np.asarray(hit.tri) >= 0), "camera rays through vertices or edges leaked"
 
 
-def test_pair_overflow_is_reported_never_wrong(bunny_mesh):
+def test_chunking_and_blocks_that_straddle_tiles_give_the_same_hits(bunny_mesh):
+    """The pair loop's result does not depend on how pairs fall into chunks, nor on how rays fall into blocks."""
     v, f = bunny_mesh
     cam = Camera(position=(0.3, 0.2, 1.6), look_at=(0.0, 0.0, 0.0), fov_deg=40)
-    _, _, _, need = tile_hits(v, f, cam, 32, 32, np.array([[0.5, 0.5]]))
-    hit, ref, _, _ = tile_hits(v, f, cam, 32, 32, np.array([[0.5, 0.5]]), capacity=need // 2)
-    st = np.asarray(hit.status)
-    over = (st & int(Status.PAIR_OVERFLOW)) != 0
-    assert over.any() and not over.all()
-    a, b = np.asarray(hit.tri), np.asarray(ref.tri).reshape(a_shape := np.asarray(hit.tri).shape)
-    assert np.all(a[over] == -1)
-    # Blocks within the capacity are exact.
-    np.testing.assert_array_equal(a[~over] >= 0, b[~over] >= 0)
-    assert a_shape == st.shape
+    w = h = 32
+    hit, ref, pix, need = tile_hits(v, f, cam, w, h, np.array([[0.5, 0.5]]))
+    assert need > 7
+    for chunk in (1, 7):  # every pair its own iteration; chunks that cut blocks' pairs apart
+        other, _, _, _ = tile_hits(v, f, cam, w, h, np.array([[0.5, 0.5]]), chunk=chunk)
+        for a, b in zip(hit, other, strict=True):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # The same rays as a stream sorted by tile, cut into blocks of 64 that straddle tiles (work groups).
+    g = geometry(v, f)
+    frame = camera_frame(cam, w, h)
+    tiles, _ = camera_tiles(g, frame, w, h)
+    xy, bt, _ = image_blocks(w, h, np.array([[0.5, 0.5]]))
+    flat_xy = xy.reshape(-1, 2)[20:-12]  # shift the stream so no block starts at a tile
+    flat_t = np.repeat(bt, RAYS_PER_BLOCK)[20:-12]
+    n = flat_xy.shape[0]
+    pad = (-n) % RAYS_PER_BLOCK
+    sxy = np.concatenate([flat_xy, np.repeat(flat_xy[-1:], pad, 0)]).reshape(-1, RAYS_PER_BLOCK, 2)
+    st = np.concatenate([flat_t, np.full(pad, flat_t[-1])])
+    j = np.arange(st.shape[0])
+    start = (j % RAYS_PER_BLOCK == 0) | (st != np.concatenate([[-1], st[:-1]]))
+    g_tile, g_block = st[start].astype(np.int32), (j[start] // RAYS_PER_BLOCK).astype(np.int32)
+    assert len(g_tile) > sxy.shape[0]  # some blocks do straddle tiles
+    packed = camera_closest_hit(
+        g, tiles, frame, jnp.asarray(sxy), None, groups=(jnp.asarray(g_tile), jnp.asarray(g_block))
+    )
+    for a, b in zip(hit, packed, strict=True):
+        np.testing.assert_array_equal(
+            np.asarray(a).reshape((-1,) + a.shape[2:])[20:-12], np.asarray(b).reshape((-1,) + b.shape[2:])[:n]
+        )
 
 
 def test_device_binning_lists_what_the_host_reference_lists(bunny_mesh):

@@ -267,9 +267,9 @@ def test_second_scene_of_the_same_size_does_not_recompile(random_rays):
 
 def test_status_words_decode_to_names_and_unknown_bits_are_errors():
     assert status_names(0) == []
-    assert status_names(int(Status.STACK_OVERFLOW | Status.PAIR_OVERFLOW)) == ["stack_overflow", "pair_overflow"]
+    assert status_names(int(Status.STACK_OVERFLOW | Status.BIN_OVERFLOW)) == ["stack_overflow", "bin_overflow"]
     assert status_names(np.int32(2)) == ["step_limit"]
-    assert [s.value for s in Status] == [1, 2, 4, 8]  # one bit each, distinct
+    assert [s.value for s in Status] == [1, 2, 8]  # one bit each, distinct (4 is retired)
     with pytest.raises(ValueError, match="0x10"):
         status_names(16 | 1)
 

@@ -11,10 +11,10 @@ from jaxss.sampling.sas._budget import RayBudget, TimeBudget, TimeRun, budget_th
 from jaxss.sampling.sas._cache import SampleCache
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import (
-    CAPACITY_FRACTIONS,
     DEFAULT_NORMAL_ANGLE_DEG,
     QUADS_PER_BLOCK,
     QUADS_PER_TILE,
+    REFINE_BLOCKS,
     TESTS,
     VARIANTS,
     SASConfig,
@@ -34,10 +34,10 @@ from jaxss.sampling.sas._measures import (
 )
 from jaxss.sampling.sas._pass1 import Pass1, pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants
-from jaxss.sampling.sas._refine import RefineCall, Refined, quadrant_ray_positions, refine, refine_plan
+from jaxss.sampling.sas._refine import Refined, quadrant_ray_positions, refine, refine_chunk
 
 __all__ = [
-    "CAPACITY_FRACTIONS",
+    "REFINE_BLOCKS",
     "COLOR_MEASURES",
     "DEFAULT_NORMAL_ANGLE_DEG",
     "LUMINANCE_FLOOR",
@@ -50,7 +50,6 @@ __all__ = [
     "Compacted",
     "Pass1",
     "RayBudget",
-    "RefineCall",
     "Refined",
     "SASConfig",
     "SASFrame",
@@ -74,7 +73,7 @@ __all__ = [
     "pass1",
     "quadrant_ray_positions",
     "refine",
-    "refine_plan",
+    "refine_chunk",
     "render_sas",
     "sas_frame",
 ]

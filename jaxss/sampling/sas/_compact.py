@@ -1,9 +1,8 @@
-"""SAS stage 3, compaction: flagged quadrants, in tile order, into blocks of 16 quadrants within one screen tile."""
+"""SAS stage 3, compaction: flagged quadrants, in screen-tile order, packed densely into blocks of 16 quadrants."""
 
 from __future__ import annotations
 
 import functools
-from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -17,13 +16,16 @@ from jaxss.trace import image_blocks
 
 
 class Compacted(NamedTuple):
-    """Flagged quadrants packed into tile blocks (fixed shapes: Kmax = every quadrant's worth of blocks)."""
+    """Flagged quadrants packed densely in screen-tile order (fixed shapes: Nq = every quadrant slot of the tiles).
 
-    block_quads: Int[Array, "Kmax 16"]  # global quadrant ids (pixel * 4 + q), -1 for empty slots
-    block_tile: Int[Array, " Kmax"]  # the screen tile of each block
-    n_blocks: Int[Array, ""]  # blocks in use (the first n_blocks rows)
+    Consecutive runs of 16 make the refinement's blocks of 64 rays; a block may straddle tiles (its rays are then
+    paired with the items of each of its tiles), so only the last block of a frame is part-filled.
+    """
+
+    quads: Int[Array, " Nq"]  # global quadrant ids (pixel * 4 + q): the flagged ones first, in tile order; -1 after
+    quad_tile: Int[Array, " Nq"]  # the screen tile of each, -1 after
+    n_blocks: Int[Array, ""]  # blocks of 16 in use: ceil(n_flagged / 16)
     n_flagged: Int[Array, ""]  # flagged quadrants
-    pair_prefix: Int[Array, " Kmax"]  # inclusive prefix sum of the blocks' work items (pair-capacity planning)
 
 
 @functools.lru_cache(maxsize=16)
@@ -34,44 +36,28 @@ def _tile_order(width: int, height: int):
     return jnp.asarray(np.where(pix[:, :, None] >= 0, q, -1).reshape(-1).astype(np.int32))
 
 
-@partial(jax.jit, static_argnames=("n_tiles",))
-def _compact(flags, order, tile_start, *, n_tiles):
+@jax.jit
+def _compact(flags, order):
     flat = flags.reshape(-1)
-    f = jnp.where(order >= 0, flat[jnp.maximum(order, 0)], False).reshape(n_tiles, QUADS_PER_TILE)
+    f = jnp.where(order >= 0, flat[jnp.maximum(order, 0)], False)
     fi = f.astype(jnp.int32)
-    per_tile = jnp.sum(fi, axis=1, dtype=jnp.int32)
-    blocks_per_tile = (per_tile + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK
-    block_start = jnp.cumsum(blocks_per_tile, dtype=jnp.int32) - blocks_per_tile
-    rank = jnp.cumsum(fi, axis=1, dtype=jnp.int32) - 1
-    k_max = n_tiles * (QUADS_PER_TILE // QUADS_PER_BLOCK)
-    dest = block_start[:, None] + rank // QUADS_PER_BLOCK
-    slot = rank % QUADS_PER_BLOCK
-    flat_dest = jnp.where(f, dest * QUADS_PER_BLOCK + slot, k_max * QUADS_PER_BLOCK).reshape(-1)
-    block_quads = (jnp.full((k_max * QUADS_PER_BLOCK,), -1, jnp.int32).at[flat_dest].set(order, mode="drop")).reshape(
-        k_max, QUADS_PER_BLOCK
-    )
-    tiles = jnp.broadcast_to(jnp.arange(n_tiles, dtype=jnp.int32)[:, None], f.shape)
-    block_tile = (
-        jnp.zeros((k_max,), jnp.int32).at[jnp.where(f, dest, k_max).reshape(-1)].set(tiles.reshape(-1), mode="drop")
-    )
-    n_blocks = jnp.sum(blocks_per_tile, dtype=jnp.int32)
-    valid = jnp.arange(k_max) < n_blocks
-    items = jnp.where(valid, tile_start[block_tile + 1] - tile_start[block_tile], 0)
-    return Compacted(
-        block_quads, block_tile, n_blocks, jnp.sum(fi, dtype=jnp.int32), jnp.cumsum(items, dtype=jnp.int32)
-    )
+    nq = order.shape[0]
+    dest = jnp.where(f, jnp.cumsum(fi, dtype=jnp.int32) - 1, nq)
+    quads = jnp.full((nq,), -1, jnp.int32).at[dest].set(order, mode="drop")
+    tile = jnp.arange(nq, dtype=jnp.int32) // QUADS_PER_TILE
+    quad_tile = jnp.full((nq,), -1, jnp.int32).at[dest].set(tile, mode="drop")
+    n = jnp.sum(fi, dtype=jnp.int32)
+    return Compacted(quads, quad_tile, (n + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK, n)
 
 
 def compact(prep: Prepared, flags: Bool[Array, "H W 4"]) -> Compacted:
-    """SAS stage 3: the flagged quadrants, in screen-tile order, packed into blocks of 16 within one tile.
+    """SAS stage 3: the flagged quadrants, in screen-tile order, packed densely (blocks of 16 may straddle tiles).
 
     Args:
         prep: the prepared scene.
         flags: [H, W, 4] the flagged quadrants.
 
     Returns:
-        The `Compacted` blocks (device arrays); every flagged quadrant is in exactly one block.
+        The `Compacted` quadrants (device arrays); every flagged quadrant is listed exactly once.
     """
-    order = _tile_order(prep.width, prep.height)
-    nt = prep.tile_stats.n_tiles
-    return _compact(flags, order, prep.tiles.tile_start, n_tiles=nt)
+    return _compact(flags, _tile_order(prep.width, prep.height))

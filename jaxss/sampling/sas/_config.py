@@ -20,11 +20,10 @@ VARIANTS = {
 QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4
 QUADS_PER_TILE = TILE * TILE * 4
 DEFAULT_NORMAL_ANGLE_DEG = 30.0
-# Refinement capacities, as fractions of the blocks that would hold every quadrant: a call traces one
-# capacity's worth of blocks; the smallest capacity that holds the flagged blocks is used, and above the
-# largest the refinement takes several calls of the largest. Steps of 2 keep the padding below half a call;
-# the largest is one sample per pixel's worth of rays, so all flags take 16 calls.
-CAPACITY_FRACTIONS = (1 / 128, 1 / 64, 1 / 32, 1 / 16)
+# Blocks of 16 quadrants (64 rays) that one iteration of the refinement loop traces and shades: 8192 rays, so
+# the per-iteration costs (sorts of the shadow rays, loop round trips) stay small beside the work, and the
+# padded tail of the last iteration stays a small share of a frame's refinement at 256 x 256 and above.
+REFINE_BLOCKS = 128
 
 
 @dataclass(frozen=True)
@@ -34,7 +33,7 @@ class SASConfig:
     measure: str = "max_channel"
     jitter: bool = False  # jitter the four rays inside their 1/4-pixel cells
     seed: int = 0
-    capacity_fractions: tuple[float, ...] = CAPACITY_FRACTIONS
+    refine_blocks: int = REFINE_BLOCKS  # blocks per refinement iteration (the last one is padded)
     shade: ShadeConfig = ShadeConfig()
 
     def __post_init__(self):

@@ -6,10 +6,12 @@ Stages, each one jitted program with fixed shapes:
      colour test (a measure of `COLOR_MEASURES` against tau) and the feature tests (shadow masks,
      reflection/refraction ObjectIDs, texture flags, normal angle). Thresholds and the enabled tests are
      traced inputs: changing them does not recompile.
-  3. `compact`: flagged quadrants, in tile order, into blocks of 16 quadrants (64 rays) within one screen
-     tile, so the refinement rays use the camera tile fast path.
-  4. `refine`: four rays per flagged quadrant at the quadrant centre +- 1/8 (the 4 x 4 grid), shaded, for a
-     fixed capacity of blocks per call; more blocks than the capacity take more calls, none is dropped.
+  3. `compact`: flagged quadrants, in tile order, packed densely into blocks of 16 quadrants (64 rays); a block
+     that straddles tiles pairs with the items of each, so the refinement rays use the camera tile fast path
+     and only the frame's last block is part-filled.
+  4. `refine`: four rays per flagged quadrant at the quadrant centre +- 1/8 (the 4 x 4 grid), shaded, in one
+     program that loops over chunks of blocks (the trip count is traced): none is dropped, only the last chunk
+     is padded, and one compiled program serves every flag count.
   5. `blend`: a flagged quadrant takes the mean of its four rays, an unflagged one the centre colour; the
      pixel is the mean of its quadrants (in linear RGB). No flag gives the 1-spp grid, all flags the 16-spp grid.
 
@@ -36,7 +38,7 @@ from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, VARIANTS
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1, pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants
-from jaxss.sampling.sas._refine import refine, refine_plan
+from jaxss.sampling.sas._refine import refine
 
 SAS_PARAMS = (
     Param("variant", str, "both", "which quadrant tests run (see VARIANTS)", choices=tuple(VARIANTS)),
@@ -75,6 +77,8 @@ class SASFrame(NamedTuple):
     display: jax.Array  # [H, W, 3]
     status: int  # OR of `jaxss.trace.Status` bits over pass 1's and the refinement's rays
     times: dict  # seconds: pass1, tests, compaction, refinement, blend, frame
+    refine_iterations: int  # refinement loop iterations
+    refine_lanes: int  # camera-ray lanes the refinement computed (padding included)
 
 
 def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None) -> SASFrame:
@@ -116,7 +120,7 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     times["blend"] = time.perf_counter() - t
     times["frame"] = sum(times.values())
     status = int(p1.status) | refined.status
-    return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times)
+    return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times, refined.iterations, refined.lanes)
 
 
 def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed) -> dict:
@@ -219,7 +223,8 @@ def render_sas(
         extra={
             "flagged_quadrants": n_flag,
             "flagged_fraction": n_flag / (4 * h * w),
-            "refine_calls": len(refine_plan(prep, out.comp, cfg)),
+            "refine_iterations": out.refine_iterations,
+            "refine_lanes": out.refine_lanes,
             "dropped_branches": int(r1[4] + r2[4]),
         },
     )

@@ -13,7 +13,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxss.render import Prepared, display, shade_camera_blocks
 from jaxss.sampling.sas._config import SASConfig
-from jaxss.trace import image_blocks, plan_pair_capacity, real_dtype, status_or
+from jaxss.trace import image_blocks, real_dtype, status_or
 
 
 class Pass1(NamedTuple):
@@ -31,10 +31,10 @@ class Pass1(NamedTuple):
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
 
 
-@partial(jax.jit, static_argnames=("effects", "pair_capacity", "config", "width", "height"))
-def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, pair_capacity, config, width, height):
+@partial(jax.jit, static_argnames=("effects", "config", "width", "height"))
+def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, config, width, height):
     n = width * height
-    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, pair_capacity, config)
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
     pix = pixel.reshape(-1)
     idx = jnp.where(pix >= 0, pix, n)
 
@@ -71,7 +71,6 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
         The `Pass1` record ([H, W] leading axes, device arrays).
     """
     xy, bt, pix = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name)
-    cap = plan_pair_capacity(prep.tile_start, np.asarray(bt))
     return _pass1(
         prep.dev,
         prep.tiles,
@@ -80,7 +79,6 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
         bt,
         pix,
         effects=prep.effects,
-        pair_capacity=cap,
         config=config.shade,
         width=prep.width,
         height=prep.height,

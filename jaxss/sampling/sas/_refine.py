@@ -1,4 +1,4 @@
-"""SAS stage 4, refinement: four rays per flagged quadrant, traced on the camera-tile path in fixed-capacity calls."""
+"""SAS stage 4, refinement: four rays per flagged quadrant, traced on the camera-tile path in one looped program."""
 
 from __future__ import annotations
 
@@ -7,29 +7,22 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from jaxss.render import Prepared, shade_camera_blocks
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
-from jaxss.sampling.sas._config import QUADS_PER_BLOCK, SASConfig
-from jaxss.trace import RAYS_PER_BLOCK, pair_capacity, status_or
-
-
-class RefineCall(NamedTuple):
-    """One call of the refinement program: blocks [start, start + capacity) with a pair capacity."""
-
-    start: int
-    capacity: int
-    pair_capacity: int
+from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
+from jaxss.trace import RAYS_PER_BLOCK, status_or
 
 
 class Refined(NamedTuple):
-    """What `refine` traced: per call, the quadrant ids [K, 16] and their mean colours [K, 16, 3]."""
+    """What `refine` traced: the compacted quadrant ids and their mean colours, as one block list for `blend`."""
 
-    blocks: list  # [(quads [K, 16] int32, rgb [K, 16, 3]), ...], one entry per call
+    blocks: list  # [(quads [Nq / 16, 16] int32, rgb [Nq / 16, 16, 3])]; -1 entries were not refined
     rays: jax.Array  # [5] rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: int  # OR of `jaxss.trace.Status` bits over the rays of the flagged quadrants
+    iterations: int  # loop iterations (chunks of `SASConfig.refine_blocks` blocks) the program ran
+    lanes: int  # camera-ray lanes computed: iterations x blocks per chunk x 64 (padding included)
 
 
 def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
@@ -66,85 +59,78 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
     return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
 
 
-# The seed is traced: one program per jitter setting serves every seed.
-@partial(jax.jit, static_argnames=("effects", "capacity", "pair_capacity", "config", "width", "jitter"))
-def _refine(
-    dev, tiles, frame, comp: Compacted, start, seed, *, effects, capacity, pair_capacity, config, width, jitter
-):
-    quads = jax.lax.dynamic_slice_in_dim(comp.block_quads, start, capacity)  # [K, 16]
-    btile = jax.lax.dynamic_slice_in_dim(comp.block_tile, start, capacity)
-    valid_block = (start + jnp.arange(capacity)) < comp.n_blocks
-    ok = quads >= 0
-    xy = quadrant_ray_positions(jnp.maximum(quads, 0), width, jitter, seed)  # [K, 16, 4, 2]
-    xy = xy.reshape(capacity, RAYS_PER_BLOCK, 2)
-    # Empty slots of a block are computed (fixed shapes) but not shaded further: no shadow or secondary rays.
-    keep = jnp.repeat(ok, 4, axis=1)
-    res = shade_camera_blocks(dev, tiles, frame, xy, btile, keep, effects, pair_capacity, config, valid_block)
-    rgb = res.rgb.reshape(capacity, QUADS_PER_BLOCK, 4, 3).mean(axis=2)
-    c = res.counts
-    rays = jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
-    status = status_or(jnp.where(jnp.repeat(ok.reshape(-1), 4), res.status, 0))
-    return quads, rgb, rays, status
+# The seed is traced: one program per jitter setting serves every seed; the number of flagged quadrants is
+# traced too (the loop's trip count), so one program serves every threshold and flag pattern.
+@partial(jax.jit, static_argnames=("effects", "chunk_blocks", "config", "width", "jitter"))
+def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, config, width, jitter):
+    kc = chunk_blocks
+    per = kc * QUADS_PER_BLOCK  # quadrants per iteration
+    nq = comp.quads.shape[0]
+    pad = (-nq) % per
+    quads_all = jnp.concatenate([comp.quads, jnp.full((pad,), -1, jnp.int32)])
+    tile_all = jnp.concatenate([comp.quad_tile, jnp.full((pad,), -1, jnp.int32)])
+    n_iter = (comp.n_flagged + per - 1) // per
+    j = jnp.arange(per, dtype=jnp.int32)
+
+    def body(i, carry):
+        rgb_all, rays, status = carry
+        q = jax.lax.dynamic_slice_in_dim(quads_all, i * per, per)
+        t = jax.lax.dynamic_slice_in_dim(tile_all, i * per, per)
+        ok = q >= 0
+        xy = quadrant_ray_positions(jnp.maximum(q, 0), width, jitter, seed).reshape(kc, RAYS_PER_BLOCK, 2)
+        # Work groups: each run of one tile within a block of 16 quadrants pairs the block with that tile's items.
+        prev = jnp.concatenate([jnp.full((1,), -2, jnp.int32), t[:-1]])
+        start = ok & ((t != prev) | (j % QUADS_PER_BLOCK == 0))
+        slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, per)
+        g_tile = jnp.full((per,), -1, jnp.int32).at[slot].set(t, mode="drop")
+        g_block = jnp.full((per,), kc - 1, jnp.int32).at[slot].set(j // QUADS_PER_BLOCK, mode="drop")
+        # Empty slots (the last chunk's tail) are computed (fixed shapes) but not shaded further.
+        keep = jnp.repeat(ok, 4).reshape(kc, RAYS_PER_BLOCK)
+        res = shade_camera_blocks(dev, tiles, frame, xy, None, keep, effects, config, groups=(g_tile, g_block))
+        rgb = res.rgb.reshape(per, 4, 3).mean(axis=1)
+        rgb_all = jax.lax.dynamic_update_slice_in_dim(rgb_all, rgb.astype(rgb_all.dtype), i * per, axis=0)
+        c = res.counts
+        rays = rays + jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
+        status = status | status_or(jnp.where(jnp.repeat(ok, 4), res.status, 0))
+        return rgb_all, rays, status
+
+    init = (jnp.zeros((nq + pad, 3), dev.ambient.dtype), jnp.zeros((5,), jnp.int32), jnp.int32(0))
+    rgb_all, rays, status = jax.lax.fori_loop(0, n_iter, body, init)
+    quads = comp.quads.reshape(-1, QUADS_PER_BLOCK)
+    return quads, rgb_all[:nq].reshape(quads.shape + (3,)), rays, status, n_iter
 
 
-def refine_plan(prep: Prepared, comp: Compacted, config: SASConfig) -> list[RefineCall]:
-    """The refinement calls that trace every flagged block (host side; none is dropped).
-
-    The capacity is the smallest of `config.capacity_fractions` (of all blocks) that holds the flagged blocks;
-    above the largest, the refinement takes several calls of the largest.
-
-    Args:
-        prep: the prepared scene.
-        comp: the compacted flags.
-        config: static SAS settings.
-
-    Returns:
-        The calls in block order ([] when nothing is flagged).
-    """
-    n_blocks = int(comp.n_blocks)
-    if n_blocks == 0:
-        return []
-    k_max = comp.block_quads.shape[0]
-    caps = sorted({max(1, int(round(k_max * f))) for f in config.capacity_fractions})
-    fitting = [c for c in caps if c >= n_blocks]
-    cap = fitting[0] if fitting else caps[-1]
-    prefix = np.asarray(comp.pair_prefix)
-    plan = []
-    for start in range(0, n_blocks, cap):
-        end = min(start + cap, n_blocks)
-        need = int(prefix[end - 1] - (prefix[start - 1] if start > 0 else 0))
-        plan.append(RefineCall(start, cap, pair_capacity(need)))
-    return plan
+def refine_chunk(prep: Prepared, config: SASConfig) -> int:
+    """Blocks of 16 quadrants per refinement iteration: `config.refine_blocks`, at most the image's worth of `prep`."""
+    return max(1, min(int(config.refine_blocks), -(-prep.tile_stats.n_tiles * QUADS_PER_TILE // QUADS_PER_BLOCK)))
 
 
 def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> Refined:
-    """SAS stage 4: trace four rays in every flagged quadrant, in the calls of `refine_plan`.
+    """SAS stage 4: trace four rays in every flagged quadrant, in one program.
+
+    The flagged quadrants are traced `refine_chunk` blocks of 64 rays at a time in a loop whose trip count is
+    traced: one compiled program serves every flag count, none is dropped, and only the last chunk is padded.
 
     Args:
         prep: the prepared scene.
         comp: the compacted flags.
-        config: static SAS settings (jitter, seed, capacities, shading).
+        config: static SAS settings (jitter, seed, blocks per iteration, shading).
 
     Returns:
-        `Refined`: the quadrant ids and mean colours per call, the rays traced and the status bits.
+        `Refined`: the quadrant ids and mean colours, the rays traced, the status bits and the work done.
     """
-    outs, rays, status = [], jnp.zeros(5, jnp.int32), 0
-    for start, cap, pcap in refine_plan(prep, comp, config):
-        q, rgb, r, st = _refine(
-            prep.dev,
-            prep.tiles,
-            prep.frame,
-            comp,
-            jnp.int32(start),
-            jnp.uint32(config.seed & 0xFFFFFFFF),
-            effects=prep.effects,
-            capacity=cap,
-            pair_capacity=pcap,
-            config=config.shade,
-            width=prep.width,
-            jitter=config.jitter,
-        )
-        outs.append((q, rgb))
-        rays = rays + r
-        status |= int(st)
-    return Refined(outs, rays, status)
+    kc = refine_chunk(prep, config)
+    quads, rgb, rays, status, n_iter = _refine(
+        prep.dev,
+        prep.tiles,
+        prep.frame,
+        comp,
+        jnp.uint32(config.seed & 0xFFFFFFFF),
+        effects=prep.effects,
+        chunk_blocks=kc,
+        config=config.shade,
+        width=prep.width,
+        jitter=config.jitter,
+    )
+    n_iter = int(n_iter)
+    return Refined([(quads, rgb)], rays, int(status), n_iter, n_iter * kc * RAYS_PER_BLOCK)
