@@ -36,11 +36,13 @@ lint: setup
 	$(BIN)/ruff format --check jaxss tests experiments
 
 # Tracer throughput by ray kind and whole frames, beside embreex and Mitsuba 3 (its LLVM variant where Debian's
-# libllvm19 is installed, else its scalar variant); exits non-zero when any hit agreement is below 99.9%.
+# libllvm19 is installed, else its scalar variant; exits non-zero when any hit agreement is below 99.9%), and the
+# refinement's cost per ray against the 16-spp grid's.
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python experiments/bench_tracer.py --json experiments/results/bench_tracer.json
 	$(BIN)/python experiments/bench_frame.py --json experiments/results/bench_frame.json
+	$(BIN)/python experiments/bench_refine.py --json experiments/results/bench_refine.json
 
 clean:
 	rm -rf out .pytest_cache .cache/xla
