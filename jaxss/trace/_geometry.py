@@ -27,6 +27,7 @@ class TraceConfig:
     max_steps: int = 1 << 14
     max_leaf: int = 4
     lanes: int = 8192  # rays in flight per wavefront iteration
+    steps_per_iteration: int = 1  # traversal steps between the wavefront's refills (fewer loop round trips)
     reference: bool = False  # True: the plain vmapped per-ray loop instead of the wavefront scheduler
     light_grid: int | None = None  # cells per cube-face edge around a point light; None: `light_grid(T)`
     light_block: int = 32  # shadow rays per block on that path

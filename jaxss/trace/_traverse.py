@@ -64,7 +64,9 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     """
     s = config.stack_size
     row = geom.nodes[jnp.maximum(c.node, 0)]
-    active = c.node >= 0
+    # A lane at its step limit stays where it is (its result then reports STEP_LIMIT): the wavefront runs
+    # several steps per iteration, and a finished lane's steps are no-ops.
+    active = (c.node >= 0) & (c.steps < config.max_steps)
     left = row[12].astype(jnp.int32)
     right = row[13].astype(jnp.int32)
     is_leaf = left < 0
@@ -108,9 +110,10 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     sp = jnp.where(pop & (sp > 0), sp - 1, sp)
     if any_hit:
         nxt = jnp.where(best_slot >= 0, -1, nxt)
-    nxt = jnp.where(c.node >= 0, nxt, -1)
+    nxt = jnp.where(active, nxt, c.node)
+    sp = jnp.where(active, sp, c.sp)
     status = c.status | jnp.where(overflow, int(Status.STACK_OVERFLOW), 0)
-    return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, bb1, bb2, status, c.steps + (c.node >= 0))
+    return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, bb1, bb2, status, c.steps + active)
 
 
 def _lane_result(c: _Lane, config: TraceConfig):
@@ -177,7 +180,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     def body(carry):
         ray, nxt, rows, lanes, outs = carry
         pre, _ = unpack(rows)
-        lanes = step(pre, lanes)
+        for _ in range(config.steps_per_iteration):  # refills and result writes once per k steps
+            lanes = step(pre, lanes)
         done = (ray >= 0) & ((lanes.node < 0) | (lanes.steps >= config.max_steps))
         res = jnp.stack([r.astype(dt) for r in _lane_result(lanes, config)], axis=1)
         outs = outs.at[jnp.where(done, ray, n)].set(res)  # row n collects the lanes that did not finish
@@ -189,7 +193,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         nxt = jnp.minimum(nxt + jnp.sum(free, dtype=jnp.int32), n_act)
         rows = jnp.where(refill[:, None], packed[jnp.maximum(ray, 0)], rows)
         fresh = start(*unpack(rows))
-        lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh, lanes)
+        # A fresh lane's stack is empty (sp = 0), so its old entries are never read: not reset.
+        lanes = jax.tree.map(lambda f, l: jnp.where(_bcast(refill, f), f, l), fresh._replace(stack=lanes.stack), lanes)
         return ray, nxt, rows, lanes, outs
 
     # Phase 1: the full pool, while rays wait in the queue or many lanes are busy. Phase 2: the stragglers

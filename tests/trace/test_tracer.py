@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -235,8 +237,15 @@ def test_status_reports_stack_overflow_and_step_limit(random_rays):
     st = np.asarray(h.status)
     assert np.any(st & int(Status.STEP_LIMIT))
     assert np.all(np.asarray(h.steps) <= 3)
+    # several steps per wavefront iteration: the limit holds exactly, and the answers are the same
+    h4 = closest_hit(g, o, d, config=TraceConfig(max_steps=3, lanes=256, steps_per_iteration=4))
+    for a, b in zip(h, h4, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     h = closest_hit(g, o, d, config=SMALL)
     assert np.all(np.asarray(h.status) == 0)
+    h3 = closest_hit(g, o, d, config=dataclasses.replace(SMALL, steps_per_iteration=3))
+    for a, b in zip(h, h3, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def test_jit_equals_no_jit():
