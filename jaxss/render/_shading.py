@@ -6,7 +6,8 @@ decided by the static `Effects` derived from the scene (`jaxss.render.derive_eff
 material there is no secondary-ray traversal in the program; with no shadow-casting light there is no
 shadow-ray traversal.
 
-The ray tree is unrolled level by level with fixed shapes. Level k holds up to `max_streams` ray streams per
+The ray tree runs level by level with fixed shapes: the first levels unrolled while the number of streams grows,
+the rest (all with the same number of streams) as one loop. Level k holds up to `max_streams` ray streams per
 sample (a stream is one ray per sample with an RGB throughput weight); a glass hit splits a stream into a
 reflected and a refracted one. Where splitting would exceed `max_streams`, each stream follows only its
 heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level, and
@@ -168,6 +169,124 @@ class ShadeResult(NamedTuple):
     status: Int[Array, " N"]  # OR of tracer status bits over all rays of the sample
 
 
+class _Tree(NamedTuple):
+    """The ray tree's state between levels: the streams of the level ([S, N] leading axes) and the sums so far."""
+
+    o: Array  # [S, N, 3]
+    d: Array
+    w: Array  # [S, N, 3] throughput
+    alive: Array  # [S, N] bool
+    hits: Hit  # [S, N] leaves
+    rgb: Array  # [N, 3]
+    status: Array  # [N]
+    n_shadow: Array
+    n_refl: Array
+    n_refr: Array
+    n_dropped: Array
+
+
+def _next_streams(effects: Effects, config: ShadeConfig, k: int) -> int:
+    """Streams of the level after one of `k` streams: glass splits each in two while that fits `max_streams`."""
+    return 2 * k if effects.refraction and 2 * k <= config.max_streams else k
+
+
+def _local(dev, effects, config, tr: _Tree):
+    """Shade the hits of the level's streams (direct light, ambient, unlit, background) into `tr.rgb`."""
+    k, n = tr.alive.shape
+    flat = lambda x: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
+    of, df, wf, af = flat(tr.o), flat(tr.d), flat(tr.w), flat(tr.alive)
+    s = _surface(dev, effects, of, df, jax.tree.map(flat, tr.hits))
+    direct, smask, ns, shadow_status = _direct(dev, effects, s, df, config)
+    status = tr.status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
+    amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
+    unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
+    local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
+    contrib = jnp.where(af[..., None], wf * local, 0.0)
+    rgb = tr.rgb + contrib.reshape(k, n, 3).sum(0)
+    return tr._replace(rgb=rgb, status=status, n_shadow=tr.n_shadow + ns), s, smask, (of, df, wf, af)
+
+
+def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
+    """Trace the level's children (reflection, refraction), the next level's streams; also the children's hits."""
+    of, df, wf, af = flat
+    k, n = tr.alive.shape
+    live = af & s.found
+    refl_coef = jnp.where(
+        (s.kind == _MIRROR)[..., None],
+        dev.mat_reflectance[s.mat][..., None] * s.diffuse,
+        jnp.where((s.kind == _PHONG)[..., None], dev.mat_reflectance[s.mat][..., None], 0.0),
+    )
+    r_dir = _normalize(reflect(df, s.n_sh))
+    # Keep the reflected ray above the geometric surface when the shading normal tilts it under.
+    r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
+    children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
+    n_dropped = tr.n_dropped
+    if effects.refraction:
+        ior = dev.mat_ior[s.mat]
+        eta = jnp.where(s.entering, 1.0 / ior, ior)
+        f, t_dir, _ = _fresnel_refract(df, s.n_sh, eta)
+        glass = s.kind == _GLASS
+        refl_coef = jnp.where(glass[..., None], f[..., None], refl_coef)
+        refr_w = wf * jnp.where(glass[..., None], (1.0 - f)[..., None] * s.diffuse, 0.0)
+        t_ok = glass & (_dot(t_dir, s.n_geo) < 0)
+    refl_w = wf * refl_coef
+    refl_a = live & jnp.any(refl_w > 0, axis=-1)
+    r_org = offset_origin(s.point, s.n_geo, s.magnitude)
+    if effects.refraction:
+        refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
+        t_org = offset_origin(s.point, -s.n_geo, s.magnitude)
+        if _next_streams(effects, config, k) == 2 * k:
+            children_o += [r_org, t_org]
+            children_d += [r_dir, t_dir]
+            children_w += [refl_w, refr_w]
+            children_a += [refl_a, refr_a]
+            kinds += ["reflection", "refraction"]
+        else:
+            # Follow the heavier branch only (see the module docstring).
+            take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
+            n_dropped = n_dropped + jnp.sum(refl_a & refr_a, dtype=jnp.int32)  # counted, never silent
+            children_o.append(jnp.where(take_t[..., None], t_org, r_org))
+            children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
+            children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
+            children_a.append(refl_a | refr_a)
+            kinds.append(("mixed", take_t))
+    else:
+        children_o.append(r_org)
+        children_d.append(r_dir)
+        children_w.append(refl_w)
+        children_a.append(refl_a)
+        kinds.append("reflection")
+    co = jnp.concatenate(children_o)
+    cd = jnp.concatenate(children_d)
+    ca = jnp.concatenate(children_a)
+    h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
+    status = tr.status | status_or(h.status.reshape(-1, n), axis=0)
+    n_refl, n_refr = tr.n_refl, tr.n_refr
+    for j, kd in enumerate(kinds):
+        a_j = children_a[j]
+        if kd == "reflection":
+            n_refl = n_refl + jnp.sum(a_j, dtype=jnp.int32)
+        elif kd == "refraction":
+            n_refr = n_refr + jnp.sum(a_j, dtype=jnp.int32)
+        else:
+            take_t = kd[1]
+            n_refr = n_refr + jnp.sum(a_j & take_t, dtype=jnp.int32)
+            n_refl = n_refl + jnp.sum(a_j & ~take_t, dtype=jnp.int32)
+    m = co.shape[0] // n  # streams of the next level
+    nxt = tr._replace(
+        o=co.reshape(m, n, 3),
+        d=cd.reshape(m, n, 3),
+        w=jnp.concatenate(children_w).reshape(m, n, 3),
+        alive=ca.reshape(m, n),
+        hits=jax.tree.map(lambda x: x.reshape((m, n) + x.shape[1:]), h),
+        status=status,
+        n_refl=n_refl,
+        n_refr=n_refr,
+        n_dropped=n_dropped,
+    )
+    return nxt, kinds
+
+
 def shade(
     dev: DeviceScene,
     effects: Effects,
@@ -192,119 +311,55 @@ def shade(
     """
     n = origins.shape[0]
     dt = origins.dtype
-    rgb = jnp.zeros((n, 3), dt)
-    status = primary.status
-    n_shadow = jnp.int32(0)
-    n_refl = jnp.int32(0)
-    n_refr = jnp.int32(0)
-    n_dropped = jnp.int32(0)
-    # Streams of the current level, stacked on a leading axis: [S, N, ...].
-    o = origins[None]
-    d = directions[None]
-    w = jnp.ones((1, n, 3), dt)
-    hits = jax.tree.map(lambda x: x[None], primary)
-    alive = jnp.ones((1, n), bool)
-    feat = None
-    for level in range(effects.depth + 1):
-        k = o.shape[0]
-        flat = lambda x, k=k: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
-        of, df, wf, af = flat(o), flat(d), flat(w), flat(alive)
-        hf = jax.tree.map(flat, hits)
-        s = _surface(dev, effects, of, df, hf)
-        direct, smask, ns, shadow_status = _direct(dev, effects, s, df, config)
-        n_shadow = n_shadow + ns
-        status = status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
-        amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
-        unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
-        local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
-        contrib = jnp.where(af[..., None], wf * local, 0.0)
-        rgb = rgb + contrib.reshape(k, n, 3).sum(0)
-        if level == 0:
-            feat = Features(
-                obj=primary.obj,
-                shadow_mask=smask,
-                reflect_obj=jnp.full((n,), -1, jnp.int32),
-                refract_obj=jnp.full((n,), -1, jnp.int32),
-                textured=s.textured,
-                normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
-            )
-        if level == effects.depth:
-            break
-        # Children: reflection (mirror, glass, reflective phong) and refraction (glass).
-        live = af & s.found
-        refl_coef = jnp.where(
-            (s.kind == _MIRROR)[..., None],
-            dev.mat_reflectance[s.mat][..., None] * s.diffuse,
-            jnp.where((s.kind == _PHONG)[..., None], dev.mat_reflectance[s.mat][..., None], 0.0),
-        )
-        r_dir = _normalize(reflect(df, s.n_sh))
-        # Keep the reflected ray above the geometric surface when the shading normal tilts it under.
-        r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
-        children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
-        if effects.refraction:
-            ior = dev.mat_ior[s.mat]
-            eta = jnp.where(s.entering, 1.0 / ior, ior)
-            f, t_dir, _ = _fresnel_refract(df, s.n_sh, eta)
-            glass = s.kind == _GLASS
-            refl_coef = jnp.where(glass[..., None], f[..., None], refl_coef)
-            refr_w = wf * jnp.where(glass[..., None], (1.0 - f)[..., None] * s.diffuse, 0.0)
-            t_ok = glass & (_dot(t_dir, s.n_geo) < 0)
-        refl_w = wf * refl_coef
-        refl_a = live & jnp.any(refl_w > 0, axis=-1)
-        r_org = offset_origin(s.point, s.n_geo, s.magnitude)
-        if effects.refraction:
-            refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
-            t_org = offset_origin(s.point, -s.n_geo, s.magnitude)
-            if 2 * k <= config.max_streams:
-                children_o += [r_org, t_org]
-                children_d += [r_dir, t_dir]
-                children_w += [refl_w, refr_w]
-                children_a += [refl_a, refr_a]
-                kinds += ["reflection", "refraction"]
-            else:
-                # Follow the heavier branch only (see the module docstring).
-                take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
-                n_dropped = n_dropped + jnp.sum(refl_a & refr_a, dtype=jnp.int32)  # counted, never silent
-                children_o.append(jnp.where(take_t[..., None], t_org, r_org))
-                children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
-                children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
-                children_a.append(refl_a | refr_a)
-                kinds.append(("mixed", take_t))
-        else:
-            children_o.append(r_org)
-            children_d.append(r_dir)
-            children_w.append(refl_w)
-            children_a.append(refl_a)
-            kinds.append("reflection")
-        co = jnp.concatenate(children_o)
-        cd = jnp.concatenate(children_d)
-        ca = jnp.concatenate(children_a)
-        h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
-        status = status | status_or(h.status.reshape(-1, n), axis=0)
-        m = co.shape[0] // n  # streams of the next level
+    zero = jnp.int32(0)
+    tr = _Tree(
+        origins[None],
+        directions[None],
+        jnp.ones((1, n, 3), dt),
+        jnp.ones((1, n), bool),
+        jax.tree.map(lambda x: x[None], primary),
+        jnp.zeros((n, 3), dt),
+        primary.status,
+        zero,
+        zero,
+        zero,
+        zero,
+    )
+    # Level 0: the primary hits, and their features.
+    tr, s, smask, flat = _local(dev, effects, config, tr)
+    feat = Features(
+        obj=primary.obj,
+        shadow_mask=smask,
+        reflect_obj=jnp.full((n,), -1, jnp.int32),
+        refract_obj=jnp.full((n,), -1, jnp.int32),
+        textured=s.textured,
+        normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
+    )
+    if effects.depth > 0:
+        tr, kinds = _children(dev, effects, config, tr, s, flat)
         for j, kd in enumerate(kinds):
-            a_j = children_a[j]
+            seen = jnp.where(tr.alive[j], tr.hits.obj[j], -1)
             if kd == "reflection":
-                n_refl = n_refl + jnp.sum(a_j, dtype=jnp.int32)
+                feat = feat._replace(reflect_obj=seen)
             elif kd == "refraction":
-                n_refr = n_refr + jnp.sum(a_j, dtype=jnp.int32)
-            else:
-                take_t = kd[1]
-                n_refr = n_refr + jnp.sum(a_j & take_t, dtype=jnp.int32)
-                n_refl = n_refl + jnp.sum(a_j & ~take_t, dtype=jnp.int32)
-        if level == 0:
-            obj_children = h.obj.reshape(m, n)
-            act_children = ca.reshape(m, n)
-            for j, kd in enumerate(kinds):
-                if kd == "reflection":
-                    feat = feat._replace(reflect_obj=jnp.where(act_children[j], obj_children[j], -1))
-                elif kd == "refraction":
-                    feat = feat._replace(refract_obj=jnp.where(act_children[j], obj_children[j], -1))
-        o = co.reshape(m, n, 3)
-        d = cd.reshape(m, n, 3)
-        w = jnp.concatenate(children_w).reshape(m, n, 3)
-        alive = ca.reshape(m, n)
-        hits = jax.tree.map(lambda x, m=m: x.reshape((m, n) + x.shape[1:]), h)
-    rgb = jnp.maximum(rgb, 0.0)
-    counts = RayCounts(jnp.int32(n), n_shadow, n_refl, n_refr, n_dropped)
-    return ShadeResult(rgb, feat, counts, status)
+                feat = feat._replace(refract_obj=seen)
+
+    def level(tr):
+        tr, s, _, flat = _local(dev, effects, config, tr)
+        return _children(dev, effects, config, tr, s, flat)[0]
+
+    # Levels 1 .. depth - 1; once a level has as many streams as the next, the remaining levels are the same
+    # program, run as one loop (one compiled body instead of one per level).
+    lv = 1
+    while lv < effects.depth and _next_streams(effects, config, tr.alive.shape[0]) != tr.alive.shape[0]:
+        tr = level(tr)
+        lv += 1
+    if effects.depth - lv >= 2:
+        tr = jax.lax.fori_loop(0, effects.depth - lv, lambda _, t: level(t), tr)
+    elif effects.depth - lv == 1:
+        tr = level(tr)
+    if effects.depth > 0:  # the last level: its hits are shaded, no children
+        tr = _local(dev, effects, config, tr)[0]
+    rgb = jnp.maximum(tr.rgb, 0.0)
+    counts = RayCounts(jnp.int32(n), tr.n_shadow, tr.n_refl, tr.n_refr, tr.n_dropped)
+    return ShadeResult(rgb, feat, counts, tr.status)

@@ -153,8 +153,9 @@ def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for
     cam = 1  # camera rays use the tile path: its pair loop, no BVH
     assert (e0.depth, e0.any_shadows) == (0, False) and n0 == cam
     assert (e1.depth, e1.shadow_paths) == (0, ("light_tiles",)) and n1 == cam + 1  # one shadow query, no BVH
-    # mirror, depth 3: shadow rays at each of 4 levels + 3 secondary traversals
-    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == cam + 4 + 3 * bvh
+    # mirror, depth 3: level 0 and the last level unrolled, levels 1 and 2 one loop body (the same number of
+    # streams): shadow rays at 3 call sites, secondary traversals at 2
+    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == cam + 3 + 2 * bvh
     assert (e3.depth, e3.refraction) == (2, True) and n3 == cam + 2 * bvh  # no shadows: the 2 secondary levels
 
 
