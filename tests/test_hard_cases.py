@@ -443,14 +443,15 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
     from jaxss.render import ShadeConfig
     from jaxss.sampling import render_grid
 
-    prep = prepare(_glass_scene(3), 16, 16)  # level 2 would need 8 streams
+    # Depth 2 at the size of the test above (its four-stream program is shared): level 1 needs four streams.
+    prep = prepare(_glass_scene(2), 24, 24)
+    two = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
     four = render_grid(prep, 1, repeats=0)
-    eight = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=8))
-    assert four.extra["dropped_branches"] > 0 and eight.extra["dropped_branches"] == 0
-    # what four streams left out, eight streams traced: one secondary ray per dropped branch
+    assert two.extra["dropped_branches"] > 0 and four.extra["dropped_branches"] == 0
+    # what two streams left out, four streams traced: one secondary ray per dropped branch
     traced = lambda r: r.rays["reflection"] + r.rays["refraction"]  # noqa: E731
-    assert traced(eight) - traced(four) >= four.extra["dropped_branches"]
-    assert np.all(eight.linear >= four.linear - 1e-6)  # a dropped branch only takes light away
+    assert traced(four) - traced(two) >= two.extra["dropped_branches"]
+    assert np.all(four.linear >= two.linear - 1e-6)  # a dropped branch only takes light away
 
 
 def test_total_internal_reflection_inside_glass_is_finite_and_reflects():
