@@ -12,7 +12,11 @@ import jax
 
 @functools.cache
 def commit() -> str:
-    """The git commit of the jaxss source tree (with '+dirty' when it has local changes), or 'unknown'."""
+    """The git commit of the jaxss source tree (with '+dirty' when it has local changes), or 'unknown'.
+
+    The committed result files (`experiments/results/`) do not count as changes: a benchmark that writes them
+    would otherwise mark its own later steps dirty.
+    """
     root = Path(__file__).resolve().parents[2]
     try:
         sha = subprocess.run(
@@ -21,7 +25,7 @@ def commit() -> str:
         if sha.returncode != 0:
             return "unknown"
         dirty = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            ["git", "status", "--porcelain", "--untracked-files=no", "--", ".", ":(exclude)experiments/results"],
             cwd=root,
             capture_output=True,
             text=True,
