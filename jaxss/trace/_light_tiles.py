@@ -218,8 +218,8 @@ def light_occluded(
         chunk: static (block, item) pairs per loop iteration.
 
     Returns:
-        (occluded [N] bool, counters: ``pairs``, ``lanes`` (pairs x R x ITEM ray-triangle tests computed),
-        ``blocks`` and ``iterations`` as device scalars).
+        (occluded [N] bool, counters: ``pairs``, ``lanes`` (ray-triangle tests computed, the last chunk's
+        padding included), ``groups`` and ``iterations`` as device scalars).
     """
     g = lt.grid
     d_all = origins - lt.light[None, :]
