@@ -47,7 +47,7 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, config
         effects: the static `Effects`.
         config: static `ShadeConfig`.
         block_valid: optional [B] bool; padding blocks (False) get no work items.
-        groups: optional (group_tile, group_block) for blocks whose rays lie in several tiles
+        groups: optional (group_tile, group_block, ray_tile) for blocks whose rays lie in several tiles
             (`jaxss.trace.camera_closest_hit`).
 
     Returns:

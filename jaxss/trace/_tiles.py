@@ -259,9 +259,10 @@ def camera_closest_hit(
             tile's closed pixel range (or in one of its groups' tiles, with `groups`).
         block_tile: [B] the tile of each block (ignored with `groups`).
         block_valid: optional [B] bool; blocks with False (padding) are not tested and get no hit.
-        groups: optional (group_tile [Q], group_block [Q]) for blocks whose rays lie in several tiles: group q
-            pairs block group_block[q] (non-decreasing) with the items of tile group_tile[q] (-1: none), and each
-            ray must lie in one of its block's group tiles.
+        groups: optional (group_tile [Q], group_block [Q], ray_tile [B, R]) for blocks whose rays lie in
+            several tiles: group q pairs block group_block[q] (non-decreasing) with the items of tile
+            group_tile[q] (-1: none); each ray is tested against the items of its own tile ray_tile[b, r] only,
+            in their order, so its hit is the one a block of its own tile would give (ties included).
         chunk: static (block, item) pairs per loop iteration.
 
     Returns:
@@ -275,9 +276,9 @@ def camera_closest_hit(
         if block_valid is not None:
             g_tile = jnp.where(block_valid, g_tile, -1)
     else:
-        g_tile, owner = groups
+        g_tile, owner, ray_tile = groups
         if block_valid is not None:
-            g_tile = jnp.where(block_valid[groups[1]], g_tile, -1)
+            g_tile = jnp.where(block_valid[owner], g_tile, -1)
     safe = jnp.maximum(g_tile, 0)
     begin = tiles.tile_start[safe]
     n_items = jnp.where(g_tile >= 0, tiles.tile_start[safe + 1] - begin, 0)
@@ -302,6 +303,9 @@ def camera_closest_hit(
         al, be, ga = dots(0) * inv_v, dots(3) * inv_v, dots(6) * inv_v
         s = al + be + ga
         hit = (al >= 0) & (be >= 0) & (ga >= 0) & (s > 0) & jnp.isfinite(s)
+        if groups is not None:  # the item's tile (items are tile-contiguous) against each ray's own tile
+            item_tile = jnp.searchsorted(tiles.tile_start, item, side="right").astype(jnp.int32) - 1
+            hit = hit & (ray_tile[pb] == item_tile[:, None])[:, None, :]
         # Nearest hit, ties to the lowest slot: one max over a key made of 1/t's float bits with the low bits
         # replaced by the (inverted) slot. Hits whose 1/t share the high bits (a 2**-19-wide bucket in float32)
         # tie. A two-pass rule (nearest, then lowest index within a tolerance) was 3x slower here.

@@ -115,6 +115,27 @@ def test_tiles_are_watertight_at_projected_vertices_and_edges(icosphere):
     assert np.all(np.asarray(hit.tri) >= 0), "camera rays through vertices or edges leaked"
 
 
+def straddled(g, tiles, frame, w, h, shift=20):
+    """Hits of the pixel-centre rays as a stream sorted by tile, cut into blocks of 64 that straddle tiles (work
+    groups), and the same rays' hits in one block per tile; both flat, in stream order."""
+    xy, bt, _ = image_blocks(w, h, np.array([[0.5, 0.5]]))
+    flat_xy = xy.reshape(-1, 2)[shift:]  # shifted, so no block starts at a tile
+    flat_t = np.repeat(bt, RAYS_PER_BLOCK)[shift:]
+    n = flat_xy.shape[0]
+    pad = (-n) % RAYS_PER_BLOCK
+    sxy = np.concatenate([flat_xy, np.repeat(flat_xy[-1:], pad, 0)]).reshape(-1, RAYS_PER_BLOCK, 2)
+    st = np.concatenate([flat_t, np.full(pad, flat_t[-1])]).astype(np.int32)
+    j = np.arange(st.shape[0])
+    start = (j % RAYS_PER_BLOCK == 0) | (st != np.concatenate([[-1], st[:-1]]))
+    g_tile, g_block = st[start], (j[start] // RAYS_PER_BLOCK).astype(np.int32)
+    assert len(g_tile) > sxy.shape[0]  # some blocks do straddle tiles
+    groups = (jnp.asarray(g_tile), jnp.asarray(g_block), jnp.asarray(st.reshape(sxy.shape[:2])))
+    packed = camera_closest_hit(g, tiles, frame, jnp.asarray(sxy), None, groups=groups)
+    whole = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt))
+    flat = lambda hit, k: [np.asarray(a).reshape((-1,) + a.shape[2:])[k] for a in hit]  # noqa: E731
+    return flat(packed, slice(0, n)), flat(whole, slice(shift, None))
+
+
 def test_chunking_and_blocks_that_straddle_tiles_give_the_same_hits(bunny_mesh):
     """The pair loop's result does not depend on how pairs fall into chunks, nor on how rays fall into blocks."""
     v, f = bunny_mesh
@@ -126,28 +147,42 @@ def test_chunking_and_blocks_that_straddle_tiles_give_the_same_hits(bunny_mesh):
         other, _, _, _ = tile_hits(v, f, cam, w, h, np.array([[0.5, 0.5]]), chunk=chunk)
         for a, b in zip(hit, other, strict=True):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    # The same rays as a stream sorted by tile, cut into blocks of 64 that straddle tiles (work groups).
     g = geometry(v, f)
     frame = camera_frame(cam, w, h)
+    packed, whole = straddled(g, camera_tiles(g, frame, w, h)[0], frame, w, h)
+    for a, b in zip(packed, whole, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_straddling_block_keeps_each_rays_tie_of_its_own_tile():
+    """X and Y overlap exactly (equal t). Tile A lists [F, X, Y]: X wins on the lower slot. Tile B lists
+    [F, X, G1 ... G14, Y]: Y sits in slot 0 of the second item. A block with rays of both tiles must still give
+    A's rays X, as a block of tile A alone does."""
+    w, h = 16, 8
+    cam = Camera(position=(0.0, 0.0, 5.0), look_at=(0.0, 0.0, 0.0), fov_deg=30)
+    frame = camera_frame(cam, w, h)
+    big = lambda z, s=1: [[-4 * s, -4, z], [4 * s, -4, z], [0, 6, z]]  # noqa: E731
+    tris = [
+        big(-3.0),
+        big(0.0),
+    ]  # F (behind), X
+    for k in range(14):  # G: small, behind, seen only in tile B (the right half)
+        x = 0.2 + 0.05 * k
+        tris.append([[x, -0.05, -1.0], [x + 0.02, -0.05, -1.0], [x, 0.0, -1.0]])
+    tris.append([[-5.0, -5.0, 0.0], [5.0, -5.0, 0.0], [0.0, 7.0, 0.0]])  # Y: coplanar with X, other corners
+    v = np.asarray(tris, np.float64).reshape(-1, 3)
+    f = np.arange(len(v)).reshape(-1, 3)
+    g = geometry(v, f)
     tiles, _ = camera_tiles(g, frame, w, h)
-    xy, bt, _ = image_blocks(w, h, np.array([[0.5, 0.5]]))
-    flat_xy = xy.reshape(-1, 2)[20:-12]  # shift the stream so no block starts at a tile
-    flat_t = np.repeat(bt, RAYS_PER_BLOCK)[20:-12]
-    n = flat_xy.shape[0]
-    pad = (-n) % RAYS_PER_BLOCK
-    sxy = np.concatenate([flat_xy, np.repeat(flat_xy[-1:], pad, 0)]).reshape(-1, RAYS_PER_BLOCK, 2)
-    st = np.concatenate([flat_t, np.full(pad, flat_t[-1])])
-    j = np.arange(st.shape[0])
-    start = (j % RAYS_PER_BLOCK == 0) | (st != np.concatenate([[-1], st[:-1]]))
-    g_tile, g_block = st[start].astype(np.int32), (j[start] // RAYS_PER_BLOCK).astype(np.int32)
-    assert len(g_tile) > sxy.shape[0]  # some blocks do straddle tiles
-    packed = camera_closest_hit(
-        g, tiles, frame, jnp.asarray(sxy), None, groups=(jnp.asarray(g_tile), jnp.asarray(g_block))
-    )
-    for a, b in zip(hit, packed, strict=True):
-        np.testing.assert_array_equal(
-            np.asarray(a).reshape((-1,) + a.shape[2:])[20:-12], np.asarray(b).reshape((-1,) + b.shape[2:])[:n]
-        )
+    ts = np.asarray(tiles.tile_start)
+    lists = [np.asarray(tiles.item_tris)[ts[k] : ts[k + 1]].ravel() for k in (0, 1)]
+    assert [x for x in lists[0] if x < 17] == [0, 1, 16]  # Y is triangle 16
+    assert list(lists[1][:17]) == list(range(17))  # ... in tile B the first slot of the second item
+    packed, whole = straddled(g, tiles, frame, w, h, shift=20)
+    tile_a = (np.arange(w * h - 20) + 20) < RAYS_PER_BLOCK  # the stream's rays of tile A
+    assert np.mean(whole[1][tile_a] == 1) > 0.5  # mostly X, on the lower slot (else 1/t straddles a bucket)
+    for a, b in zip(packed, whole, strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_device_binning_lists_what_the_host_reference_lists(bunny_mesh):

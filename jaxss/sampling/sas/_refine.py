@@ -86,7 +86,9 @@ def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, 
         g_block = jnp.full((per,), kc - 1, jnp.int32).at[slot].set(j // QUADS_PER_BLOCK, mode="drop")
         # Empty slots (the last chunk's tail) are computed (fixed shapes) but not shaded further.
         keep = jnp.repeat(ok, 4).reshape(kc, RAYS_PER_BLOCK)
-        res = shade_camera_blocks(dev, tiles, frame, xy, None, keep, effects, config, groups=(g_tile, g_block))
+        ray_tile = jnp.repeat(t, 4).reshape(kc, RAYS_PER_BLOCK)
+        groups = (g_tile, g_block, ray_tile)
+        res = shade_camera_blocks(dev, tiles, frame, xy, None, keep, effects, config, groups=groups)
         rgb = res.rgb.reshape(per, 4, 3).mean(axis=1)
         rgb_all = jax.lax.dynamic_update_slice_in_dim(rgb_all, rgb.astype(rgb_all.dtype), i * per, axis=0)
         c = res.counts
