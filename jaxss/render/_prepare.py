@@ -26,7 +26,7 @@ class Prepared(NamedTuple):
     host: HostScene
     tiles: CameraTiles
     tile_stats: TileStats
-    tile_start: np.ndarray  # [NT + 1] host copy of tiles.tile_start, for pair-capacity planning
+    tile_start: np.ndarray  # [NT + 1] host copy of tiles.tile_start, for host-side counts (`pairs_needed`)
     frame: CameraFrame
     width: int
     height: int

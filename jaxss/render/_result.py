@@ -37,7 +37,7 @@ class RenderResult:
         status: OR of `jaxss.trace.Status` bits over every ray of the frame: camera, shadow and secondary rays,
             and for SAS pass 1 and the refinement (0 = all answered exactly).
         maps: per-pixel maps beside the image (SAS: ``flags`` [H, W, 4], ``tests`` [7, H, W, 4], ``obj``).
-        extra: method-specific numbers (pair capacity, flagged fraction, refinement calls, ...).
+        extra: method-specific numbers (flagged fraction, refinement iterations and lanes, ...).
     """
 
     method: dict

@@ -1,9 +1,10 @@
-"""Ray tracing on the device: BVH build (host), one-ray kernels, BVH traversal, the camera-tile path, status bits.
+"""Ray tracing on the device: BVH build (host), one-ray kernels, BVH traversal, the tile paths, status bits.
 
 Host builds, device traces: `build_bvh` and `build_geometry` run in NumPy once per scene; `closest_hit`,
-`any_hit` and `camera_closest_hit` are jitted queries over the flattened arrays. Every query returns `Status`
-bits with its answer. This package knows nothing of materials, shading or sampling methods; it knows scenes
-only through `jaxss.scene.Camera` (camera rays and their screen tiles).
+`any_hit`, `camera_closest_hit` (camera rays through screen tiles), `light_occluded` and `sun_occluded` (shadow
+rays towards point and directional lights, as bundles) are jitted queries over the flattened arrays. Every
+query returns `Status` bits with its answer. This package knows nothing of materials, shading or sampling
+methods; it knows scenes only through `jaxss.scene.Camera` (camera rays and their screen tiles).
 """
 
 from jaxss.trace._bvh import BVH, build_bvh
