@@ -11,22 +11,24 @@ from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_maps, plot_tradeoff
 from jaxss.study._report import write_report
 from jaxss.study._rows import (
-    MATCH_TOLERANCE,
+    MATCH_RATIO,
     VARIANT_ORDER,
     ReportError,
     cheapest_matches,
     label,
+    match_threshold,
     pareto,
     row_status,
 )
 from jaxss.study._sweep import execute, read_rows, sweep
 
 __all__ = [
-    "MATCH_TOLERANCE",
+    "MATCH_RATIO",
     "VARIANT_ORDER",
     "ConfigError",
     "ReportError",
     "cheapest_matches",
+    "match_threshold",
     "check_scenes",
     "error_map",
     "execute",

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.io import atomic
-from jaxss.study._rows import MATCH_TOLERANCE, _variant_key, label, pareto, series_name
+from jaxss.study._rows import MATCH_RATIO, _variant_key, label, match_threshold, pareto, series_name
 
 
 def _series(rows):
@@ -81,11 +81,11 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
         g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
         if g16:
             ax.axhline(
-                g16[0]["ssim"] - MATCH_TOLERANCE,
+                match_threshold(g16[0]["ssim"]),
                 color="k",
                 lw=0.8,
                 ls=":",
-                label=f"16-spp grid SSIM - {MATCH_TOLERANCE}",
+                label=f"matches the 16-spp grid (1 - SSIM at most {MATCH_RATIO}x its)",
             )
         ax.set_xscale("log")
         ax.xaxis.set_minor_formatter(matplotlib.ticker.NullFormatter())

@@ -5,8 +5,8 @@
     every SAS variant over its thresholds and the Pareto front (no other run is both faster and better);
   - the reference, the cheapest SAS image that matches the 16-spp grid, its flag and density maps, and
     error maps against the reference for it and for the 1- and 16-spp grids;
-  - a table of the cheapest setting of each SAS variant whose SSIM lies within `tolerance` (0.005) of the
-    16-spp grid's, with its rays, time and speed-up.
+  - a table of the cheapest setting of each SAS variant that matches the 16-spp grid (its 1 - SSIM at most
+    `ratio` (1.1) times the grid's), with its rays, time and speed-up.
 All numbers come from the rows; nothing is rendered. Figures and the report are written atomically.
 """
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 from jaxss.io import atomic
 from jaxss.study._plots import plot_maps, plot_tradeoff
-from jaxss.study._rows import MATCH_TOLERANCE, _rows, cheapest_matches, label, pareto, row_status
+from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status
 
 
 def _fmt_row(r, g16):
@@ -28,7 +28,7 @@ def _fmt_row(r, g16):
     )
 
 
-def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> Path:
+def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     """Write `report.md` and its figures for the rows in `results` (a results.jsonl or its folder).
 
     Rows without the run, SSIM, time or rays, or without a measured time, are skipped and listed in the report.
@@ -36,7 +36,7 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
     Args:
         results: a results.jsonl file, or the folder that holds one.
         out_dir: the output folder (default: ``report`` beside the results file).
-        tolerance: how far below the 16-spp grid's SSIM a match may lie.
+        ratio: a setting matches the 16-spp grid when its 1 - SSIM is at most `ratio` times the grid's.
 
     Returns:
         The path of the written `report.md`; per scene and resolution the figures ``<scene>_<W>x<H>_tradeoff.png``
@@ -63,8 +63,8 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
         "blends of cached sub-pixel samples, each checked bit-equal to its real run "
         f"({sum(bool(r.get('cache_equals_run')) for r in rows)} of "
         f"{sum(r['run']['method'] == 'sas' for r in rows)} SAS rows). SSIM is against each scene's jittered "
-        "reference. A setting *matches* the 16-spp grid when its SSIM is at most "
-        f"{tolerance} below the grid's. Speed-up is the 16-spp grid's time per frame over the setting's, from "
+        "reference. A setting *matches* the 16-spp grid when its error 1 - SSIM is at most "
+        f"{ratio}x the grid's. Speed-up is the 16-spp grid's time per frame over the setting's, from "
         "the same sweep on the same machine.",
         "",
     ]
@@ -88,7 +88,7 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
     ]
     body = []
     for (scene, w, h), rs in by_scene.items():
-        match = cheapest_matches(rs, tolerance)
+        match = cheapest_matches(rs, ratio)
         g16 = match["grid16"]
         stem = f"{scene}_{w}x{h}"
         title = f"{scene} {w}x{h}"
@@ -110,10 +110,10 @@ def write_report(results, out_dir=None, tolerance: float = MATCH_TOLERANCE) -> P
         best = match["best"]
         summary.append(
             f"| {scene} | {w}x{h} | {g16['ssim']:.4f}, {g16['run_seconds']:.4f} | "
-            + (f"{label(best['run'])} | {_fmt_row(best, g16)} |" if best else "none within tolerance | | | | | | | |")
+            + (f"{label(best['run'])} | {_fmt_row(best, g16)} |" if best else "none matches | | | | | | | |")
         )
         body += [
-            f"Cheapest setting of each variant within {tolerance} SSIM of the 16-spp grid "
+            f"Cheapest setting of each variant that matches the 16-spp grid (1 - SSIM at most {ratio}x its) "
             f"(SSIM {g16['ssim']:.4f}, {g16['run_seconds']:.4f} s per frame):",
             "",
             "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM |",

@@ -10,7 +10,8 @@ from jaxss.sampling import METHODS
 from jaxss.study._sweep import read_rows
 from jaxss.trace import status_names
 
-MATCH_TOLERANCE = 0.005
+# A setting matches a target (the 16-spp grid) when its error 1 - SSIM is at most this many times the target's.
+MATCH_RATIO = 1.1
 VARIANT_ORDER = ("geometry", "color", "both", "features")
 
 
@@ -143,12 +144,20 @@ def pareto(points: list[tuple[float, float]]) -> list[int]:
     return front
 
 
-def cheapest_matches(rows: list[dict], tolerance: float = MATCH_TOLERANCE) -> dict:
-    """Per SAS variant, the fastest run whose SSIM is within `tolerance` of the 16-spp grid's (or None).
+def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:
+    """The lowest SSIM that matches a target of SSIM `target_ssim`: 1 - SSIM at most `ratio` times the target's."""
+    return 1.0 - ratio * (1.0 - float(target_ssim))
+
+
+def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
+    """Per SAS variant, the fastest run whose error matches the 16-spp grid's (or None).
+
+    A run matches when its 1 - SSIM is at most `ratio` times the grid's (`match_threshold`): a relative rule,
+    as tight at SSIM 0.9999 as at 0.99.
 
     Args:
         rows: result rows of one scene and resolution.
-        tolerance: how far below the 16-spp grid's SSIM a match may lie.
+        ratio: how many times the 16-spp grid's 1 - SSIM a match may have.
 
     Returns:
         {'grid16': row or None, 'variants': {variant: row or None}, 'best': row or None}: the (first) 16-spp
@@ -161,7 +170,7 @@ def cheapest_matches(rows: list[dict], tolerance: float = MATCH_TOLERANCE) -> di
     out = {"grid16": grid16, "variants": {}, "best": None}
     if grid16 is None:
         return out
-    target = grid16["ssim"] - tolerance
+    target = match_threshold(grid16["ssim"], ratio)
     sas = [r for r in rows if r["run"]["method"] == "sas"]
     # a variant with other parameters off their defaults (normal angle, jitter, tests) is a variant of its own
     for v in sorted({_variant_name(r["run"]) for r in sas}, key=_variant_key):

@@ -131,3 +131,25 @@ def test_studies_take_method_parameters_from_the_registry(tmp_path):
         (("geometry", "color"), 0.1),
         (("geometry", "color"), 0.2),
     ]
+
+
+def test_a_match_is_relative_to_the_grids_error():
+    """A setting matches the 16-spp grid when its 1 - SSIM is at most 1.1x the grid's; the fastest match wins."""
+    from jaxss.study import MATCH_RATIO, cheapest_matches, match_threshold
+
+    def row(method, ssim, secs, **run):
+        return {"run": {"method": method, **run}, "ssim": ssim, "run_seconds": secs}
+
+    grid = row("grid", 0.999, 1.0, spp=16)  # error 1e-3: a match has error at most 1.1e-3
+    assert MATCH_RATIO == 1.1 and match_threshold(0.999) == pytest.approx(0.9989)
+    sas = [
+        row("sas", 0.99885, 0.1, variant="color", tau=0.5),  # error 1.15e-3: no match, however fast
+        row("sas", 0.99895, 0.3, variant="color", tau=0.2),  # error 1.05e-3: a match
+        row("sas", 0.9995, 0.5, variant="color", tau=0.1),
+        row("sas", 0.9980, 0.05, variant="geometry"),  # error 2e-3: within 0.005 SSIM, but twice the grid's
+    ]
+    m = cheapest_matches([grid, *sas])
+    assert m["grid16"] is grid
+    assert m["variants"]["color"] is sas[1] and m["variants"]["geometry"] is None
+    assert m["best"] is sas[1]
+    assert cheapest_matches([grid, *sas], ratio=2.5)["best"] is sas[3]  # configurable
