@@ -15,10 +15,12 @@ from jaxss.study._rows import (
     VARIANT_ORDER,
     ReportError,
     cheapest_matches,
+    equivalent_spp,
     label,
     match_threshold,
     pareto,
     row_status,
+    uniform_curve,
 )
 from jaxss.study._sweep import execute, read_rows, sweep
 
@@ -28,6 +30,7 @@ __all__ = [
     "ConfigError",
     "ReportError",
     "cheapest_matches",
+    "equivalent_spp",
     "match_threshold",
     "check_scenes",
     "error_map",
@@ -41,6 +44,7 @@ __all__ = [
     "plot_tradeoff",
     "read_rows",
     "row_status",
+    "uniform_curve",
     "run_hash",
     "sweep",
     "uses_tau",

@@ -16,15 +16,24 @@ from pathlib import Path
 
 from jaxss.io import atomic
 from jaxss.study._plots import plot_maps, plot_tradeoff
-from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status
+from jaxss.study._rows import (
+    MATCH_RATIO,
+    _rows,
+    cheapest_matches,
+    equivalent_spp,
+    label,
+    pareto,
+    row_status,
+    uniform_curve,
+)
 
 
-def _fmt_row(r, g16):
+def _fmt_row(r, g16, curve):
     speed = g16["run_seconds"] / r["run_seconds"] if r["run_seconds"] > 0 else float("nan")
     return (
         f"{r['rays_per_pixel']:.2f} | {100 * r['rays_per_pixel'] / g16['rays_per_pixel']:.1f}% | "
         f"{r['run_seconds']:.4f} | {100 * r['run_seconds'] / g16['run_seconds']:.1f}% | {speed:.1f}x | "
-        f"{r['ssim']:.4f} | {r['ssim'] - g16['ssim']:+.4f}"
+        f"{r['ssim']:.4f} | {r['ssim'] - g16['ssim']:+.4f} | {equivalent_spp(1.0 - r['ssim'], curve)[1]}"
     )
 
 
@@ -83,12 +92,13 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         "## Summary",
         "",
         "| scene | size | grid 16 spp: SSIM, s/frame | cheapest SAS match | rays/px | % of 16-spp rays | s/frame "
-        "| % of 16-spp time | speed-up | SSIM | dSSIM |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| % of 16-spp time | speed-up | SSIM | dSSIM | grid-equivalent spp |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     body = []
     for (scene, w, h), rs in by_scene.items():
         match = cheapest_matches(rs, ratio)
+        curve = uniform_curve(rs)
         g16 = match["grid16"]
         stem = f"{scene}_{w}x{h}"
         title = f"{scene} {w}x{h}"
@@ -105,35 +115,39 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
             body += [f"![maps]({stem}_maps.png)", ""]
         if g16 is None:
             body += ["No 16-spp grid run in these rows: nothing to match.", ""]
-            summary.append(f"| {scene} | {w}x{h} | - | no 16-spp grid | | | | | | | |")
+            summary.append(f"| {scene} | {w}x{h} | - | no 16-spp grid | | | | | | | | |")
             continue
         best = match["best"]
         summary.append(
             f"| {scene} | {w}x{h} | {g16['ssim']:.4f}, {g16['run_seconds']:.4f} | "
-            + (f"{label(best['run'])} | {_fmt_row(best, g16)} |" if best else "none matches | | | | | | | |")
+            + (f"{label(best['run'])} | {_fmt_row(best, g16, curve)} |" if best else "none matches | | | | | | | | |")
         )
         body += [
             f"Cheapest setting of each variant that matches the 16-spp grid (1 - SSIM at most {ratio}x its) "
             f"(SSIM {g16['ssim']:.4f}, {g16['run_seconds']:.4f} s per frame):",
             "",
-            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM |",
-            "|---|---|---|---|---|---|---|---|",
+            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM "
+            "| grid-equivalent spp |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for v, r in match["variants"].items():
             body.append(
-                f"| {label(r['run'])} | {_fmt_row(r, g16)} |" if r else f"| SAS {v}: none matches | | | | | | | |"
+                f"| {label(r['run'])} | {_fmt_row(r, g16, curve)} |"
+                if r
+                else f"| SAS {v}: none matches | | | | | | | | |"
             )
         body += [
             "",
             "Uniform baselines:",
             "",
-            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM |",
-            "|---|---|---|---|---|---|---|---|",
+            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM "
+            "| grid-equivalent spp |",
+            "|---|---|---|---|---|---|---|---|---|",
         ]
         for r in sorted(
             (r for r in rs if r["run"]["method"] != "sas"), key=lambda r: (r["run"]["method"], r["run"]["spp"])
         ):
-            body.append(f"| {label(r['run'])} | {_fmt_row(r, g16)} |")
+            body.append(f"| {label(r['run'])} | {_fmt_row(r, g16, curve)} |")
         front = pareto([(r["run_seconds"], r["ssim"]) for r in rs])
         body += [
             "",

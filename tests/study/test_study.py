@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from jaxss.cli import main
@@ -153,3 +154,21 @@ def test_a_match_is_relative_to_the_grids_error():
     assert m["variants"]["color"] is sas[1] and m["variants"]["geometry"] is None
     assert m["best"] is sas[1]
     assert cheapest_matches([grid, *sas], ratio=2.5)["best"] is sas[3]  # configurable
+
+
+def test_equivalent_spp_interpolates_the_uniform_curve_in_log_spp():
+    from jaxss.study import equivalent_spp, uniform_curve
+
+    def row(spp, ssim):
+        return {"run": {"method": "grid", "spp": spp}, "ssim": ssim, "run_seconds": 1.0}
+
+    curve = uniform_curve([row(16, 0.99), row(1, 0.9), row(4, 0.97), row(64, 0.995), row(4, 0.5)])
+    np.testing.assert_allclose(curve[0], [1, 4, 16, 64])
+    np.testing.assert_allclose(curve[1], [0.1, 0.03, 0.01, 0.005])  # 1 - SSIM; the first row of each spp
+    assert equivalent_spp(0.03, curve) == (pytest.approx(4.0), "4.0")
+    v, text = equivalent_spp(0.02, curve)  # halfway in error between 4 and 16 spp: sqrt(4 * 16) in log spp
+    assert v == pytest.approx(8.0) and text == "8.0"
+    assert equivalent_spp(0.2, curve) == (None, "< 1")
+    assert equivalent_spp(0.001, curve) == (None, "> 64")
+    assert equivalent_spp(curve[1][0], curve) == (1.0, "1")  # the curve's own first point
+    assert equivalent_spp(0.01, ([], [])) == (None, "-")
