@@ -9,8 +9,6 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import numpy as np
-
 from jaxss.render._compile import DeviceScene, HostScene, compile_scene
 from jaxss.render._effects import Effects
 from jaxss.scene import Scene, SceneError
@@ -26,7 +24,6 @@ class Prepared(NamedTuple):
     host: HostScene
     tiles: CameraTiles
     tile_stats: TileStats
-    tile_start: np.ndarray  # [NT + 1] host copy of tiles.tile_start, for host-side counts (`pairs_needed`)
     frame: CameraFrame
     width: int
     height: int
@@ -55,4 +52,4 @@ def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceCon
     dev, effects, host = compile_scene(scene, trace)
     frame = camera_frame(scene.camera, width, height)
     tiles, stats = camera_tiles(dev.geom, frame, width, height)  # binned on the device
-    return Prepared(scene, dev, effects, host, tiles, stats, np.asarray(tiles.tile_start), frame, width, height)
+    return Prepared(scene, dev, effects, host, tiles, stats, frame, width, height)

@@ -278,6 +278,13 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
     return acc, total, n_iter
 
 
+def lexicographic_lower(p, q):
+    """[...] bool: whether corner p [..., 3] comes before q (x, then y, then z; ties count as before)."""
+    return (p[..., 0] < q[..., 0]) | (
+        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
+    )
+
+
 def canonical_edge_normal(rel_p, rel_q, p, q):
     """rel_p x rel_q, computed once per edge: from its lexicographically lower end, negated for the other order.
 
@@ -292,9 +299,7 @@ def canonical_edge_normal(rel_p, rel_q, p, q):
     Returns:
         [..., 3] the edge-plane normal.
     """
-    lower = (p[..., 0] < q[..., 0]) | (
-        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
-    )
+    lower = lexicographic_lower(p, q)
     a = jnp.where(lower[..., None], rel_p, rel_q)
     e = jnp.where(lower[..., None], q - p, p - q)
     n = jnp.stack(

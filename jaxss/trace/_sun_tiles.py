@@ -29,7 +29,7 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxss.trace._bundle import Bins, bin_ranges, bundle_occluded, count_entries, morton
+from jaxss.trace._bundle import Bins, bin_ranges, bundle_occluded, count_entries, lexicographic_lower, morton
 from jaxss.trace._light_tiles import light_grid
 from jaxss.trace._pad import bucket
 
@@ -87,10 +87,7 @@ def _build(tri_verts, l_dir, grid):
     sgn = jnp.where(area < 0, -1.0, 1.0)
     edges = []
     for i, j in ((1, 2), (2, 0), (0, 1)):  # edge opposite corner 0, 1, 2, traversed i -> j
-        p, q = fin[:, i], fin[:, j]
-        lower = (p[:, 0] < q[:, 0]) | (
-            (p[:, 0] == q[:, 0]) & ((p[:, 1] < q[:, 1]) | ((p[:, 1] == q[:, 1]) & (p[:, 2] <= q[:, 2])))
-        )
+        lower = lexicographic_lower(fin[:, i], fin[:, j])
         px = jnp.where(lower, x[:, i], x[:, j])
         py = jnp.where(lower, y[:, i], y[:, j])
         dx = jnp.where(lower, x[:, j] - x[:, i], x[:, i] - x[:, j])
