@@ -9,9 +9,16 @@ package knows nothing of sampling patterns or metrics.
 from jaxss.render._color import display, to_uint8
 from jaxss.render._compile import DeviceScene, HostScene, compile_scene
 from jaxss.render._effects import Effects, derive_effects
-from jaxss.render._prepare import Prepared, prepare
+from jaxss.render._prepare import Prepared, bin_camera, prepare
 from jaxss.render._result import RAY_KINDS, RenderResult
-from jaxss.render._samples import render_samples, shade_camera_blocks, time_runs, trace_blocks
+from jaxss.render._samples import (
+    SampleFrames,
+    render_samples,
+    sample_frames,
+    shade_camera_blocks,
+    time_runs,
+    trace_blocks,
+)
 from jaxss.render._shading import (
     Features,
     RayCounts,
@@ -31,15 +38,18 @@ __all__ = [
     "Prepared",
     "RayCounts",
     "RenderResult",
+    "SampleFrames",
     "ShadeConfig",
     "ShadeResult",
     "ShadowRays",
+    "bin_camera",
     "compile_scene",
     "derive_effects",
     "display",
     "prepare",
     "reflect",
     "render_samples",
+    "sample_frames",
     "shade",
     "shade_camera_blocks",
     "shadow_rays",

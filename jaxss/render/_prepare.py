@@ -53,3 +53,20 @@ def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceCon
     frame = camera_frame(scene.camera, width, height)
     tiles, stats = camera_tiles(dev.geom, frame, width, height)  # binned on the device
     return Prepared(scene, dev, effects, host, tiles, stats, frame, width, height)
+
+
+def bin_camera(prep: Prepared) -> Prepared:
+    """`prep` with its camera frame and screen tiles made again: the work a frame redoes when the camera moves.
+
+    Timed frames call it first, so a frame's time includes the camera's binning (`prepare` already did it
+    once; the same lists come out, so images do not change).
+
+    Args:
+        prep: the prepared scene.
+
+    Returns:
+        The `Prepared` with a new `frame`, `tiles` and `tile_stats` (whose ``seconds`` is this binning's).
+    """
+    frame = camera_frame(prep.scene.camera, prep.width, prep.height)
+    tiles, stats = camera_tiles(prep.dev.geom, frame, prep.width, prep.height)
+    return prep._replace(tiles=tiles, tile_stats=stats, frame=frame)

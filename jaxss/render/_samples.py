@@ -18,7 +18,7 @@ import numpy as np
 from jaxss.render._color import display
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
-from jaxss.render._prepare import Prepared
+from jaxss.render._prepare import Prepared, bin_camera
 from jaxss.render._result import RAY_KINDS, RenderResult
 from jaxss.render._shading import ShadeConfig, shade
 from jaxss.trace import (
@@ -121,6 +121,123 @@ def time_runs(fn, repeats: int):
     return out, times
 
 
+class SampleFrames:
+    """The compiled sample passes of one sampler on one scene: `frame()` renders one timed frame.
+
+    Made by `sample_frames` (which compiles the program); `render_samples` times it. A frame first bins the
+    camera again (`jaxss.render.bin_camera`: what changes when the camera moves), then traces every sample.
+
+    Attributes:
+        compile_seconds: the compile of the program.
+        n_samples: samples per pixel.
+        chunk: samples per pixel traced by one call.
+    """
+
+    def __init__(self, prep, offsets, n_samples, config, samples_per_call, progress):
+        w, h = prep.width, prep.height
+        if callable(offsets):
+            if n_samples is None:
+                raise ValueError("n_samples: required when offsets is a function")
+            offsets_fn = offsets
+            s = int(n_samples)
+        else:
+            arr = np.asarray(offsets, real_dtype())
+            s = arr.shape[-2] if arr.ndim == 3 else arr.reshape(-1, 2).shape[0]
+
+            def offsets_fn(idx):
+                return arr[:, idx] if arr.ndim == 3 else arr.reshape(-1, 2)[idx]
+
+        self.prep, self.n_samples, self.progress = prep, s, progress
+        self.chunk = chunk = max(1, min(samples_per_call, s))
+        self.starts = list(range(0, s, chunk))
+
+        def group(i0):
+            idx = np.arange(i0, i0 + chunk)
+            nr = int(min(chunk, s - i0))
+            idx = np.where(idx < s, idx, i0)  # pad the last group with repeats of its first sample, masked below
+            xy, bt, pix = image_blocks(w, h, offsets_fn(idx))
+            if nr < chunk:
+                which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
+                pix = np.where((which < nr)[:, None], pix, -1)
+            return xy, bt, pix
+
+        self.group = group
+        self.kw = dict(effects=prep.effects, config=config, n_pixels=w * h)
+        # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
+        # (references), which bounds memory.
+        self.cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in self.starts} if s <= 64 else None
+        self.frames = 0
+        t0 = time.perf_counter()
+        xy0, bt0, pix0 = group(0)
+        trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **self.kw).compile()
+        self.compile_seconds = time.perf_counter() - t0
+        self.lanes = int(np.prod(xy0.shape[:2])) * len(self.starts)  # camera lanes per frame, padding included
+        self.bin_seconds: list[float] = []
+
+    def frame(self):
+        """One frame: the camera binned again, every sample traced; returns the per-call device outputs."""
+        t = time.perf_counter()
+        p = bin_camera(self.prep)
+        self.bin_seconds.append(time.perf_counter() - t)
+        outs = []
+        for i0 in self.starts:
+            xy, bt, pix = self.cached[i0] if self.cached is not None else self.group(i0)
+            outs.append(trace_blocks(p.dev, p.tiles, p.frame, xy, bt, pix, **self.kw))
+            if self.progress is not None and self.frames == 0:
+                jax.block_until_ready(outs[-1])
+                self.progress(min(i0 + self.chunk, self.n_samples), self.n_samples)
+        self.frames += 1
+        return outs
+
+    def result(self, outs, times) -> RenderResult:
+        """The `RenderResult` of a frame's outputs `outs`, with `times` the timed frames' seconds."""
+        w, h, s = self.prep.width, self.prep.height, self.n_samples
+        sums = sum(o[0] for o in outs)
+        cnt = sum(o[1] for o in outs)
+        lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
+        rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in RAY_KINDS}
+        dropped = int(sum(int(o[2].dropped) for o in outs))
+        rays["total"] = sum(rays.values())
+        status = 0
+        for o in outs:
+            status |= int(o[3])
+        img = np.asarray(display(jnp.asarray(lin)))
+        run_s = float(np.median(times)) if times else float("nan")
+        timed_bins = self.bin_seconds[-len(times) :] if times else []
+        bin_s = float(np.median(timed_bins)) if timed_bins else float("nan")
+        return RenderResult(
+            method={},
+            linear=lin,
+            image=img,
+            rays=rays,
+            rays_per_pixel=rays["primary"] / (w * h),
+            density=np.full((h, w), s, np.int32),
+            compile_seconds=self.compile_seconds,
+            run_seconds=run_s,
+            run_seconds_all=times,
+            stage_seconds={"binning": bin_s, "frame": run_s, "static_camera": run_s - bin_s},
+            status=status,
+            extra={"samples_per_call": self.chunk, "dropped_branches": dropped, "lanes": {"camera": self.lanes}},
+        )
+
+
+def sample_frames(
+    prep: Prepared,
+    offsets,
+    *,
+    n_samples: int | None = None,
+    config: ShadeConfig = ShadeConfig(),
+    samples_per_call: int = 4,
+    progress=None,
+) -> SampleFrames:
+    """Compile the sample passes of `render_samples` (same arguments) and return them as `SampleFrames`.
+
+    Raises:
+        ValueError: `offsets` is a function and `n_samples` is missing.
+    """
+    return SampleFrames(prep, offsets, n_samples, config, samples_per_call, progress)
+
+
 def render_samples(
     prep: Prepared,
     offsets,
@@ -135,6 +252,8 @@ def render_samples(
 
     Samples are traced `samples_per_call` at a time through one compiled program, which bounds memory.
     Timing: the first pass over all samples is compile + warm-up; then `repeats` timed passes, median reported.
+    Each pass bins the camera again first (`bin_camera`), so frame times include what a moving camera costs;
+    ``stage_seconds`` has ``binning``, ``frame`` and the ``static_camera`` time (frame less binning).
 
     Args:
         prep: the prepared scene.
@@ -149,83 +268,14 @@ def render_samples(
             renders such as references); None: silent.
 
     Returns:
-        A `RenderResult` with ``method={}`` (the sampling methods fill it in), density S everywhere.
+        A `RenderResult` with ``method={}`` (the sampling methods fill it in), density S everywhere, and the
+        camera lanes computed per frame (padding included) in ``extra["lanes"]``.
 
     Raises:
         ValueError: `offsets` is a function and `n_samples` is missing.
     """
-    w, h = prep.width, prep.height
-    if callable(offsets):
-        if n_samples is None:
-            raise ValueError("n_samples: required when offsets is a function")
-        offsets_fn = offsets
-        s = int(n_samples)
-    else:
-        arr = np.asarray(offsets, real_dtype())
-        s = arr.shape[-2] if arr.ndim == 3 else arr.reshape(-1, 2).shape[0]
-
-        def offsets_fn(idx):
-            return arr[:, idx] if arr.ndim == 3 else arr.reshape(-1, 2)[idx]
-
-    chunk = max(1, min(samples_per_call, s))
-    starts = list(range(0, s, chunk))
-
-    def group(i0):
-        idx = np.arange(i0, i0 + chunk)
-        nr = int(min(chunk, s - i0))
-        idx = np.where(idx < s, idx, i0)  # pad the last group with repeats of its first sample, masked below
-        xy, bt, pix = image_blocks(w, h, offsets_fn(idx))
-        if nr < chunk:
-            which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
-            pix = np.where((which < nr)[:, None], pix, -1)
-        return xy, bt, pix
-
-    kw = dict(effects=prep.effects, config=config, n_pixels=w * h)
-
-    # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
-    # (references), which bounds memory.
-    cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in starts} if s <= 64 else None
-
-    passes = []
-
-    def run_all():
-        outs = []
-        for i0 in starts:
-            xy, bt, pix = cached[i0] if cached is not None else group(i0)
-            outs.append(trace_blocks(prep.dev, prep.tiles, prep.frame, xy, bt, pix, **kw))
-            if progress is not None and not passes:
-                jax.block_until_ready(outs[-1])
-                progress(min(i0 + chunk, s), s)
-        passes.append(len(outs))
-        return outs
-
-    t0 = time.perf_counter()
-    xy0, bt0, pix0 = group(0)
-    trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **kw).compile()
-    compile_s = time.perf_counter() - t0
-    outs, times = time_runs(run_all, repeats)
-    sums = sum(o[0] for o in outs)
-    cnt = sum(o[1] for o in outs)
-    lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
-    rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in RAY_KINDS}
-    dropped = int(sum(int(o[2].dropped) for o in outs))
-    rays["total"] = sum(rays.values())
-    status = 0
-    for o in outs:
-        status |= int(o[3])
-    img = np.asarray(display(jnp.asarray(lin)))
-    run_s = float(np.median(times)) if times else float("nan")
-    return RenderResult(
-        method={},
-        linear=lin,
-        image=img,
-        rays=rays,
-        rays_per_pixel=rays["primary"] / (w * h),
-        density=np.full((h, w), s, np.int32),
-        compile_seconds=compile_s,
-        run_seconds=run_s,
-        run_seconds_all=times,
-        stage_seconds={"frame": run_s},
-        status=status,
-        extra={"samples_per_call": chunk, "dropped_branches": dropped},
+    frames = sample_frames(
+        prep, offsets, n_samples=n_samples, config=config, samples_per_call=samples_per_call, progress=progress
     )
+    outs, times = time_runs(frames.frame, repeats)
+    return frames.result(outs, times)

@@ -21,7 +21,7 @@ from jaxss.sampling._reference import (
     reference,
     scene_key,
 )
-from jaxss.sampling._registry import METHODS, Method, get_method, render_method
+from jaxss.sampling._registry import METHODS, Method, get_method, method_frames, render_method
 from jaxss.sampling._uniform import GRID_PARAMS, JITTERED_PARAMS, render_grid, render_jittered
 
 __all__ = [
@@ -41,6 +41,7 @@ __all__ = [
     "hash_uniform",
     "hash_uniform_device",
     "jittered_offsets",
+    "method_frames",
     "parse_params",
     "reference",
     "render_grid",

@@ -13,8 +13,15 @@ from dataclasses import dataclass
 
 from jaxss.render import Prepared, RenderResult
 from jaxss.sampling._params import Param, ParamError, parse_params
-from jaxss.sampling._uniform import GRID_PARAMS, JITTERED_PARAMS, render_grid, render_jittered
-from jaxss.sampling.sas import SAS_PARAMS, render_sas
+from jaxss.sampling._uniform import (
+    GRID_PARAMS,
+    JITTERED_PARAMS,
+    grid_frames,
+    jittered_frames,
+    render_grid,
+    render_jittered,
+)
+from jaxss.sampling.sas import SAS_PARAMS, render_sas, sas_frames
 
 
 @dataclass(frozen=True)
@@ -26,12 +33,15 @@ class Method:
         render: ``render(prep, repeats=..., **params) -> RenderResult``.
         params: its parameter schema.
         doc: one line on what it is.
+        frames: ``frames(prep, **params) -> frame``: a warm function that renders one frame (as `render`
+            times it, binning included) and waits for it, for timing methods interleaved.
     """
 
     name: str
     render: Callable[..., RenderResult]
     params: tuple[Param, ...]
     doc: str
+    frames: Callable[..., Callable[[], object]]
 
     @property
     def param_names(self) -> tuple[str, ...]:
@@ -57,9 +67,15 @@ class Method:
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
-        Method("grid", render_grid, GRID_PARAMS, "the uniform n x n grid, box filter"),
-        Method("jittered", render_jittered, JITTERED_PARAMS, "one keyed uniform sample per stratum, box filter"),
-        Method("sas", render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)"),
+        Method("grid", render_grid, GRID_PARAMS, "the uniform n x n grid, box filter", grid_frames),
+        Method(
+            "jittered",
+            render_jittered,
+            JITTERED_PARAMS,
+            "one keyed uniform sample per stratum, box filter",
+            jittered_frames,
+        ),
+        Method("sas", render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)", sas_frames),
     )
 }
 
@@ -98,3 +114,21 @@ def render_method(prep: Prepared, name: str, *, repeats: int = 5, **params) -> R
     """
     method = get_method(name)
     return method.render(prep, repeats=repeats, **method.parse(params))
+
+
+def method_frames(prep: Prepared, name: str, **params) -> Callable[[], object]:
+    """A warm function that renders one frame of method `name` and waits for it (see `Method.frames`).
+
+    Args:
+        prep: the prepared scene.
+        name: a name from `METHODS`.
+        **params: the method's parameters, checked against its schema.
+
+    Returns:
+        ``frame()``: one frame, binning included; compiled before it is returned.
+
+    Raises:
+        ParamError: an unknown method or parameter, or a bad value.
+    """
+    method = get_method(name)
+    return method.frames(prep, **method.parse(params))

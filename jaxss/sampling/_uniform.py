@@ -8,7 +8,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from jaxss.render import Prepared, RenderResult, render_samples
+import jax
+
+from jaxss.render import Prepared, RenderResult, render_samples, sample_frames
 from jaxss.sampling._params import Param
 from jaxss.sampling._patterns import check_grid_spp, check_jittered_spp, grid_offsets, jittered_offsets
 
@@ -67,3 +69,33 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
     fn = jittered_offsets(prep.width, prep.height, spp, seed)
     r = render_samples(prep, fn, n_samples=spp, repeats=repeats, samples_per_call=4, progress=progress)
     return dataclasses.replace(r, method={"name": "jittered", "spp": spp, "seed": seed})
+
+
+def _warm(frames):
+    def frame():
+        return jax.block_until_ready(frames.frame())
+
+    frame()
+    return frame
+
+
+def grid_frames(prep: Prepared, spp: int = 1):
+    """A warm function that renders one frame of the `spp` grid (binning included) and waits for it.
+
+    Args:
+        prep: the prepared scene.
+        spp: samples per pixel, a perfect square from 1 to 64.
+    """
+    return _warm(sample_frames(prep, grid_offsets(spp)))
+
+
+def jittered_frames(prep: Prepared, spp: int = 16, seed: int = 0):
+    """A warm function that renders one frame of the jittered sampler (binning included) and waits for it.
+
+    Args:
+        prep: the prepared scene.
+        spp: samples per pixel, a perfect square from 1 to 256.
+        seed: the jitter seed.
+    """
+    fn = jittered_offsets(prep.width, prep.height, spp, seed)
+    return _warm(sample_frames(prep, fn, n_samples=spp, samples_per_call=4))

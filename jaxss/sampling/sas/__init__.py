@@ -20,7 +20,7 @@ from jaxss.sampling.sas._config import (
     SASConfig,
     enabled_mask,
 )
-from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, method_record, render_sas, sas_frame
+from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, method_record, render_sas, sas_frame, sas_frames
 from jaxss.sampling.sas._measures import (
     COLOR_MEASURES,
     LUMINANCE_FLOOR,
@@ -75,5 +75,6 @@ __all__ = [
     "refine",
     "refine_chunk",
     "render_sas",
+    "sas_frames",
     "sas_frame",
 ]

@@ -30,13 +30,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss.render import RAY_KINDS, Prepared, RenderResult
+from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, VARIANTS, SASConfig, enabled_mask
 from jaxss.sampling.sas._measures import COLOR_MEASURES
-from jaxss.sampling.sas._pass1 import Pass1, pass1
+from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
 from jaxss.sampling.sas._refine import refine
 
@@ -76,13 +76,16 @@ class SASFrame(NamedTuple):
     linear: jax.Array  # [H, W, 3]
     display: jax.Array  # [H, W, 3]
     status: int  # OR of `jaxss.trace.Status` bits over pass 1's and the refinement's rays
-    times: dict  # seconds: pass1, tests, compaction, refinement, blend, frame
+    times: dict  # seconds: binning, pass1, tests, compaction, refinement, blend; frame, static_camera (less binning)
     refine_iterations: int  # refinement loop iterations
     refine_lanes: int  # camera-ray lanes the refinement computed (padding included)
 
 
 def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None) -> SASFrame:
     """One SAS frame, stage by stage, with per-stage wall times (each stage waits for its result).
+
+    The frame starts by binning the camera again (`jaxss.render.bin_camera`), so its time includes what a moving
+    camera costs; ``times["static_camera"]`` is the frame less that binning.
 
     Args:
         prep: the prepared scene.
@@ -96,6 +99,9 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
         The `SASFrame`.
     """
     times = {}
+    t = time.perf_counter()
+    prep = bin_camera(prep)  # what a moving camera redoes each frame
+    times["binning"] = time.perf_counter() - t
     t = time.perf_counter()
     p1 = jax.block_until_ready(pass1(prep, config))
     times["pass1"] = time.perf_counter() - t
@@ -119,6 +125,7 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     lin, disp = jax.block_until_ready(blend(p1, refined.blocks))
     times["blend"] = time.perf_counter() - t
     times["frame"] = sum(times.values())
+    times["static_camera"] = times["frame"] - times["binning"]
     status = int(p1.status) | refined.status
     return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times, refined.iterations, refined.lanes)
 
@@ -175,18 +182,7 @@ def render_sas(
     Raises:
         ParamError: a parameter of the wrong type or out of range, or one that contradicts `config`.
     """
-    given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
-    given.update(jitter=jitter, seed=seed)
-    p = parse_params("sas", SAS_PARAMS, given)
-    if config is not None:
-        defaults = {q.name: q.default for q in SAS_PARAMS}
-        for k in ("measure", "jitter", "seed"):
-            if p[k] != defaults[k] and p[k] != getattr(config, k):
-                raise ParamError(k, f"{p[k]!r} contradicts config.{k} = {getattr(config, k)!r}: give one of them")
-    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"])
-    tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
-    enabled = enabled_mask(p["variant"], p["tests"])
-    normal_cos = float(np.cos(np.radians(p["normal_angle_deg"])))
+    p, cfg, tau, enabled, normal_cos = _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, config)
     t0 = time.perf_counter()
     out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override)
     first = time.perf_counter() - t0
@@ -225,6 +221,55 @@ def render_sas(
             "flagged_fraction": n_flag / (4 * h * w),
             "refine_iterations": out.refine_iterations,
             "refine_lanes": out.refine_lanes,
+            "lanes": {"pass1": pass1_lanes(w, h), "refinement": out.refine_lanes},
             "dropped_branches": int(r1[4] + r2[4]),
         },
     )
+
+
+def _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, config):
+    """The parsed parameters of an SAS setting: (params, config, tau, enabled [7], cosine of the normal angle)."""
+    given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
+    given.update(jitter=jitter, seed=seed)
+    p = parse_params("sas", SAS_PARAMS, given)
+    if config is not None:
+        defaults = {q.name: q.default for q in SAS_PARAMS}
+        for k in ("measure", "jitter", "seed"):
+            if p[k] != defaults[k] and p[k] != getattr(config, k):
+                raise ParamError(k, f"{p[k]!r} contradicts config.{k} = {getattr(config, k)!r}: give one of them")
+    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"])
+    tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
+    enabled = enabled_mask(p["variant"], p["tests"])
+    normal_cos = float(np.cos(np.radians(p["normal_angle_deg"])))
+    return p, cfg, tau, enabled, normal_cos
+
+
+def sas_frames(
+    prep: Prepared,
+    variant: str = "both",
+    tau: float | None = None,
+    measure: str = "max_channel",
+    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    tests: tuple[str, ...] | None = None,
+    jitter: bool = False,
+    seed: int = 0,
+):
+    """A warm function that renders one SAS frame of this setting (binning included) and waits for it.
+
+    Args:
+        prep: the prepared scene.
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed: the method's parameters (`SAS_PARAMS`).
+
+    Returns:
+        ``frame() -> SASFrame``; its stages are compiled (one frame was rendered) before it is returned.
+
+    Raises:
+        ParamError: a bad parameter.
+    """
+    p, cfg, tau, enabled, normal_cos = _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, None)
+
+    def frame():
+        return sas_frame(prep, tau, normal_cos, enabled, cfg)
+
+    frame()
+    return frame

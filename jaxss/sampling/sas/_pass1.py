@@ -89,3 +89,9 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
 def _centre_blocks(width: int, height: int, dtype: str):
     """The pixel-centre ray blocks of a resolution, on the device (kept: every frame reuses them)."""
     return tuple(jnp.asarray(a) for a in image_blocks(width, height, np.array([[0.5, 0.5]])))
+
+
+def pass1_lanes(width: int, height: int) -> int:
+    """Camera-ray lanes pass 1 computes at `width` x `height`: its blocks x 64, padding included."""
+    xy = _centre_blocks(width, height, np.dtype(real_dtype()).name)[0]
+    return int(xy.shape[0] * xy.shape[1])
