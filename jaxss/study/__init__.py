@@ -7,6 +7,19 @@ package knows methods and metrics through their registries; it knows nothing of 
 """
 
 from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
+from jaxss.study._curves import CURVE_SPP, measured_curves
+from jaxss.study._equal import (
+    TARGET_SPP,
+    UNIFORM,
+    Curve,
+    annotate,
+    equal_quality,
+    equivalent_spp,
+    headline,
+    interpolate_cost,
+    scene_curves,
+    uniform_curve,
+)
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_maps, plot_tradeoff
 from jaxss.study._report import write_report
@@ -15,17 +28,30 @@ from jaxss.study._rows import (
     VARIANT_ORDER,
     ReportError,
     cheapest_matches,
-    equivalent_spp,
     label,
     match_threshold,
     pareto,
     row_status,
-    uniform_curve,
 )
 from jaxss.study._sweep import execute, read_rows, sweep
+from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
+    "CURVE_SPP",
+    "measured_curves",
+    "FRAMES",
     "MATCH_RATIO",
+    "TARGET_SPP",
+    "UNIFORM",
+    "Curve",
+    "Timing",
+    "annotate",
+    "equal_quality",
+    "headline",
+    "interleaved",
+    "interpolate_cost",
+    "scene_curves",
+    "timing",
     "VARIANT_ORDER",
     "ConfigError",
     "ReportError",

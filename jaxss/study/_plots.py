@@ -179,3 +179,61 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     if path is not None:
         _savefig(fig, path)
     return fig
+
+
+def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
+    """Error (1 - SSIM) against time per frame, log-log: the SAS front against the uniform front.
+
+    Every setting is a faint point; each front (no other setting of its kind is both faster and better) is a
+    step line: SAS settings in green, uniform settings (grid and jittered) in black. Where the SAS front lies
+    below and left of the uniform one, SAS reaches that error in less time.
+
+    Args:
+        rows: result rows of one scene and resolution (at least one).
+        title: the figure's title.
+        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+
+    Returns:
+        The matplotlib figure (closed once written to `path`).
+    """
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.2, 4.4))
+    floor = 1e-6  # a perfect score is drawn at this error, not dropped from the log axis
+    for name, pick, colour in (
+        ("uniform (grid, jittered)", lambda r: r["run"]["method"] != "sas", "k"),
+        ("SAS (every variant and threshold)", lambda r: r["run"]["method"] == "sas", "tab:green"),
+    ):
+        rs = [r for r in rows if pick(r)]
+        if not rs:
+            continue
+        pts = [(r["run_seconds"], r["ssim"]) for r in rs]
+        err = [max(1.0 - q, floor) for _, q in pts]
+        ax.scatter([p[0] for p in pts], err, s=10, color=colour, alpha=0.3)
+        front = pareto(pts)
+        ax.step(
+            [pts[i][0] for i in front],
+            [err[i] for i in front],
+            where="post",
+            color=colour,
+            marker="o",
+            ms=4,
+            label=f"{name}: front",
+        )
+    for r in rows:
+        if r["run"]["method"] == "grid":
+            ax.annotate(f"{r['run']['spp']}", (r["run_seconds"], max(1.0 - r["ssim"], floor)), fontsize=6)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("time per frame (s, median of the sweep's frames, log scale)")
+    ax.set_ylabel("1 - SSIM vs reference (log scale)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    ax.set_title(title + " (grid points labelled by spp)", fontsize=9)
+    if path is not None:
+        _savefig(fig, path)
+    return fig

@@ -12,44 +12,201 @@ All numbers come from the rows; nothing is rendered. Figures and the report are 
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from jaxss.io import atomic
-from jaxss.study._plots import plot_maps, plot_tradeoff
-from jaxss.study._rows import (
-    MATCH_RATIO,
-    _rows,
-    cheapest_matches,
-    equivalent_spp,
-    label,
-    pareto,
-    row_status,
-    uniform_curve,
-)
+from jaxss.sampling.sas import COLOR_MEASURES
+from jaxss.study._equal import TARGET_SPP, annotate, headline
+from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
+from jaxss.study._retime import TIMINGS
+from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status
 
 
-def _fmt_row(r, g16, curve):
-    speed = g16["run_seconds"] / r["run_seconds"] if r["run_seconds"] > 0 else float("nan")
+def _n_pixels(r):
+    return r["run"]["width"] * r["run"]["height"]
+
+
+def _ratio_text(eq, key):
+    v = eq.get(key)
+    if v is None:
+        return "-"
+    return {">": "> ", "<": "< "}.get(eq.get("bound"), "") + f"{v:.2f}x"
+
+
+def _table_head():
+    return [
+        "| setting | camera rays/px | all rays/px | s/frame | 1 - SSIM | SSIM | grid-eq. spp | jittered-eq. spp "
+        "| cheapest uniform of equal quality | time ratio | camera-ray ratio | all-ray ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+
+def _table_row(r):
+    eq = r["equal_quality"]
+    spp = eq["equivalent_spp"]
+    best = eq.get("best")
+    u = eq["uniform"].get(best) if best else None
+    uni = f"{best} at {u['spp']:.1f} spp, {u['seconds']:.4f} s" if u else "-"
+    tot = r.get("rays", {}).get("total")
+    allr = f"{tot / _n_pixels(r):.2f}" if tot is not None else "-"
     return (
-        f"{r['rays_per_pixel']:.2f} | {100 * r['rays_per_pixel'] / g16['rays_per_pixel']:.1f}% | "
-        f"{r['run_seconds']:.4f} | {100 * r['run_seconds'] / g16['run_seconds']:.1f}% | {speed:.1f}x | "
-        f"{r['ssim']:.4f} | {r['ssim'] - g16['ssim']:+.4f} | {equivalent_spp(1.0 - r['ssim'], curve)[1]}"
+        f"| {label(r['run'])} | {r['rays_per_pixel']:.2f} | {allr} | {r['run_seconds']:.4f} | {1 - r['ssim']:.5f} "
+        f"| {r['ssim']:.4f} | {spp.get('grid', [None, '-'])[1]} | {spp.get('jittered', [None, '-'])[1]} | {uni} "
+        f"| {_ratio_text(eq, 'time_ratio')} | {_ratio_text(eq, 'ray_ratio')} | {_ratio_text(eq, 'all_ray_ratio')} |"
     )
+
+
+def lane_lines(rows: list[dict]) -> list[str]:
+    """A table of the camera-ray lanes each stage computed (padding included) beside the camera rays traced."""
+    out = [
+        "Camera-ray lanes computed per frame (fixed-shape blocks, padding included) against camera rays traced:",
+        "",
+        "| setting | lanes by stage | lanes | camera rays | lanes per ray |",
+        "|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lanes = r.get("lanes")
+        if not isinstance(lanes, dict) or not r.get("rays"):
+            continue
+        n, rays = sum(lanes.values()), r["rays"]["primary"]
+        by = ", ".join(f"{k} {v}" for k, v in lanes.items())
+        out.append(f"| {label(r['run'])} | {by} | {n} | {rays} | {n / max(rays, 1):.3f} |")
+    return out if len(out) > 4 else []
+
+
+def read_timings(base: Path) -> tuple[dict, list[str]]:
+    """The interleaved retimings of a study folder (``timings.json``), and any problem reading it."""
+    path = Path(base) / TIMINGS
+    if not path.exists():
+        return {}, []
+    try:
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise ValueError("not a mapping")
+        return data, []
+    except (json.JSONDecodeError, ValueError) as exc:
+        return {}, [f"{path}: unreadable ({exc}); headline times are the sweep's"]
+
+
+def default_setting(rows: list[dict]) -> dict | None:
+    """The SAS row of the paper's default setting: variant both at the default threshold, every other default."""
+    tau = COLOR_MEASURES["max_channel"].default_tau
+    for r in rows:
+        run = r["run"]
+        if run["method"] == "sas" and run["variant"] == "both" and run.get("measure", "max_channel") == "max_channel":
+            if (run.get("tau") is None or abs(run["tau"] - tau) < 1e-12) and label(run) == f"SAS both tau={tau:g}":
+                return r
+    return None
+
+
+def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
+    """Per target grid (`TARGET_SPP`): the cheapest matching SAS and uniform settings and their ratios.
+
+    The times are the interleaved retiming's (`timings`, keyed by scene and row hash) where one was made for
+    both rows, else the sweep's (and the record says so).
+
+    Args:
+        rows: result rows of one scene and resolution, annotated.
+        ratio: the matching rule's factor.
+        timings: this scene's entry of ``timings.json`` ({row hash: `Timing` record}), or {}.
+
+    Returns:
+        One dict per target: ``spp``, ``target``, ``sas``, ``uniform`` (rows or None), and when both exist
+        ``sas_time``, ``uniform_time`` (`Timing` records), ``time_ratio`` (uniform median over SAS median),
+        ``time_range`` (q25 / q75 ratio bounds), ``ray_ratio``, ``all_ray_ratio`` and ``timed``.
+    """
+    out = []
+    for spp in TARGET_SPP:
+        h = headline(rows, ratio, spp)
+        if h is None:
+            continue
+        item = {"spp": spp, **h}
+        s, u = h["sas"], h["uniform"]
+        if s is not None and u is not None:
+            ts, tu = timings.get(s["hash"]), timings.get(u["hash"])
+            if ts is None or tu is None:
+                ts = {"median": s["run_seconds"], "q25": s["run_seconds"], "q75": s["run_seconds"], "how": "sweep"}
+                tu = {"median": u["run_seconds"], "q25": u["run_seconds"], "q75": u["run_seconds"], "how": "sweep"}
+                item["timed"] = "sweep medians (not retimed)"
+            else:
+                item["timed"] = ts["how"]
+            item.update(sas_time=ts, uniform_time=tu)
+            item["time_ratio"] = tu["median"] / ts["median"]
+            item["time_range"] = (tu["q25"] / ts["q75"], tu["q75"] / ts["q25"])
+            item["ray_ratio"] = u["rays_per_pixel"] / s["rays_per_pixel"]
+            item["all_ray_ratio"] = u["rays"]["total"] / s["rays"]["total"] if "total" in u.get("rays", {}) else None
+        out.append(item)
+    return out
+
+
+def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
+    """The report's leading tables: SAS's equivalent spp at its default setting, and the equal-quality ratios."""
+    tau = COLOR_MEASURES["max_channel"].default_tau
+    lines = [
+        "## Summary",
+        "",
+        f"SAS at its default setting (both tests, tau = {tau:g}): the uniform spp of equal 1 - SSIM, "
+        "interpolated in log spp along each uniform curve.",
+        "",
+        "| scene | size | SAS both default: 1 - SSIM | camera rays/px | grid-equivalent spp "
+        "| jittered-equivalent spp |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (scene, w, h), rs in by_scene.items():
+        d = default_setting(rs)
+        if d is None:
+            lines.append(f"| {scene} | {w}x{h} | no default-setting run | | | |")
+            continue
+        eq = d["equal_quality"]["equivalent_spp"]
+        lines.append(
+            f"| {scene} | {w}x{h} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
+            f"{eq.get('grid', [None, '-'])[1]} | {eq.get('jittered', [None, '-'])[1]} |"
+        )
+    lines += [
+        "",
+        f"At the quality of the 9- and 16-spp grids (1 - SSIM at most {ratio}x the grid's): the cheapest SAS "
+        "setting against the cheapest uniform setting (grid or jittered, any spp) of that quality. Ratios are the "
+        "uniform setting's cost over SAS's (above 1: SAS is cheaper); the time ratio is of medians, with the range "
+        "from the quartiles (uniform q25 / SAS q75 to uniform q75 / SAS q25).",
+        "",
+        "| scene | size | quality of | SAS setting | uniform setting | SAS s/frame | uniform s/frame | time ratio "
+        "| camera-ray ratio | all-ray ratio | timed |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (scene, w, h), rs in by_scene.items():
+        for item in headline_pairs(rs, ratio, timings.get(f"{scene} {w}x{h}", {}).get("settings", {})):
+            what = f"grid {item['spp']} spp"
+            if item["sas"] is None:
+                uni = label(item["uniform"]["run"]) if item["uniform"] else "-"
+                lines.append(f"| {scene} | {w}x{h} | {what} | none matches | {uni} | | | | | | |")
+                continue
+            ar = item["all_ray_ratio"]
+            lo, hi = item["time_range"]
+            lines.append(
+                f"| {scene} | {w}x{h} | {what} | {label(item['sas']['run'])} | {label(item['uniform']['run'])} "
+                f"| {item['sas_time']['median']:.4f} | {item['uniform_time']['median']:.4f} "
+                f"| {item['time_ratio']:.2f}x ({lo:.2f}-{hi:.2f}) | {item['ray_ratio']:.2f}x "
+                f"| {'-' if ar is None else f'{ar:.2f}x'} | {item['timed']} |"
+            )
+    return lines
 
 
 def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     """Write `report.md` and its figures for the rows in `results` (a results.jsonl or its folder).
 
     Rows without the run, SSIM, time or rays, or without a measured time, are skipped and listed in the report.
+    The report leads with SAS's equivalent spp at its default setting and the equal-quality ratios at the 9-
+    and 16-spp grids' quality, timed interleaved where the sweep retimed them (``timings.json``).
 
     Args:
         results: a results.jsonl file, or the folder that holds one.
         out_dir: the output folder (default: ``report`` beside the results file).
-        ratio: a setting matches the 16-spp grid when its 1 - SSIM is at most `ratio` times the grid's.
+        ratio: a setting matches a grid when its 1 - SSIM is at most `ratio` times the grid's.
 
     Returns:
-        The path of the written `report.md`; per scene and resolution the figures ``<scene>_<W>x<H>_tradeoff.png``
-        and ``<scene>_<W>x<H>_maps.png`` (when there is a panel to draw) lie beside it.
+        The path of the written `report.md`; per scene and resolution the figures ``<scene>_<W>x<H>_tradeoff.png``,
+        ``<scene>_<W>x<H>_fronts.png`` and ``<scene>_<W>x<H>_maps.png`` (when there is a panel) lie beside it.
 
     Raises:
         ReportError: the results file does not exist, or it holds no usable rows.
@@ -57,24 +214,34 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     results = Path(results)
     base = results if results.is_dir() else results.parent
     rows, problems = _rows(results)
+    annotate(rows)
+    timings, tproblems = read_timings(base)
+    problems += tproblems
     out = Path(out_dir) if out_dir is not None else base / "report"
     by_scene: dict[tuple, list[dict]] = {}
     for r in rows:
         by_scene.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
     provenance = sorted({f"{r.get('device')} | JAX {r.get('jax')} | commit {r.get('commit')}" for r in rows})
     studies = sorted({r["run"].get("study", "?") + (" (smoke)" if r["run"].get("smoke") else "") for r in rows})
+    frames = sorted({len(r.get("run_seconds_all") or []) or r["run"].get("repeats") for r in rows})
     lines = [
         f"# What accuracy costs in time: {', '.join(studies)}",
         "",
         f"{len(rows)} runs from `{results}`. Measured on: " + "; ".join(provenance) + ".",
         "",
-        "Times are the median frame of real runs after a warm-up (compile apart); SAS quality numbers come from "
-        "blends of cached sub-pixel samples, each checked bit-equal to its real run "
-        f"({sum(bool(r.get('cache_equals_run')) for r in rows)} of "
-        f"{sum(r['run']['method'] == 'sas' for r in rows)} SAS rows). SSIM is against each scene's jittered "
-        "reference. A setting *matches* the 16-spp grid when its error 1 - SSIM is at most "
-        f"{ratio}x the grid's. Speed-up is the 16-spp grid's time per frame over the setting's, from "
-        "the same sweep on the same machine.",
+    ]
+    if len(provenance) > 1:
+        lines += ["**These rows come from more than one code version or machine (listed above).**", ""]
+    lines += [
+        "Error is 1 - SSIM against each scene's jittered reference. A setting *matches* a grid when its error is "
+        f"at most {ratio}x the grid's. Every frame time includes the camera's binning (what a moving camera "
+        "redoes); rows' times are the sweep's median of "
+        f"{', '.join(str(f) for f in frames)} frame(s) after a warm-up, each setting timed alone; the headline "
+        "pairs below are timed again after they were chosen, interleaved in one process (A B A B ...), and those "
+        "times are the ones the headline ratios use. SAS quality numbers come from blends of cached sub-pixel "
+        "samples, each checked bit-equal to its real run "
+        f"({sum(bool(r.get('cache_equals_run')) for r in rows)} of {sum(r['run']['method'] == 'sas' for r in rows)} "
+        "SAS rows). Rays: camera rays, and all rays (camera, shadow, reflection, refraction) per pixel.",
         "",
     ]
     if problems:
@@ -88,74 +255,63 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     unknown = sum("reference_status" in r and r["reference_status"] is None for r in rows)
     if unknown:
         lines += [f"{unknown} rows' references were read from cache entries that hold no status.", ""]
-    summary = [
-        "## Summary",
-        "",
-        "| scene | size | grid 16 spp: SSIM, s/frame | cheapest SAS match | rays/px | % of 16-spp rays | s/frame "
-        "| % of 16-spp time | speed-up | SSIM | dSSIM | grid-equivalent spp |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    summary = summary_lines(by_scene, ratio, timings)
     body = []
     for (scene, w, h), rs in by_scene.items():
-        match = cheapest_matches(rs, ratio)
-        curve = uniform_curve(rs)
-        g16 = match["grid16"]
         stem = f"{scene}_{w}x{h}"
         title = f"{scene} {w}x{h}"
         plot_tradeoff(rs, title, out / f"{stem}_tradeoff.png")
-        if match["best"]:
-            what = "cheapest SAS setting matching the 16-spp grid"
-        elif match["grid16"] is None:
-            what = "best SAS setting (no 16-spp grid to match)"
-        else:
-            what = "best SAS setting (none matches the 16-spp grid)"
-        maps = plot_maps(base, rs, match, f"{title}: {what}, its maps and error maps", out / f"{stem}_maps.png")
-        body += [f"## {scene} ({w}x{h})", "", f"![SSIM against time and rays]({stem}_tradeoff.png)", ""]
+        plot_error_time(rs, title, out / f"{stem}_fronts.png")
+        h16 = headline(rs, ratio, 16)
+        match = cheapest_matches(rs, ratio)
+        chosen = {"best": h16["sas"] if h16 else None}
+        what = "cheapest SAS setting matching the 16-spp grid" if chosen["best"] else "best SAS setting"
+        maps = plot_maps(base, rs, chosen, f"{title}: {what}, its maps and error maps", out / f"{stem}_maps.png")
+        body += [
+            f"## {scene} ({w}x{h})",
+            "",
+            f"![error against time: SAS front and uniform front]({stem}_fronts.png)",
+            "",
+            f"![SSIM against time and rays]({stem}_tradeoff.png)",
+            "",
+        ]
         if maps is not None:
             body += [f"![maps]({stem}_maps.png)", ""]
-        if g16 is None:
-            body += ["No 16-spp grid run in these rows: nothing to match.", ""]
-            summary.append(f"| {scene} | {w}x{h} | - | no 16-spp grid | | | | | | | | |")
-            continue
-        best = match["best"]
-        summary.append(
-            f"| {scene} | {w}x{h} | {g16['ssim']:.4f}, {g16['run_seconds']:.4f} | "
-            + (f"{label(best['run'])} | {_fmt_row(best, g16, curve)} |" if best else "none matches | | | | | | | | |")
-        )
         body += [
-            f"Cheapest setting of each variant that matches the 16-spp grid (1 - SSIM at most {ratio}x its) "
-            f"(SSIM {g16['ssim']:.4f}, {g16['run_seconds']:.4f} s per frame):",
+            "Uniform curves (the baselines every equivalent spp and ratio below is read from):",
             "",
-            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM "
-            "| grid-equivalent spp |",
-            "|---|---|---|---|---|---|---|---|---|",
+            *_table_head(),
         ]
-        for v, r in match["variants"].items():
-            body.append(
-                f"| {label(r['run'])} | {_fmt_row(r, g16, curve)} |"
-                if r
-                else f"| SAS {v}: none matches | | | | | | | | |"
-            )
-        body += [
-            "",
-            "Uniform baselines:",
-            "",
-            "| setting | rays/px | % of 16-spp rays | s/frame | % of 16-spp time | speed-up | SSIM | dSSIM "
-            "| grid-equivalent spp |",
-            "|---|---|---|---|---|---|---|---|---|",
-        ]
-        for r in sorted(
+        uni = sorted(
             (r for r in rs if r["run"]["method"] != "sas"), key=lambda r: (r["run"]["method"], r["run"]["spp"])
-        ):
-            body.append(f"| {label(r['run'])} | {_fmt_row(r, g16, curve)} |")
-        front = pareto([(r["run_seconds"], r["ssim"]) for r in rs])
-        body += [
-            "",
-            "Pareto front in time (fastest first): "
-            + ", ".join(f"{label(rs[i]['run'])} ({rs[i]['run_seconds']:.3f} s, {rs[i]['ssim']:.4f})" for i in front)
-            + ".",
-            "",
-        ]
+        )
+        body += [_table_row(r) for r in uni]
+        g16 = match["grid16"]
+        if g16 is not None:
+            body += [
+                "",
+                f"Cheapest setting of each SAS variant that matches the 16-spp grid (1 - SSIM at most {ratio}x "
+                f"{1 - g16['ssim']:.5f}):",
+                "",
+                *_table_head(),
+            ]
+            body += [
+                _table_row(r) if r else f"| SAS {v}: none matches | | | | | | | | | | | |"
+                for v, r in match["variants"].items()
+            ]
+        sas = [r for r in rs if r["run"]["method"] == "sas"]
+        if sas:
+            front = pareto([(r["run_seconds"], r["ssim"]) for r in sas])
+            body += [
+                "",
+                "The SAS front in time (no SAS setting is both faster and better), each against the cheapest "
+                "uniform sampler of its quality (interpolated along the curves above; '>' where SAS is better than "
+                "the curves' dearest point, so the ratio is a lower bound):",
+                "",
+                *_table_head(),
+                *[_table_row(sas[i]) for i in front],
+            ]
+        body += ["", *lane_lines(rs), ""]
     report = out / "report.md"
     atomic.write_text(report, "\n".join(lines + summary + [""] + body) + "\n")
     return report

@@ -7,11 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.sampling import METHODS
+from jaxss.study._equal import MATCH_RATIO
 from jaxss.study._sweep import read_rows
 from jaxss.trace import status_names
 
-# A setting matches a target (the 16-spp grid) when its error 1 - SSIM is at most this many times the target's.
-MATCH_RATIO = 1.1
 VARIANT_ORDER = ("geometry", "color", "both", "features")
 
 
@@ -142,41 +141,6 @@ def pareto(points: list[tuple[float, float]]) -> list[int]:
             front.append(i)
             best = points[i][1]
     return front
-
-
-def uniform_curve(rows: list[dict], method: str = "grid") -> tuple[np.ndarray, np.ndarray]:
-    """The error curve of uniform sampler `method` in `rows` (one scene and size): spp [K] ascending, 1 - SSIM [K]."""
-    pts = {}
-    for r in rows:
-        if r["run"]["method"] == method and r["run"].get("spp") is not None:
-            pts.setdefault(int(r["run"]["spp"]), 1.0 - float(r["ssim"]))
-    spp = np.array(sorted(pts), float)
-    return spp, np.array([pts[int(s)] for s in spp], float)
-
-
-def equivalent_spp(error: float, curve) -> tuple[float | None, str]:
-    """The uniform sampler's spp whose error equals `error`: interpolated in log spp along `curve`.
-
-    Args:
-        error: a setting's 1 - SSIM.
-        curve: (spp [K] ascending, errors [K]) from `uniform_curve`; the first crossing of `error` counts.
-
-    Returns:
-        (spp, text): the interpolated spp and its text ("9.6"), or (None, "< 1") above the curve's first
-        error and (None, "> 64") below all of them (with the curve's own end points); (None, "-") without a
-        curve.
-    """
-    spp, err = curve
-    if len(spp) == 0:
-        return None, "-"
-    if error >= err[0]:
-        return (float(spp[0]), f"{spp[0]:.0f}") if error == err[0] else (None, f"< {spp[0]:.0f}")
-    for i in range(1, len(spp)):
-        if err[i] <= error:
-            f = (err[i - 1] - error) / (err[i - 1] - err[i])
-            v = float(np.exp(np.log(spp[i - 1]) + f * (np.log(spp[i]) - np.log(spp[i - 1]))))
-            return v, f"{v:.1f}"
-    return None, f"> {spp[-1]:.0f}"
 
 
 def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:

@@ -25,7 +25,10 @@ from jaxss.sampling import get_method, reference, render_method
 from jaxss.sampling.sas import SampleCache, SASConfig
 from jaxss.scene import get_scene
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
+from jaxss.study._equal import annotate
 from jaxss.study._maps import write_maps
+from jaxss.study._retime import retime, run_params
+from jaxss.study._timing import FRAMES, timing
 from jaxss.trace import status_names
 
 
@@ -73,6 +76,10 @@ def _progress(done, total, t0, first_done):
     sys.stderr.flush()
 
 
+def _timing_record(seconds) -> dict | None:
+    return timing(seconds, f"sweep: {len(seconds)} frame(s) after a warm-up, alone").record() if seconds else None
+
+
 def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     """Render and score one run; returns its row (without the bookkeeping fields).
 
@@ -96,7 +103,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
     prep, ref = cache["prep"], cache["ref"]
     method = get_method(run["method"])
-    params = {k: run[k] for k in method.param_names if run.get(k) is not None}
+    params = run_params(run)
     res = render_method(prep, run["method"], repeats=run["repeats"], **params)
     image, extra = res.image, {}
     if run["method"] == "sas":
@@ -123,6 +130,9 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     return {
         "compile_seconds": res.compile_seconds,
         "run_seconds": res.run_seconds,
+        "run_seconds_all": res.run_seconds_all,
+        "timing": _timing_record(res.run_seconds_all),
+        "lanes": res.extra.get("lanes"),
         "stage_seconds": res.stage_seconds,
         "rays_per_pixel": res.rays_per_pixel,
         "rays": res.rays,
@@ -145,8 +155,15 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     }
 
 
-def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True, scenes=None) -> Path:
-    """Run every run of a study that has no row yet in ``<out_dir>/results.jsonl``.
+def sweep(
+    config_path, out_dir=None, smoke: bool = False, progress: bool = True, scenes=None, retime_frames: int = FRAMES
+) -> Path:
+    """Run every run of a study that has no row yet in ``<out_dir>/results.jsonl``, then retime the headlines.
+
+    Each row gets its `equal_quality` record (equivalent spp and the ratios against the uniform curves of its
+    scene), recomputed over all rows when the sweep ends. Then, per scene, the settings a report's headline
+    ratios compare (`jaxss.study.headline` at each `TARGET_SPP`) are timed again, interleaved, `retime_frames`
+    frames each, into ``timings.json`` (kept while the chosen settings and the code are unchanged).
 
     Args:
         config_path: the study config.
@@ -154,6 +171,7 @@ def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True,
         smoke: the config's smoke mode.
         progress: show a progress bar with the time left on stderr.
         scenes: scene names that replace the study's.
+        retime_frames: frames per setting in the interleaved retiming (0: none).
 
     Returns:
         The path of the results file.
@@ -189,4 +207,8 @@ def sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True,
             _progress(len(rows), len(runs), t0, first)
     if progress:
         sys.stderr.write("\n")
+    annotate(rows)
+    _write_rows(results, rows)
+    if retime_frames:
+        retime(rows, out, cache, retime_frames, progress=progress)
     return results

@@ -27,8 +27,8 @@ def test_there_are_configs_and_paper_covers_the_study():
     sas = [r for r in runs if r["method"] == "sas"]
     assert {r["variant"] for r in sas} == {"geometry", "color", "both", "features"}
     assert len({r["tau"] for r in sas}) >= 10
-    assert {r["spp"] for r in runs if r["method"] == "grid"} == {1, 4, 9, 16}
-    assert {r["spp"] for r in runs if r["method"] == "jittered"} == {4, 9, 16}
+    for m in ("grid", "jittered"):  # the uniform curves, 1 to 64 spp
+        assert {r["spp"] for r in runs if r["method"] == m} == {1, 4, 9, 16, 25, 36, 64}
     assert len({run_hash(r) for r in runs}) == len(runs)
 
 
@@ -53,6 +53,18 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch):
         } <= row.keys()
         assert 0.0 < row["ssim"] <= 1.0 and row["rays_per_pixel"] >= 1.0
         assert (tmp_path / "out" / row["image"]).exists()
+        # every row carries its equivalent spp along each uniform curve, and how it was timed
+        eq = row["equal_quality"]["equivalent_spp"]
+        assert set(eq) == {m for m in ("grid", "jittered") if any(r["run"]["method"] == m for r in rows)}
+        assert row["timing"]["median"] == row["run_seconds"] and "binning" in row["stage_seconds"]
+        if row["run"]["method"] == "grid":
+            assert eq["grid"][0] == pytest.approx(row["run"]["spp"])  # a grid equals itself
+    timings = json.loads((tmp_path / "out" / "timings.json").read_text())
+    assert set(timings) == {f"{r['run']['scene']} {r['run']['width']}x{r['run']['height']}" for r in rows}
+    for entry in timings.values():  # the headline pairs, timed again interleaved, 5 frames each
+        assert set(entry["settings"]) == set(entry["hashes"])
+        for t in entry["settings"].values():
+            assert len(t["seconds"]) == 5 and t["low"] <= t["median"] <= t["high"] and "interleaved" in t["how"]
     if path.stem == "paper":
         # Interrupted mid-row: cut the last line in half. The rerun reports it, keeps the good rows and
         # runs only the lost one.
@@ -160,7 +172,8 @@ def test_equivalent_spp_interpolates_the_uniform_curve_in_log_spp():
     from jaxss.study import equivalent_spp, uniform_curve
 
     def row(spp, ssim):
-        return {"run": {"method": "grid", "spp": spp}, "ssim": ssim, "run_seconds": 1.0}
+        run = {"method": "grid", "spp": spp, "width": 1, "height": 1}
+        return {"run": run, "ssim": ssim, "run_seconds": 1.0, "rays_per_pixel": spp}
 
     curve = uniform_curve([row(16, 0.99), row(1, 0.9), row(4, 0.97), row(64, 0.995), row(4, 0.5)])
     np.testing.assert_allclose(curve[0], [1, 4, 16, 64])
@@ -172,3 +185,129 @@ def test_equivalent_spp_interpolates_the_uniform_curve_in_log_spp():
     assert equivalent_spp(0.001, curve) == (None, "> 64")
     assert equivalent_spp(curve[1][0], curve) == (1.0, "1")  # the curve's own first point
     assert equivalent_spp(0.01, ([], [])) == (None, "-")
+
+
+def _urow(method, spp, ssim, secs, extra=0.0):
+    run = {"method": method, "spp": spp, "width": 10, "height": 10}
+    rays = {"primary": 100 * spp, "total": int(100 * spp * (1 + extra))}
+    return {"run": run, "ssim": ssim, "run_seconds": secs, "rays_per_pixel": float(spp), "rays": rays}
+
+
+def test_equal_quality_reads_time_and_rays_off_the_cheapest_uniform_curve():
+    """Time and rays interpolated log-log at the setting's error; the cheaper curve is the baseline."""
+    from jaxss.study import equal_quality, interpolate_cost, scene_curves
+
+    grid = [_urow("grid", s, 1 - e, 0.01 * s, extra=1.0) for s, e in ((1, 0.08), (4, 0.04), (16, 0.02))]
+    jit = [_urow("jittered", s, 1 - e, 0.025 * s) for s, e in ((1, 0.06), (4, 0.03), (16, 0.015))]
+    curves = scene_curves(grid + jit)
+    assert [c.method for c in curves] == ["grid", "jittered"]
+    c = interpolate_cost(0.03, curves[0])  # halfway in error between 4 and 16 spp: 8 spp in log spp
+    assert c["spp"] == pytest.approx(8.0) and c["seconds"] == pytest.approx(0.08) and c["bound"] is None
+    assert c["rays"] == pytest.approx(8.0) and c["all_rays"] == pytest.approx(16.0)
+    sas = {"run": {"method": "sas", "width": 10, "height": 10}, "ssim": 1 - 0.03, "run_seconds": 0.02}
+    sas.update(rays_per_pixel=2.0, rays={"primary": 200, "total": 300})
+    eq = equal_quality(sas, curves)
+    # error 0.03: the grid needs 8 spp (0.08 s), the jittered sampler its 4-spp point (0.1 s): the grid is best
+    assert eq["equivalent_spp"] == {"grid": [pytest.approx(8.0), "8.0"], "jittered": [pytest.approx(4.0), "4.0"]}
+    assert eq["uniform"]["jittered"]["seconds"] == pytest.approx(0.1) and eq["best"] == "grid"
+    assert eq["time_ratio"] == pytest.approx(0.08 / 0.02) and eq["bound"] is None
+    assert eq["ray_ratio"] == pytest.approx(8.0 / 2.0)
+    assert eq["all_ray_ratio"] == pytest.approx(16.0 / 3.0)
+    # better than every curve's dearest point: the ratio is a lower bound, marked '>'
+    sas2 = dict(sas, ssim=1 - 0.001)
+    eq2 = equal_quality(sas2, curves)
+    assert eq2["bound"] == ">" and eq2["equivalent_spp"]["grid"] == [None, "> 16"]
+    assert eq2["uniform"][eq2["best"]]["spp"] == pytest.approx(16)
+
+
+def test_headline_pairs_the_cheapest_sas_and_uniform_settings_at_a_grids_quality():
+    from jaxss.study import headline
+
+    rows = [_urow("grid", s, 1 - e, 0.01 * s) for s, e in ((1, 0.08), (9, 0.03), (16, 0.02))]
+    rows.append(_urow("jittered", 9, 1 - 0.0215, 0.085))  # error 1.075x the 16-spp grid's: a cheaper match
+    sas = [
+        {"run": {"method": "sas", "variant": "both", "tau": t}, "ssim": 1 - e, "run_seconds": s}
+        for t, e, s in ((0.1, 0.025, 0.01), (0.05, 0.0219, 0.05), (0.02, 0.018, 0.04))
+    ]
+    h = headline(rows + sas, 1.1, 16)
+    assert h["target"] is rows[2] and h["error"] == pytest.approx(0.022)
+    assert h["uniform"] is rows[3] and h["sas"] is sas[2]  # cheapest of the two matching SAS settings
+    assert headline(rows + sas, 1.1, 4) is None  # no 4-spp grid row
+    assert headline(rows, 1.1, 9)["sas"] is None
+
+
+def test_interleaved_timer_alternates_and_reports_the_spread():
+    """Against a synthetic clock: frames run A B A B ..., each timed alone, with median and quartiles."""
+    from jaxss.study import interleaved
+
+    now, order = [0.0], []
+    cost = {"A": iter([1.0, 5.0, 2.0, 3.0, 4.0]), "B": iter([10.0, 10.0, 30.0, 20.0, 10.0])}
+
+    def frame(name):
+        def run():
+            order.append(name)
+            now[0] += next(cost[name])
+
+        return run
+
+    t = interleaved({"A": frame("A"), "B": frame("B")}, n=5, clock=lambda: now[0])
+    assert order == ["A", "B"] * 5
+    assert t["A"].seconds == [1.0, 5.0, 2.0, 3.0, 4.0] and t["A"].median == 3.0
+    assert (t["A"].low, t["A"].high, t["A"].q25, t["A"].q75) == (1.0, 5.0, 2.0, 4.0)
+    assert t["B"].median == 10.0 and t["B"].high == 30.0
+    assert t["A"].how == "interleaved x5 with B"
+    with pytest.raises(ValueError):
+        interleaved({"A": frame("A")}, n=0)
+
+
+def test_retime_times_the_headline_pair_interleaved_and_keeps_it_while_unchanged(tmp_path):
+    """The cheapest matching SAS and uniform settings are rendered again, 5 frames each, interleaved."""
+    from jaxss.study._retime import retime
+
+    def row(h, method, ssim, secs, **params):
+        run = {"scene": "fence", "width": 16, "height": 16, "ref_spp": 4, "method": method, **params}
+        return {"hash": h, "run": run, "ssim": ssim, "run_seconds": secs, "rays_per_pixel": 1.0}
+
+    rows = [
+        row("g16", "grid", 0.98, 1.0, spp=16),
+        row("g4", "grid", 0.95, 0.2, spp=4),
+        row("j16", "jittered", 0.981, 0.9, spp=16, seed=0),
+        row("s1", "sas", 0.979, 0.3, variant="both", tau=0.1),
+    ]
+    path = retime(rows, tmp_path, {}, frames=5, progress=False)
+    entry = json.loads(path.read_text())["fence 16x16"]
+    assert entry["hashes"] == ["s1", "j16"] and entry["frames"] == 5  # the 9-spp target has no grid row
+    for h, other in (("s1", "jittered 16 spp"), ("j16", "SAS both tau=0.1")):
+        t = entry["settings"][h]
+        assert len(t["seconds"]) == 5 and all(s > 0 for s in t["seconds"])
+        assert t["how"] == f"interleaved x5 with {other}"
+    before = path.read_text()
+    retime(rows, tmp_path, {}, frames=5, progress=False)  # same choice, same code: kept, not retimed
+    assert path.read_text() == before
+
+
+def test_a_method_equal_to_the_4_spp_grid_has_equivalent_spp_4(tmp_path, monkeypatch):
+    """Real renders: the 2 x 2 grid's samples in another order, scored, sit at 4 spp on the grid's curve."""
+    from jaxss import metrics
+    from jaxss.render import prepare, render_samples
+    from jaxss.sampling import grid_offsets, reference, render_method
+    from jaxss.scene import get_scene
+    from jaxss.study import equivalent_spp, uniform_curve
+
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
+    prep = prepare(get_scene("fence"), 32, 32)
+    ref = reference(prep, spp=16)
+
+    def row(spp, image):
+        run = {"method": "grid", "spp": spp, "width": 32, "height": 32}
+        return {"run": run, "ssim": metrics.score(image, ref.image, ref.obj)["ssim"], "run_seconds": 1.0}
+
+    rows = [row(s, render_method(prep, "grid", repeats=0, spp=s).image) for s in (1, 4, 16)]
+    for r, s in zip(rows, (1, 4, 16), strict=True):
+        r["rays_per_pixel"] = float(s)
+    other = render_samples(prep, grid_offsets(4)[::-1], repeats=0)  # not the grid method: its own sample order
+    err = 1.0 - row(4, other.image)["ssim"]
+    curve = uniform_curve(rows)
+    assert curve.error[0] > curve.error[1] > curve.error[2]  # the curve falls: the test is not vacuous
+    v, _ = equivalent_spp(err, curve)
+    assert v == pytest.approx(4.0, rel=1e-3)

@@ -1,0 +1,71 @@
+"""A scene's uniform curves measured directly (outside a study), cached on disk, for single renders' records.
+
+`jaxss render` gives every record its equivalent spp and its cost against the cheapest uniform sampler of the
+same quality. That needs the scene's uniform curves at its size: `measured_curves` renders the grid and the
+jittered sampler at `CURVE_SPP`, scores them against the reference and caches the rows beside the references,
+keyed by the scene, the reference and the code's commit (a cache of another commit is measured anew, and the
+record says which was used).
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+from jaxss import metrics
+from jaxss.io import atomic, provenance
+from jaxss.render import Prepared
+from jaxss.sampling import Reference, cache_dir, render_method, scene_key
+from jaxss.study._equal import UNIFORM, Curve, uniform_curve
+
+CURVE_SPP = (1, 4, 9, 16, 25, 36, 64)
+
+
+def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int = 1, progress=True) -> dict:
+    """The grid's and the jittered sampler's curves at `CURVE_SPP` for `prep`, scored against `ref`.
+
+    Args:
+        prep: the prepared scene.
+        ref: its reference (`jaxss.sampling.reference`).
+        ref_spp: the reference's samples per pixel (part of the cache key).
+        repeats: timed frames per setting after its warm-up.
+        progress: a line per setting on stderr while measuring.
+
+    Returns:
+        ``{"curves": [Curve], "rows": [row], "cache": path, "cached": bool, "commit": str}``.
+    """
+    commit = provenance.commit()
+    path = cache_dir() / "curves" / f"curve-{prep.scene.name}-{scene_key(prep)}-ref{ref_spp}.json"
+    rows = None
+    if path.exists():
+        try:
+            data = json.loads(path.read_text())
+            if data.get("commit") == commit and data.get("spp") == list(CURVE_SPP):
+                rows = data["rows"]
+        except (json.JSONDecodeError, KeyError, TypeError):
+            print(f"jaxss: warning: {path}: unreadable cached curve; measuring it anew", file=sys.stderr)
+    cached = rows is not None
+    if rows is None:
+        rows = []
+        for method in UNIFORM:
+            for spp in CURVE_SPP:
+                if progress:
+                    sys.stderr.write(f"\runiform curve: {method} {spp} spp   ")
+                    sys.stderr.flush()
+                res = render_method(prep, method, repeats=repeats, spp=spp)
+                sc = metrics.score(res.image, ref.image, ref.obj)
+                run = {"method": method, "spp": spp, "width": prep.width, "height": prep.height}
+                rows.append(
+                    {
+                        "run": run,
+                        "ssim": sc["ssim"],
+                        "run_seconds": res.run_seconds,
+                        "rays_per_pixel": res.rays_per_pixel,
+                        "rays": res.rays,
+                    }
+                )
+        if progress:
+            sys.stderr.write("\n")
+        atomic.write_json(path, {"commit": commit, "spp": list(CURVE_SPP), "rows": rows, **provenance.record()})
+    curves: list[Curve] = [uniform_curve(rows, m) for m in UNIFORM]
+    return {"curves": curves, "rows": rows, "cache": str(path), "cached": cached, "commit": commit}

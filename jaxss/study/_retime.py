@@ -1,0 +1,105 @@
+"""The headline settings timed again after they were chosen: interleaved, in one process, with their spread.
+
+A sweep times each setting alone, a few frames each, minutes apart; choosing the cheapest of many such noisy
+times biases it low. So once a sweep has its rows, `retime` takes per scene the settings the headline ratios
+compare (the cheapest SAS and uniform settings at each target grid's quality, `jaxss.study.headline`) and times
+them again, interleaved (A B A B ...), into ``timings.json``; the report's headline ratios use those times.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare
+from jaxss.sampling import get_method, method_frames
+from jaxss.scene import get_scene
+from jaxss.study._equal import MATCH_RATIO, TARGET_SPP, headline
+from jaxss.study._timing import interleaved
+
+TIMINGS = "timings.json"
+
+
+def run_params(run: dict) -> dict:
+    """The method parameters of a run record (those set), as the registry takes them."""
+    return {k: run[k] for k in get_method(run["method"]).param_names if run.get(k) is not None}
+
+
+def chosen_rows(rows: list[dict], ratio: float = MATCH_RATIO) -> list[dict]:
+    """The distinct rows the headline ratios of one scene compare, in target order (SAS, then uniform).
+
+    A target where no SAS setting (or no uniform one) matches has no ratio, so nothing of it is retimed.
+    """
+    out = []
+    for spp in TARGET_SPP:
+        h = headline(rows, ratio, spp)
+        pair = (h["sas"], h["uniform"]) if h and h["sas"] is not None and h["uniform"] is not None else ()
+        for r in pair:
+            if r is not None and all(r["hash"] != c["hash"] for c in out):
+                out.append(r)
+    return out
+
+
+def retime(rows: list[dict], out: Path, cache: dict, frames: int, ratio: float = MATCH_RATIO, progress=True) -> Path:
+    """Time each scene's headline settings interleaved, `frames` frames each, into ``<out>/timings.json``.
+
+    A scene's entry is kept when its chosen settings and the code's commit are those it was timed with.
+
+    Args:
+        rows: every row of the sweep.
+        out: the study folder.
+        cache: the sweep's scene cache (a prepared scene of the same key is reused).
+        frames: frames per setting.
+        ratio: the matching rule's factor.
+        progress: one line per scene on stderr.
+
+    Returns:
+        The path of ``timings.json``: ``{"<scene> <W>x<H>": {"hashes", "commit", "device", "jax", "frames",
+        "settings": {row hash: Timing record with its "label"}}}``.
+    """
+    from jaxss.study._rows import label
+
+    path = Path(out) / TIMINGS
+    try:
+        data = json.loads(path.read_text()) if path.exists() else {}
+    except json.JSONDecodeError:
+        data = {}
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        run = r["run"]
+        groups.setdefault((run["scene"], run["width"], run["height"], run["ref_spp"]), []).append(r)
+    prov = provenance.record()
+    for (scene, w, h, ref_spp), rs in groups.items():
+        chosen = chosen_rows(rs, ratio)
+        key = f"{scene} {w}x{h}"
+        hashes = [r["hash"] for r in chosen]
+        prev = data.get(key, {})
+        if prev.get("hashes") == hashes and prev.get("commit") == prov["commit"]:
+            continue
+        if not chosen:
+            data[key] = {"hashes": [], **prov, "frames": frames, "settings": {}}
+            data[key]["note"] = "no target grid has both a matching SAS setting and a matching uniform one"
+            atomic.write_json(path, data)
+            continue
+        if cache.get("key") != (scene, w, h, ref_spp):
+            cache.clear()
+            cache.update(key=(scene, w, h, ref_spp), prep=prepare(get_scene(scene), w, h))
+        prep = cache["prep"]
+        names = {}
+        for r in chosen:
+            name = label(r["run"])
+            names[name if name not in names else f"{name} [{r['hash'][:8]}]"] = r
+        if progress:
+            sys.stderr.write(f"retiming {key}, interleaved x{frames}: {', '.join(names)}\n")
+        fns = {n: method_frames(prep, r["run"]["method"], **run_params(r["run"])) for n, r in names.items()}
+        times = interleaved(fns, frames)
+        data[key] = {
+            "hashes": hashes,
+            **prov,
+            "frames": frames,
+            "settings": {r["hash"]: {**times[n].record(), "label": n} for n, r in names.items()},
+        }
+        atomic.write_json(path, data)
+    return path
