@@ -20,7 +20,7 @@ from jaxss.render import prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, get_scene, list_builtins
-from jaxss.study import sweep, write_maps, write_report
+from jaxss.study import equal_quality, measured_curves, sweep, timing, write_maps, write_report
 from jaxss.trace import status_names
 
 
@@ -166,6 +166,16 @@ def cmd_render(args) -> int:
     if budget is not None:
         rec["budget"] = budget
     rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
+    rec["lanes"] = result.extra.get("lanes")
+    rec["timing"] = timing(result.run_seconds_all, f"{len(result.run_seconds_all)} frame(s) after a warm-up").record()
+    eq_text = ""
+    if args.score:
+        rec.update(_score(prep, result, args.ref_spp))
+        eq = rec["equal_quality"]["equivalent_spp"]
+        eq_text = " | equivalent spp " + ", ".join(f"{m} {v[1]}" for m, v in eq.items())
+    else:
+        rec["equal_quality"] = None
+        rec["score"] = "skipped (--no-score)"
     atomic.write_png(out, to_uint8(result.image))
     atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
     if method == "sas":
@@ -178,9 +188,29 @@ def cmd_render(args) -> int:
         f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
         f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
         f"{r['refraction']}{dropped} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | "
-        f"status {', '.join(result.status_names) or 'ok'} | {rec['device']}"
+        f"status {', '.join(result.status_names) or 'ok'}{eq_text} | {rec['device']}"
     )
     return 0
+
+
+def _score(prep, result, ref_spp: int) -> dict:
+    """A render's score against the reference and its equal-quality record against the measured curves."""
+    ref = reference(prep, spp=ref_spp)
+    sc = metrics.score(result.image, ref.image, ref.obj)
+    measured = measured_curves(prep, ref, ref_spp)
+    row = {
+        "run": {"width": prep.width, "height": prep.height},
+        "ssim": sc["ssim"],
+        "run_seconds": result.run_seconds,
+        "rays_per_pixel": result.rays_per_pixel,
+        "rays": result.rays,
+    }
+    return {
+        "score": {k: v for k, v in sc.items() if k != "ssim_settings"},
+        "reference": str(ref.path),
+        "equal_quality": equal_quality(row, measured["curves"]),
+        "uniform_curves": {"cache": measured["cache"], "cached": measured["cached"], "commit": measured["commit"]},
+    }
 
 
 def _describe(method: dict) -> str:

@@ -14,9 +14,20 @@ from pathlib import Path
 from jaxss import metrics
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare, to_uint8
-from jaxss.sampling import reference, render_method
+from jaxss.sampling import method_frames, reference, render_method
 from jaxss.scene import DEFAULT_SCENE, get_scene
-from jaxss.study import sweep, write_maps, write_report
+from jaxss.study import (
+    CURVE_SPP,
+    MATCH_RATIO,
+    equal_quality,
+    interleaved,
+    measured_curves,
+    sweep,
+    write_maps,
+    write_report,
+)
+
+TIMED_FRAMES = 5  # frames each when SAS and its uniform rival are timed interleaved
 
 PAPER_STUDY = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "paper.toml"
 
@@ -55,7 +66,7 @@ def run_demo(
         ("SAS both (default tau)", "sas", {"variant": "both"}),
         ("SAS features (default tau)", "sas", {"variant": "features"}),
     ]
-    steps = 2 + len(runs) + (study is not None)
+    steps = 4 + len(runs) + (study is not None)
     t0 = time.perf_counter()
 
     last = [0]
@@ -92,6 +103,38 @@ def run_demo(
         maps = [p.name for p in write_maps(path, res)] if method == "sas" else []
         score = metrics.score(res.image, ref.image, ref.obj)
         rows.append((label, res, path.name, maps, score))
+    k = 3 + len(runs)
+    say(k, f"uniform curves: grid and jittered at {', '.join(map(str, CURVE_SPP))} spp", end="")
+    measured = measured_curves(prep, ref, ref_spp, repeats=repeats, progress=False)
+    curves = measured["curves"]
+    say(k, f"uniform curves: {'read from' if measured['cached'] else 'measured and written to'} {measured['cache']}")
+    sas_row = _row(prep, rows[2][1], rows[2][4]["ssim"])
+    eq = equal_quality(sas_row, curves)
+    # the cheapest measured uniform setting at least as good as SAS (within the matching rule), timed with it
+    limit = MATCH_RATIO * (1.0 - rows[2][4]["ssim"])
+    ok = [r for r in measured["rows"] if 1.0 - r["ssim"] <= limit]
+    rival = min(ok, key=lambda r: r["run_seconds"]) if ok else None
+    lead = []
+    if rival is not None:
+        rname = f"{rival['run']['method']} {rival['run']['spp']} spp"
+        say(k + 1, f"timing SAS both against {rname}, interleaved, {TIMED_FRAMES} frames each", end="")
+        fns = {"SAS both": method_frames(prep, "sas", variant="both")}
+        fns[rname] = method_frames(prep, rival["run"]["method"], spp=rival["run"]["spp"])
+        t = interleaved(fns, TIMED_FRAMES)
+        ts, tu = t["SAS both"], t[rname]
+        say(k + 1, f"SAS both {ts.median:.4f} s, {rname} {tu.median:.4f} s per frame (median, interleaved)")
+        lead = [
+            f"- Timed interleaved ({TIMED_FRAMES} frames each, A B A B ...) against the cheapest uniform setting "
+            f"whose 1 - SSIM is at most {MATCH_RATIO}x SAS's, **{rname}**: SAS {ts.median:.4f} s (range "
+            f"{ts.low:.4f}-{ts.high:.4f}), {rname} {tu.median:.4f} s (range {tu.low:.4f}-{tu.high:.4f}) per frame: "
+            f"**time ratio {tu.median / ts.median:.2f}x**, camera-ray ratio "
+            f"{rival['rays_per_pixel'] / rows[2][1].rays_per_pixel:.2f}x, all-ray ratio "
+            f"{rival['rays']['total'] / rows[2][1].rays['total']:.2f}x (above 1: SAS is cheaper).",
+        ]
+    else:
+        say(k + 1, "no uniform setting up to 64 spp is as good as SAS both: nothing to time it against")
+        lead = ["- No uniform setting up to 64 spp is as good as SAS both here: no ratio to time."]
+    best = eq["uniform"].get(eq["best"]) if eq["best"] else None
     t16 = rows[1][1].run_seconds
     r16 = rows[1][1].rays_per_pixel
     lines = [
@@ -99,21 +142,41 @@ def run_demo(
         "",
         provenance.banner(),
         "",
+        "## SAS (both tests, default threshold) at equal quality",
+        "",
+        f"- 1 - SSIM {1 - rows[2][4]['ssim']:.5f} with {rows[2][1].rays_per_pixel:.2f} camera rays per pixel: "
+        "**equivalent spp "
+        + ", ".join(f"{m} {v[1]}" for m, v in eq["equivalent_spp"].items())
+        + "** (the uniform spp of the same error, interpolated in log spp along curves measured at "
+        + f"{', '.join(map(str, CURVE_SPP))} spp).",
+        (
+            f"- Interpolated along those curves, the cheapest uniform sampler of that error is {eq['best']} at "
+            f"{best['spp']:.1f} spp, {best['seconds']:.4f} s per frame: time ratio "
+            f"{'> ' if eq['bound'] == '>' else ''}{eq['time_ratio']:.2f}x, camera-ray ratio {eq['ray_ratio']:.2f}x."
+            if best
+            else "- No uniform curve to compare with."
+        ),
+        *lead,
+        "",
         f"Scene: {prep.host.n_triangles} triangles; effects: shadows {list(prep.effects.shadows)}, reflection "
         f"{prep.effects.reflection}, refraction {prep.effects.refraction}, depth {prep.effects.depth}. "
         "Status: the tracer's status bits over every ray of the frame (ok: every ray answered exactly). "
         f"Reference: jittered {ref_spp} spp ({'cached' if ref.cached else 'rendered now'}). "
-        f"Times: median of {repeats} frames after a warm-up, compile apart.",
+        f"Times: median of {repeats} frames after a warm-up, compile apart, the camera's binning included "
+        "(static camera: the frame less its binning). Rays: camera rays, and all rays (camera, shadow, "
+        "reflection, refraction) per pixel.",
         "",
-        "| method | rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges | PSNR dB "
-        "| status | image |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| method | camera rays/pixel | % of 16-spp rays | time/frame s | % of 16-spp time | SSIM | SSIM edges "
+        "| PSNR dB | status | image | all rays/pixel | static-camera s | grid-equivalent spp |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, res, name, _maps, sc in rows:
+        geq = equal_quality(_row(prep, res, sc["ssim"]), curves)["equivalent_spp"].get("grid", [None, "-"])[1]
         lines.append(
             f"| {label} | {res.rays_per_pixel:.2f} | {100 * res.rays_per_pixel / r16:.1f} | {res.run_seconds:.3f} | "
             f"{100 * res.run_seconds / t16:.1f} | {sc['ssim']:.4f} | {sc['ssim_edges']:.4f} | {sc['psnr']:.2f} | "
-            f"{', '.join(res.status_names) or 'ok'} | ![]({name}) |"
+            f"{', '.join(res.status_names) or 'ok'} | ![]({name}) | {res.rays['total'] / (size * size):.2f} | "
+            f"{res.stage_seconds['static_camera']:.3f} | {geq} |"
         )
     lines += ["", "SAS stage times (s, median):", ""]
     for label, res, _, maps, _ in rows:
@@ -139,3 +202,15 @@ def run_demo(
     report = out / "report.md"
     atomic.write_text(report, "\n".join(lines) + "\n")
     return report
+
+
+def _row(prep, res, ssim) -> dict:
+    """A render as the row `equal_quality` reads."""
+    run = {"width": prep.width, "height": prep.height}
+    return {
+        "run": run,
+        "ssim": ssim,
+        "run_seconds": res.run_seconds,
+        "rays_per_pixel": res.rays_per_pixel,
+        "rays": res.rays,
+    }

@@ -59,6 +59,13 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=_positive_int("--height"), default=256)
     r.add_argument("--out", default="out/render.png", help="PNG path; the record goes to the same name .json")
     r.add_argument("--repeats", type=_positive_int("--repeats"), default=1, help="timed runs after warm-up")
+    r.add_argument(
+        "--no-score",
+        dest="score",
+        action="store_false",
+        help="skip the score against the reference and the equivalent spp (the uniform curves, cached)",
+    )
+    r.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
     r.set_defaults(func=cmd_render)
     c = sub.add_parser("compare", help="score a rendered image against its scene's reference")
     c.add_argument("image", help="a PNG written by `jaxss render` (its .json and .npz are read when present)")

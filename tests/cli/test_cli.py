@@ -10,12 +10,24 @@ from jaxss.cli import main
 from jaxss.scene import list_builtins
 
 
-def test_cli_render_writes_png_and_record(tmp_path, capsys):
+def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "img.png"
-    rc = main(["render", "fence", "--spp", "4", "--width", "16", "--height", "16", "--out", str(out)])
+    argv = ["render", "fence", "--spp", "4", "--width", "16", "--height", "16", "--ref-spp", "16"]
+    rc = main([*argv, "--out", str(out)])
     assert rc == 0 and out.exists()
     rec = json.loads(out.with_suffix(".json").read_text())
     assert rec["rays"]["primary"] == 16 * 16 * 4
+    # the record carries its equivalent spp: the 4-spp grid sits on its own curve at 4 spp
+    eq = rec["equal_quality"]
+    assert eq["equivalent_spp"]["grid"][0] == pytest.approx(4.0) and set(eq["equivalent_spp"]) == {"grid", "jittered"}
+    assert eq["best"] in ("grid", "jittered") and rec["score"]["ssim"] > 0 and not rec["uniform_curves"]["cached"]
+    assert "equivalent spp grid 4.0" in capsys.readouterr().out
+    assert rec["lanes"] == {"camera": 16 * 16 * 4} and rec["timing"]["median"] == rec["run_seconds"]
+    assert main([*argv, "--out", str(out)]) == 0  # the curves are read back from their cache
+    assert json.loads(out.with_suffix(".json").read_text())["uniform_curves"]["cached"]
+    assert main([*argv, "--no-score", "--out", str(out)]) == 0
+    assert json.loads(out.with_suffix(".json").read_text())["equal_quality"] is None
     assert {"device", "jax", "commit", "compile_seconds", "run_seconds"} <= rec.keys()
     assert sorted(rec["rays"]) == ["primary", "reflection", "refraction", "shadow", "total"]
     assert not list(tmp_path.glob(".*.tmp"))
@@ -52,7 +64,7 @@ def test_cli_list(capsys):
 def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "sas.png"
-    argv = ["render", "shadows", "--method", "sas", "--variant", "both", "--tau", "0.1"]
+    argv = ["render", "shadows", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
     rc = main(argv + ["--width", "24", "--height", "24", "--out", str(out)])
     assert rc == 0
     rec = json.loads(out.with_suffix(".json").read_text())
@@ -88,7 +100,7 @@ def test_cli_bad_method_parameters(argv, needle, capsys, tmp_path, monkeypatch):
 
 
 def test_cli_budget_mode(tmp_path, capsys):
-    size = ["--width", "16", "--height", "16"]
+    size = ["--width", "16", "--height", "16", "--no-score"]
     out = tmp_path / "b.png"
     assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "17", *size, "--out", str(out)]) == 0
     rec = json.loads(out.with_suffix(".json").read_text())
@@ -111,12 +123,17 @@ def test_the_main_job_writes_its_images_and_report_and_shows_progress(tmp_path, 
         row = next(line for line in report.splitlines() if line.startswith(f"| {label} |"))
         cells = [c.strip() for c in row.split("|")[1:-1]]
         assert 1.0 <= float(cells[1]) <= 17.0 and 0.0 < float(cells[5]) <= 1.0 and cells[8] == "ok"
+        assert float(cells[10]) >= float(cells[1]) and float(cells[11]) <= float(cells[3])
         image = cells[9][len("![](") : -1]
         assert (out / image).exists()
     for name in ("fence_sas_both_flags.png", "fence_sas_both_density.png"):
         assert (out / name).exists()
     # progress: every step on stderr, the reference's samples as they are rendered
     steps = [line for line in cap.err.replace("\r", "\n").splitlines() if line.startswith("[")]
-    assert {s.split("]")[0] + "]" for s in steps} == {f"[{k}/6]" for k in range(1, 7)}
+    assert {s.split("]")[0] + "]" for s in steps} == {f"[{k}/8]" for k in range(1, 9)}
+    # the report leads with SAS's equivalent spp and its equal-quality ratios
+    lead = report.split("| method |")[0]
+    assert "equivalent spp grid" in lead and "time ratio" in lead
+    assert "**equivalent spp grid" in report.splitlines()[6]
     assert any("reference: rendering jittered 4 spp, 4/4" in s for s in steps)
     assert not list(out.rglob(".*.tmp"))
