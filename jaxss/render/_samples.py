@@ -230,7 +230,13 @@ def sample_frames(
     samples_per_call: int = 4,
     progress=None,
 ) -> SampleFrames:
-    """Compile the sample passes of `render_samples` (same arguments) and return them as `SampleFrames`.
+    """Compile the sample passes of `render_samples` and return them as `SampleFrames`.
+
+    Args:
+        prep, offsets, n_samples, config, samples_per_call, progress: as for `render_samples`.
+
+    Returns:
+        The `SampleFrames`; its ``frame()`` renders one frame, binning included.
 
     Raises:
         ValueError: `offsets` is a function and `n_samples` is missing.

@@ -178,7 +178,7 @@ def scene_curves(rows: list[dict]) -> list[Curve]:
 
 
 def annotate(rows: list[dict]) -> None:
-    """Give every row (in place) its `equal_quality` record against its own scene's uniform curves."""
+    """Give every one of `rows` (in place) its `equal_quality` record against its own scene's uniform curves."""
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         run = r["run"]

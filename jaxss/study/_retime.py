@@ -17,6 +17,7 @@ from jaxss.render import prepare
 from jaxss.sampling import get_method, method_frames
 from jaxss.scene import get_scene
 from jaxss.study._equal import MATCH_RATIO, TARGET_SPP, headline
+from jaxss.study._rows import label
 from jaxss.study._timing import interleaved
 
 TIMINGS = "timings.json"
@@ -59,8 +60,6 @@ def retime(rows: list[dict], out: Path, cache: dict, frames: int, ratio: float =
         The path of ``timings.json``: ``{"<scene> <W>x<H>": {"hashes", "commit", "device", "jax", "frames",
         "settings": {row hash: Timing record with its "label"}}}``.
     """
-    from jaxss.study._rows import label
-
     path = Path(out) / TIMINGS
     try:
         data = json.loads(path.read_text()) if path.exists() else {}

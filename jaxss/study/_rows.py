@@ -8,7 +8,7 @@ import numpy as np
 
 from jaxss.sampling import METHODS
 from jaxss.study._equal import MATCH_RATIO
-from jaxss.study._sweep import read_rows
+from jaxss.study._jsonl import read_rows
 from jaxss.trace import status_names
 
 VARIANT_ORDER = ("geometry", "color", "both", "features")

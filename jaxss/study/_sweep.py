@@ -11,7 +11,6 @@ This module knows methods and metrics through their registries; it knows nothing
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 import time
 from pathlib import Path
@@ -26,41 +25,11 @@ from jaxss.sampling.sas import SampleCache, SASConfig
 from jaxss.scene import get_scene
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
+from jaxss.study._jsonl import _write_rows, read_rows
 from jaxss.study._maps import write_maps
 from jaxss.study._retime import retime, run_params
 from jaxss.study._timing import FRAMES, timing
 from jaxss.trace import status_names
-
-
-def read_rows(path) -> tuple[list[dict], list[str]]:
-    """The rows of a results file.
-
-    Args:
-        path: a ``results.jsonl``.
-
-    Returns:
-        (rows, problems): the good rows, and one line naming the file and line number for each corrupt or
-        cut-off line (which is skipped). No file: ([], []).
-    """
-    path = Path(path)
-    if not path.exists():
-        return [], []
-    rows, problems = [], []
-    for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
-        if not line.strip():
-            continue
-        try:
-            row = json.loads(line)
-            if not isinstance(row, dict) or "hash" not in row:
-                raise ValueError("not a result row")
-            rows.append(row)
-        except (json.JSONDecodeError, ValueError) as exc:
-            problems.append(f"{path}:{i}: skipped a corrupt or cut-off row ({exc})")
-    return rows, problems
-
-
-def _write_rows(path: Path, rows: list[dict]):
-    atomic.write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
 
 
 def _progress(done, total, t0, first_done):

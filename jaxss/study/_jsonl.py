@@ -1,0 +1,39 @@
+"""Results files: one JSON row per run, read tolerantly (corrupt lines reported) and written atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from jaxss.io import atomic
+
+
+def read_rows(path) -> tuple[list[dict], list[str]]:
+    """The rows of a results file.
+
+    Args:
+        path: a ``results.jsonl``.
+
+    Returns:
+        (rows, problems): the good rows, and one line naming the file and line number for each corrupt or
+        cut-off line (which is skipped). No file: ([], []).
+    """
+    path = Path(path)
+    if not path.exists():
+        return [], []
+    rows, problems = [], []
+    for i, line in enumerate(path.read_text(errors="replace").splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            row = json.loads(line)
+            if not isinstance(row, dict) or "hash" not in row:
+                raise ValueError("not a result row")
+            rows.append(row)
+        except (json.JSONDecodeError, ValueError) as exc:
+            problems.append(f"{path}:{i}: skipped a corrupt or cut-off row ({exc})")
+    return rows, problems
+
+
+def _write_rows(path: Path, rows: list[dict]):
+    atomic.write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
