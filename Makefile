@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup demo test test-fast test-nans lint bench clean
+.PHONY: setup demo test test-fast test-nans lint bench readme clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -43,6 +43,11 @@ bench: setup
 	$(BIN)/python experiments/bench_tracer.py --json experiments/results/bench_tracer.json
 	$(BIN)/python experiments/bench_frame.py --json experiments/results/bench_frame.json
 	$(BIN)/python experiments/bench_refine.py --json experiments/results/bench_refine.json
+
+# The README's result tables and benchmark blocks, regenerated from the committed files in experiments/results/
+# (the paper study's rows and timings, the benchmarks' output); a test fails when the README differs from them.
+readme: setup
+	$(BIN)/jaxss report experiments/results/paper --readme README.md
 
 clean:
 	rm -rf out .pytest_cache .cache/xla

@@ -20,7 +20,7 @@ from jaxss.render import prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, get_scene, list_builtins
-from jaxss.study import equal_quality, measured_curves, sweep, timing, write_maps, write_report
+from jaxss.study import equal_quality, measured_curves, sweep, timing, update_readme, write_maps, write_report
 from jaxss.trace import status_names
 
 
@@ -267,7 +267,16 @@ def cmd_sweep(args) -> int:
 def cmd_report(args) -> int:
     """``jaxss report``: figures and report.md from a sweep's rows."""
     path = write_report(args.results, args.out)
+    text = path.read_text()
+    summary = text[text.index("## Summary") :].split("\n## ")[0] if "## Summary" in text else ""
+    print(summary.rstrip() + "\n")  # the equivalent spp and the equal-quality ratios, per scene
     print(f"wrote {path}")
+    if args.readme:
+        _, changed = update_readme(args.readme)
+        print(
+            f"{args.readme}: "
+            + (f"regenerated {', '.join(changed)}" if changed else "every generated block up to date")
+        )
     return 0
 
 

@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("report", help="figures and a Markdown report (SSIM against time and rays) from sweep rows")
     rp.add_argument("results", help="a results.jsonl written by `jaxss sweep`, or its folder")
     rp.add_argument("--out", default=None, help="report folder (default: report/ beside the results)")
+    rp.add_argument(
+        "--readme",
+        default=None,
+        help="also regenerate the generated blocks of this Markdown file (e.g. README.md) from the files they name",
+    )
     rp.set_defaults(func=cmd_report)
     d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
     d.add_argument("--out", default="out/demo")

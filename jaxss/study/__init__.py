@@ -1,9 +1,12 @@
-"""Studies: configs as data, sweeps that write one row per run, reports drawn from the rows, and result maps.
+"""Studies: configs as data, sweeps that write one row per run, equal-quality reading, reports and result maps.
 
 A study config (`experiments/configs/*.toml`) is validated against the method registry and expanded into flat
 runs (`load_config`, `expand`); `sweep` renders and scores each run against the scene's reference and writes
-one JSONL row per run, resumably; `write_report` draws what accuracy costs in time from the rows alone. This
-package knows methods and metrics through their registries; it knows nothing of rays.
+one JSONL row per run, resumably, then gives every row its `equal_quality` record (equivalent spp and cost
+ratios against the uniform curves, `annotate`) and times the headline pairs again, interleaved (`interleaved`,
+into ``timings.json``); `write_report` draws what accuracy costs in time from the rows alone, and
+`update_readme` regenerates a Markdown file's result blocks from committed result files. This package knows
+methods and metrics through their registries; it knows nothing of rays.
 """
 
 from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
@@ -21,8 +24,9 @@ from jaxss.study._equal import (
     uniform_curve,
 )
 from jaxss.study._maps import write_maps
-from jaxss.study._plots import error_map, plot_maps, plot_tradeoff
-from jaxss.study._report import write_report
+from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
+from jaxss.study._readme import update_readme
+from jaxss.study._report import default_setting, headline_pairs, write_report
 from jaxss.study._rows import (
     MATCH_RATIO,
     VARIANT_ORDER,
@@ -47,7 +51,9 @@ __all__ = [
     "Timing",
     "annotate",
     "equal_quality",
+    "default_setting",
     "headline",
+    "headline_pairs",
     "interleaved",
     "interpolate_cost",
     "scene_curves",
@@ -66,11 +72,13 @@ __all__ = [
     "load_config",
     "method_keys",
     "pareto",
+    "plot_error_time",
     "plot_maps",
     "plot_tradeoff",
     "read_rows",
     "row_status",
     "uniform_curve",
+    "update_readme",
     "run_hash",
     "sweep",
     "uses_tau",

@@ -32,6 +32,17 @@ def _series(rows):
     return out
 
 
+def _pyplot(path):
+    """matplotlib's pyplot, on the Agg backend when the figure is to be written to a file."""
+    import matplotlib
+
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
 def _savefig(fig, path: Path):
     import matplotlib.pyplot as plt
 
@@ -52,12 +63,9 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
     Returns:
         The matplotlib figure (closed once written to `path`).
     """
-    import matplotlib
     import matplotlib.ticker
 
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot(path)
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
     for ax, key, xlabel in (
@@ -142,11 +150,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     Returns:
         The matplotlib figure (closed once written to `path`), or None when there is no panel to draw.
     """
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot(path)
 
     sas = match["best"] or max((r for r in rows if r["run"]["method"] == "sas"), key=lambda r: r["ssim"], default=None)
     ref_rel = next((r.get("reference_image") for r in rows if r.get("reference_image")), None)
@@ -196,11 +200,7 @@ def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
     Returns:
         The matplotlib figure (closed once written to `path`).
     """
-    import matplotlib
-
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = _pyplot(path)
 
     fig, ax = plt.subplots(figsize=(6.2, 4.4))
     floor = 1e-6  # a perfect score is drawn at this error, not dropped from the log axis

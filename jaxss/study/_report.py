@@ -42,6 +42,17 @@ def _table_head():
     ]
 
 
+def _metrics_row(r):
+    def f(k, fmt):
+        v = r.get(k)
+        return format(v, fmt) if isinstance(v, (int, float)) else "-"
+
+    return (
+        f"| {label(r['run'])} | {1 - r['ssim']:.5f} | {f('psnr', '.2f')} | {f('ssim_edges', '.4f')} "
+        f"| {f('psnr_edges', '.2f')} | {f('flip', '.4f')} |"
+    )
+
+
 def _table_row(r):
     eq = r["equal_quality"]
     spp = eq["equivalent_spp"]
@@ -286,6 +297,14 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
             (r for r in rs if r["run"]["method"] != "sas"), key=lambda r: (r["run"]["method"], r["run"]["spp"])
         )
         body += [_table_row(r) for r in uni]
+        body += [
+            "",
+            "The uniform curves in the other metrics (PSNR in dB, SSIM and PSNR on edge pixels, FLIP where installed):",
+            "",
+            "| setting | 1 - SSIM | PSNR | edge SSIM | edge PSNR | FLIP |",
+            "|---|---|---|---|---|---|",
+        ]
+        body += [_metrics_row(r) for r in uni]
         g16 = match["grid16"]
         if g16 is not None:
             body += [

@@ -33,7 +33,7 @@ def test_there_are_configs_and_paper_covers_the_study():
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
-def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch):
+def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     cfg = load_config(path)
     runs = expand(cfg, smoke=True)
@@ -66,6 +66,16 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch):
         for t in entry["settings"].values():
             assert len(t["seconds"]) == 5 and t["low"] <= t["median"] <= t["high"] and "interleaved" in t["how"]
     if path.stem == "paper":
+        # `jaxss report` prints, per scene, SAS's equivalent spp at its default and the ratios at the grids' quality
+        capsys.readouterr()
+        assert main(["report", str(tmp_path / "out")]) == 0
+        printed = capsys.readouterr().out
+        assert printed.startswith("## Summary") and "grid-equivalent spp" in printed
+        for spp in (9, 16):
+            assert f"| fence | 32x32 | grid {spp} spp |" in printed
+        report = (tmp_path / "out" / "report" / "report.md").read_text()
+        assert "![error against time: SAS front and uniform front](fence_32x32_fronts.png)" in report
+        assert (tmp_path / "out" / "report" / "fence_32x32_fronts.png").exists()
         # Interrupted mid-row: cut the last line in half. The rerun reports it, keeps the good rows and
         # runs only the lost one.
         text = results.read_text().splitlines(keepends=True)
