@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import geometry
-from hypothesis import given, settings
+from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from oracle import closest_hit_f64
 
@@ -204,8 +204,7 @@ def test_random_triangle_and_ray_agree_with_float64(vals):
     # of an edge, or t below 1e-4 of the scene size) a float32 hit is a float64 hit at the same distance.
     a = np.asarray(vals, np.float32).reshape(5, 3)
     tri, o, d = a[:3], a[3], a[4]
-    if np.linalg.norm(d) < 1e-2:
-        return
+    assume(np.linalg.norm(d) >= 1e-2)
     g = geometry(tri, np.array([[0, 1, 2]]))
     h = closest_hit(g, o[None], d[None])
     t64, tri64, *_ = closest_hit_f64(tri[0:1], tri[1:2], tri[2:3], o[None], d[None])
@@ -217,8 +216,7 @@ def test_random_triangle_and_ray_agree_with_float64(vals):
         assert int(h.tri[0]) < 0 or np.isfinite(float(h.t[0]))
         return
     cos = abs(float(nrm @ dd)) / area2
-    if cos < 1e-2:
-        return
+    assume(cos >= 1e-2)
     # barycentrics of the plane crossing, and t
     tt = float(nrm @ (tri[0] - o.astype(np.float64))) / float(nrm @ d)
     p = o + tt * d.astype(np.float64)
@@ -230,11 +228,50 @@ def test_random_triangle_and_ray_agree_with_float64(vals):
     c = float(np.abs(a).max())
     edge = max(np.linalg.norm(e1), np.linalg.norm(e2), np.linalg.norm(tri[2].astype(np.float64) - tri[1]))
     dist = abs(tt) * np.linalg.norm(d)
-    if abs(margin) < max(1e-3, 256 * EPS32 * c * edge / area2) or dist < 1e-3 * c:
-        return
+    assume(abs(margin) >= max(1e-3, 256 * EPS32 * c * edge / area2) and dist >= 1e-3 * c)
     assert (int(h.tri[0]) >= 0) == (int(tri64[0]) >= 0), (vals, margin, tt)
     if int(tri64[0]) >= 0:
         assert float(h.t[0]) == pytest.approx(float(t64[0]), rel=1e-4 + 256 * EPS32 * c / (cos * dist))
+
+
+def test_rays_aimed_at_random_triangles_hit_them_at_the_float64_distance():
+    # Rays aimed at a point inside a random triangle (barycentrics at least 0.02 from every edge, from 0.5 to 20
+    # away, not grazing): at least 150 of the 200 cases must be hits whose float32 t matches float64's.
+    compared = []
+
+    @settings(
+        max_examples=200,
+        deadline=None,
+        derandomize=True,
+        database=None,
+        suppress_health_check=[HealthCheck.filter_too_much, HealthCheck.too_slow],
+    )
+    @given(
+        st.lists(_coord, min_size=12, max_size=12),
+        st.floats(0.02, 0.96),
+        st.floats(0.02, 0.96),
+        st.floats(0.5, 20.0),
+    )
+    def check(vals, u, v, dist):
+        a = np.asarray(vals, np.float32).reshape(4, 3)
+        tri, d = a[:3], a[3].astype(np.float64)
+        assume(u + v <= 0.98 and np.linalg.norm(d) >= 1e-2)
+        e1, e2 = tri[1].astype(np.float64) - tri[0], tri[2].astype(np.float64) - tri[0]
+        nrm = np.cross(e1, e2)
+        assume(np.linalg.norm(nrm) >= 1e-2 * max(np.linalg.norm(e1), np.linalg.norm(e2)) ** 2)  # not a sliver
+        d /= np.linalg.norm(d)
+        assume(abs(nrm @ d) / np.linalg.norm(nrm) >= 0.05)  # not grazing
+        p = tri[0] + u * e1 + v * e2
+        o = (p - dist * d).astype(np.float32)
+        t64, tri64, *_ = closest_hit_f64(tri[0:1], tri[1:2], tri[2:3], o[None], d[None].astype(np.float32))
+        assume(int(tri64[0]) == 0)  # the float32 origin and direction still aim inside in float64
+        h = closest_hit(geometry(tri, np.array([[0, 1, 2]])), o[None], d[None].astype(np.float32))
+        assert int(h.tri[0]) == 0, (vals, u, v, dist)
+        assert float(h.t[0]) == pytest.approx(float(t64[0]), rel=1e-4)
+        compared.append(1)
+
+    check()
+    assert len(compared) >= 150
 
 
 # ---------------------------------------------------------------------------------------------------------
@@ -309,6 +346,15 @@ def unit_boxes():
     scene = _boxes_scene(1.0, 0.0)
     prep = prepare(scene, SIZE, SIZE)
     return scene, prep, _oracle_pass1(scene, prep)
+
+
+def test_a_scene_too_large_for_the_float32_camera_path_stops_with_a_clear_error():
+    # At 1e30 the camera path's float32 edge planes and 1/volume overflow: rather than dropping every triangle
+    # and rendering background with a clear status, `prepare` stops and says why.
+    from jaxss.scene import SceneError
+
+    with pytest.raises(SceneError, match=r"triangles cannot be traced in float32 from this camera.*rescale"):
+        prepare(_boxes_scene(1e30, 0.0), SIZE, SIZE)
 
 
 @pytest.mark.parametrize(
@@ -448,6 +494,8 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
     two = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
     four = render_grid(prep, 1, repeats=0)
     assert two.extra["dropped_branches"] > 0 and four.extra["dropped_branches"] == 0
+    # and weighed: the dropped branches' throughput is in the record (zero when nothing was dropped)
+    assert two.extra["dropped_weight_per_ray"] > 0 and four.extra["dropped_weight_per_ray"] == 0
     # what two streams left out, four streams traced: one secondary ray per dropped branch
     traced = lambda r: r.rays["reflection"] + r.rays["refraction"]  # noqa: E731
     assert traced(four) - traced(two) >= two.extra["dropped_branches"]

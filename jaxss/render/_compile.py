@@ -64,6 +64,7 @@ class HostScene:
     n_nodes: int
     bvh_depth: int
     bvh_seconds: float
+    trace: TraceConfig = TraceConfig()  # the traversal settings the BVH was built for
 
 
 def _pad(x: np.ndarray, size: int, fill=0) -> np.ndarray:
@@ -215,5 +216,5 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         for i, (lt, path) in enumerate(zip(lights, effects.shadow_paths, strict=True))
     )
     dev = dev._replace(light_tiles=tiles)
-    host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds)
+    host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds, config)
     return dev, effects, host

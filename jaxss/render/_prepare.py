@@ -9,10 +9,12 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
+
 from jaxss.render._compile import DeviceScene, HostScene, compile_scene
 from jaxss.render._effects import Effects
 from jaxss.scene import Scene, SceneError
-from jaxss.trace import CameraFrame, CameraTiles, TileStats, TraceConfig, camera_frame, camera_tiles
+from jaxss.trace import CameraFrame, CameraTiles, TileStats, TraceConfig, camera_frame, camera_tiles, real_dtype
 
 
 class Prepared(NamedTuple):
@@ -43,7 +45,8 @@ def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceCon
 
     Raises:
         ValueError: a resolution that is not two positive integers.
-        SceneError: a scene without triangles.
+        SceneError: a scene without triangles, or one whose scale around the camera the float32 camera path
+            cannot trace (triangles would be dropped; the message says how many).
     """
     if not (isinstance(width, int) and isinstance(height, int)) or width <= 0 or height <= 0:
         raise ValueError(f"resolution: width and height must be positive integers, got {width} x {height}")
@@ -52,6 +55,12 @@ def prepare(scene: Scene, width: int, height: int, trace: TraceConfig = TraceCon
     dev, effects, host = compile_scene(scene, trace)
     frame = camera_frame(scene.camera, width, height)
     tiles, stats = camera_tiles(dev.geom, frame, width, height)  # binned on the device
+    if stats.n_dropped:
+        raise SceneError(
+            f"{scene.source or scene.name}: {stats.n_dropped} of {scene.n_triangles} triangles cannot be traced in "
+            f"{np.dtype(real_dtype()).name} from this camera (their edge planes or 1/volume over- or underflow: "
+            "the scene is far too large or too small around the camera); rescale the scene"
+        )
     return Prepared(scene, dev, effects, host, tiles, stats, frame, width, height)
 
 

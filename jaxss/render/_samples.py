@@ -197,6 +197,9 @@ class SampleFrames:
         lin = np.asarray(sums / jnp.maximum(cnt, 1)[:, None]).reshape(h, w, 3)
         rays = {k: int(sum(int(getattr(o[2], k)) for o in outs)) for k in RAY_KINDS}
         dropped = int(sum(int(o[2].dropped) for o in outs))
+        dropped_w = float(sum(float(o[2].dropped_weight) for o in outs))
+        tests = int(round(sum(float(o[2].shadow_tests) for o in outs)))
+        slots = int(round(sum(float(o[2].bvh_slots) for o in outs)))
         rays["total"] = sum(rays.values())
         status = 0
         for o in outs:
@@ -217,7 +220,14 @@ class SampleFrames:
             run_seconds_all=times,
             stage_seconds={"binning": bin_s, "frame": run_s, "static_camera": run_s - bin_s},
             status=status,
-            extra={"samples_per_call": self.chunk, "dropped_branches": dropped, "lanes": {"camera": self.lanes}},
+            extra={
+                "samples_per_call": self.chunk,
+                "dropped_branches": dropped,
+                # the dropped branches' throughput per camera ray: at most this share of the radiance is missing
+                "dropped_weight_per_ray": dropped_w / max(rays["primary"], 1),
+                # camera-ray lanes, shadow-bundle ray-triangle tests and BVH query slots computed per frame
+                "lanes": {"camera": self.lanes, "shadow_tests": tests, "bvh_slots": slots},
+            },
         )
 
 

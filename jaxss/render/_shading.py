@@ -74,6 +74,11 @@ class RayCounts(NamedTuple):
     reflection: Array
     refraction: Array
     dropped: Array | int = 0  # glass splits beyond `ShadeConfig.max_streams`: the lighter branch, not traced
+    dropped_weight: Array | float = 0.0  # the dropped branches' throughput (mean over RGB), summed over rays
+    # work beside the rays (float32 sums): ray-triangle tests the shadow bundles computed (padding included), and
+    # ray slots of the fixed-shape BVH queries (shadow rays on the BVH path, reflection and refraction rays)
+    shadow_tests: Array | float = 0.0
+    bvh_slots: Array | float = 0.0
 
 
 def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeConfig):
@@ -87,7 +92,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     mask = jnp.zeros((n,), jnp.int32)
     status = jnp.zeros((n,), jnp.int32)
     if not effects.lit or effects.n_lights == 0:
-        return rgb, mask, jnp.int32(0), status
+        return rgb, mask, (jnp.int32(0), jnp.zeros((2,), jnp.float32)), status
     per_light = [_light_at(dev, s, i) for i in range(effects.n_lights)]
     # Shadow rays go through the light's cells (one bundle per light: a cube around a point light, a grid across
     # a directional one); under `TraceConfig.shadow_bvh`, all of them in one batched BVH any-hit query.
@@ -97,11 +102,16 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     bvh_lights = [i for i in shadow_lights if i not in tiled]
     blocked = {}
     n_shadow = jnp.int32(0)
+    tests = jnp.zeros((), jnp.float32)
+    slots = 0
     origin = offset_origin(s.point, s.n_geo, s.magnitude) if shadow_lights else None
     for i in tiled:
         facing = per_light[i][3]
         occluded = _BUNDLES[effects.shadow_paths[i]]
-        occ, _ = occluded(dev.light_tiles[i], origin, s.tri, facing, rays_per_block=tc.light_block, chunk=tc.pair_chunk)
+        occ, work = occluded(
+            dev.light_tiles[i], origin, s.tri, facing, rays_per_block=tc.light_block, chunk=tc.pair_chunk
+        )
+        tests = tests + work["lanes"].astype(jnp.float32)
         blocked[i] = occ
         status = status | dev.light_tiles[i].bins.status
         n_shadow = n_shadow + jnp.sum(facing, dtype=jnp.int32)
@@ -119,6 +129,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         )
         status = status | status_or(occ_status.reshape(len(bvh_lights), n), axis=0)
         n_shadow = n_shadow + jnp.sum(act, dtype=jnp.int32)
+        slots += act.shape[0]
         for k, i in enumerate(bvh_lights):
             blocked[i] = occ[k * n : (k + 1) * n]
     for i in range(effects.n_lights):
@@ -132,7 +143,7 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
         c = (diff + dev.mat_specular[s.mat] * spec[..., None]) * (dev.light_color[i] * atten[..., None])
         rgb = rgb + jnp.where(vis[..., None], c, 0.0)
         mask = mask | jnp.where(s.found & ~vis, 1 << i, 0)
-    return rgb, mask, n_shadow, status
+    return rgb, mask, (n_shadow, jnp.stack([tests, jnp.float32(slots)])), status
 
 
 def _fresnel_refract(d, n, eta):
@@ -183,6 +194,8 @@ class _Tree(NamedTuple):
     n_refl: Array
     n_refr: Array
     n_dropped: Array
+    w_dropped: Array  # the dropped branches' throughput (mean over RGB), summed: radiance not traced
+    work: Array  # [2] float32: shadow-bundle ray-triangle tests, BVH query slots
 
 
 def _next_streams(effects: Effects, config: ShadeConfig, k: int) -> int:
@@ -196,14 +209,15 @@ def _local(dev, effects, config, tr: _Tree):
     flat = lambda x: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
     of, df, wf, af = flat(tr.o), flat(tr.d), flat(tr.w), flat(tr.alive)
     s = _surface(dev, effects, of, df, jax.tree.map(flat, tr.hits))
-    direct, smask, ns, shadow_status = _direct(dev, effects, s, df, config)
+    direct, smask, (ns, work), shadow_status = _direct(dev, effects, s, df, config)
     status = tr.status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
     amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
     unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
     local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
     contrib = jnp.where(af[..., None], wf * local, 0.0)
     rgb = tr.rgb + contrib.reshape(k, n, 3).sum(0)
-    return tr._replace(rgb=rgb, status=status, n_shadow=tr.n_shadow + ns), s, smask, (of, df, wf, af)
+    tr = tr._replace(rgb=rgb, status=status, n_shadow=tr.n_shadow + ns, work=tr.work + work)
+    return tr, s, smask, (of, df, wf, af)
 
 
 def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
@@ -220,7 +234,7 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
     # Keep the reflected ray above the geometric surface when the shading normal tilts it under.
     r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
     children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
-    n_dropped = tr.n_dropped
+    n_dropped, w_dropped = tr.n_dropped, tr.w_dropped
     if effects.refraction:
         ior = dev.mat_ior[s.mat]
         eta = jnp.where(s.entering, 1.0 / ior, ior)
@@ -244,7 +258,10 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
         else:
             # Follow the heavier branch only (see the module docstring).
             take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
-            n_dropped = n_dropped + jnp.sum(refl_a & refr_a, dtype=jnp.int32)  # counted, never silent
+            both = refl_a & refr_a
+            n_dropped = n_dropped + jnp.sum(both, dtype=jnp.int32)  # counted, never silent, and weighed:
+            lost = jnp.where(take_t[..., None], refl_w, refr_w).mean(-1)
+            w_dropped = w_dropped + jnp.sum(jnp.where(both, lost, 0.0))
             children_o.append(jnp.where(take_t[..., None], t_org, r_org))
             children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
             children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
@@ -283,6 +300,8 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
         n_refl=n_refl,
         n_refr=n_refr,
         n_dropped=n_dropped,
+        w_dropped=w_dropped,
+        work=tr.work + jnp.asarray([0.0, co.shape[0]], jnp.float32),
     )
     return nxt, kinds
 
@@ -324,6 +343,8 @@ def shade(
         zero,
         zero,
         zero,
+        jnp.zeros((), dt),
+        jnp.zeros((2,), jnp.float32),
     )
     # Level 0: the primary hits, and their features.
     tr, s, smask, flat = _local(dev, effects, config, tr)
@@ -360,6 +381,8 @@ def shade(
         tr = level(tr)
     if effects.depth > 0:  # the last level: its hits are shaded, no children
         tr = _local(dev, effects, config, tr)[0]
-    rgb = jnp.maximum(tr.rgb, 0.0)
-    counts = RayCounts(jnp.int32(n), tr.n_shadow, tr.n_refl, tr.n_refr, tr.n_dropped)
+    rgb = tr.rgb  # no clamp: every term is non-negative, and the tests check that on the unclamped sums
+    counts = RayCounts(
+        jnp.int32(n), tr.n_shadow, tr.n_refl, tr.n_refr, tr.n_dropped, tr.w_dropped, tr.work[0], tr.work[1]
+    )
     return ShadeResult(rgb, feat, counts, tr.status)

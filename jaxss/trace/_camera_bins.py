@@ -76,7 +76,10 @@ def _camera_ranges(tri_verts, frame: CameraFrame):
     x0, x1 = cell(xmin - _MARGIN_PX, ntx), cell(xmax + _MARGIN_PX, ntx)
     y0, y1 = cell(ymin - _MARGIN_PX, nty), cell(ymax + _MARGIN_PX, nty)
     t = tri_verts.shape[0]
-    return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep)
+    # dropped although the camera does not lie in its plane (vol = 0 exactly: seen edge-on, never hit): its float32
+    # planes or 1/V overflow or underflow, so this path cannot test it
+    lost = jnp.sum(bad & (vol != 0), dtype=jnp.int32)
+    return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep), lost
 
 
 def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) -> tuple[CameraTiles, TileStats]:
@@ -102,7 +105,7 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     import time
 
     t0 = time.perf_counter()
-    planes, ranges = _camera_ranges(geom.tri_verts, frame)
+    planes, ranges, lost = _camera_ranges(geom.tri_verts, frame)
     need = int(count_entries(*ranges[1:5], ranges[6]))
     ntx, nty = -(-width // TILE), -(-height // TILE)
     t = geom.tri_verts.shape[0]
@@ -112,7 +115,9 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     tiles = CameraTiles(planes=planes, item_tris=bins.item_tris, tile_start=bins.cell_start, origin=frame.origin)
     start = np.asarray(bins.cell_start)[: ntx * nty + 1]
     per_tile = np.diff(start)
-    stats = TileStats(ntx * nty, int(start[-1]), need, int(per_tile.max(initial=0)), time.perf_counter() - t0)
+    stats = TileStats(
+        ntx * nty, int(start[-1]), need, int(per_tile.max(initial=0)), time.perf_counter() - t0, int(lost)
+    )
     return tiles, stats
 
 

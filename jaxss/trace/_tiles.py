@@ -62,6 +62,9 @@ class TileStats(NamedTuple):
     n_pairs_listed: int  # (tile, triangle) entries
     max_items_per_tile: int
     seconds: float
+    # triangles the path cannot test although the camera is not in their plane (float32 planes or 1/V out of
+    # range: a scene far too large or too small around the camera); `jaxss.render.prepare` stops on any
+    n_dropped: int = 0
 
 
 def build_camera_tiles(
@@ -113,6 +116,7 @@ def build_camera_tiles(
         planes[:n, 9] = np.where(ok, 1.0 / np.where(ok, vol, 1.0), 0.0)
     # A triangle whose float32 1/V under- or overflows cannot be tested reliably this way: it is dropped.
     bad = ~np.isfinite(planes[:n, 9]) | (planes[:n, 9] == 0)
+    lost = int(np.sum(bad & (vol != 0)))  # not edge-on, yet untestable in float32
     planes[:n][bad] = 0.0
     dummy = planes.shape[0] - 1
 
@@ -168,7 +172,7 @@ def build_camera_tiles(
         tile_start=jnp.asarray(tile_start.astype(np.int32)),
         origin=jnp.asarray(np.asarray(camera.position, real_dtype())),
     )
-    stats = TileStats(nt, n_items, m, int(items_per_tile.max(initial=0)), time.perf_counter() - t0)
+    stats = TileStats(nt, n_items, m, int(items_per_tile.max(initial=0)), time.perf_counter() - t0, lost)
     return tiles, stats
 
 

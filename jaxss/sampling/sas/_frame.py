@@ -79,6 +79,8 @@ class SASFrame(NamedTuple):
     times: dict  # seconds: binning, pass1, tests, compaction, refinement, blend; frame, static_camera (less binning)
     refine_iterations: int  # refinement loop iterations
     refine_lanes: int  # camera-ray lanes the refinement computed (padding included)
+    dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches over pass 1's and the refinement's rays
+    work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots, over pass 1 and the refinement
 
 
 def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None) -> SASFrame:
@@ -127,7 +129,12 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     times["frame"] = sum(times.values())
     times["static_camera"] = times["frame"] - times["binning"]
     status = int(p1.status) | refined.status
-    return SASFrame(p1, flags, tests, comp, refined.rays, lin, disp, status, times, refined.iterations, refined.lanes)
+    w_drop = float(p1.dropped_weight) + refined.dropped_weight
+    w1 = [int(round(float(x))) for x in p1.work]
+    work = (w1[0] + refined.work[0], w1[1] + refined.work[1])
+    return SASFrame(
+        p1, flags, tests, comp, refined.rays, lin, disp, status, times, refined.iterations, refined.lanes, w_drop, work
+    )
 
 
 def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed) -> dict:
@@ -221,8 +228,14 @@ def render_sas(
             "flagged_fraction": n_flag / (4 * h * w),
             "refine_iterations": out.refine_iterations,
             "refine_lanes": out.refine_lanes,
-            "lanes": {"pass1": pass1_lanes(w, h), "refinement": out.refine_lanes},
+            "lanes": {
+                "pass1": pass1_lanes(w, h),
+                "refinement": out.refine_lanes,
+                "shadow_tests": out.work[0],
+                "bvh_slots": out.work[1],
+            },
             "dropped_branches": int(r1[4] + r2[4]),
+            "dropped_weight_per_ray": out.dropped_weight / max(rays["primary"], 1),
         },
     )
 

@@ -29,6 +29,8 @@ class Pass1(NamedTuple):
     normal: Float[Array, "H W 3"]  # shading normal facing the camera, 0 on background
     rays: Int[Array, " 5"]  # rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
+    dropped_weight: Float[Array, ""] | float = 0.0  # throughput of the ray tree's dropped branches, summed
+    work: Float[Array, " 2"] | None = None  # shadow-bundle ray-triangle tests, BVH query slots (float32 sums)
 
 
 @partial(jax.jit, static_argnames=("effects", "config", "width", "height"))
@@ -57,6 +59,8 @@ def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, config, width, 
         img(f.normal, 0.0),
         rays,
         status_or(jnp.where(pix >= 0, res.status, 0)),
+        c.dropped_weight,
+        jnp.stack([c.shadow_tests, c.bvh_slots]),
     )
 
 

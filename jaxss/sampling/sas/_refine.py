@@ -23,6 +23,8 @@ class Refined(NamedTuple):
     status: int  # OR of `jaxss.trace.Status` bits over the rays of the flagged quadrants
     iterations: int  # loop iterations (chunks of `SASConfig.refine_blocks` blocks) the program ran
     lanes: int  # camera-ray lanes computed: iterations x blocks per chunk x 64 (padding included)
+    dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches, summed over the rays
+    work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots computed
 
 
 def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
@@ -73,7 +75,7 @@ def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, 
     j = jnp.arange(per, dtype=jnp.int32)
 
     def body(i, carry):
-        rgb_all, rays, status = carry
+        rgb_all, rays, status, w_drop, work = carry
         q = jax.lax.dynamic_slice_in_dim(quads_all, i * per, per)
         t = jax.lax.dynamic_slice_in_dim(tile_all, i * per, per)
         ok = q >= 0
@@ -94,12 +96,15 @@ def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, 
         c = res.counts
         rays = rays + jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
         status = status | status_or(jnp.where(jnp.repeat(ok, 4), res.status, 0))
-        return rgb_all, rays, status
+        work = work + jnp.stack([c.shadow_tests, c.bvh_slots])
+        return rgb_all, rays, status, w_drop + c.dropped_weight, work
 
-    init = (jnp.zeros((nq + pad, 3), dev.ambient.dtype), jnp.zeros((5,), jnp.int32), jnp.int32(0))
-    rgb_all, rays, status = jax.lax.fori_loop(0, n_iter, body, init)
+    zw = jnp.zeros((), dev.ambient.dtype)
+    zwork = jnp.zeros((2,), jnp.float32)
+    init = (jnp.zeros((nq + pad, 3), dev.ambient.dtype), jnp.zeros((5,), jnp.int32), jnp.int32(0), zw, zwork)
+    rgb_all, rays, status, w_drop, work = jax.lax.fori_loop(0, n_iter, body, init)
     quads = comp.quads.reshape(-1, QUADS_PER_BLOCK)
-    return quads, rgb_all[:nq].reshape(quads.shape + (3,)), rays, status, n_iter
+    return quads, rgb_all[:nq].reshape(quads.shape + (3,)), rays, status, n_iter, w_drop, work
 
 
 def refine_chunk(prep: Prepared, config: SASConfig) -> int:
@@ -122,7 +127,7 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
         `Refined`: the quadrant ids and mean colours, the rays traced, the status bits and the work done.
     """
     kc = refine_chunk(prep, config)
-    quads, rgb, rays, status, n_iter = _refine(
+    quads, rgb, rays, status, n_iter, w_drop, work = _refine(
         prep.dev,
         prep.tiles,
         prep.frame,
@@ -135,4 +140,5 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
         jitter=config.jitter,
     )
     n_iter = int(n_iter)
-    return Refined([(quads, rgb)], rays, int(status), n_iter, n_iter * kc * RAYS_PER_BLOCK)
+    work = tuple(int(round(float(x))) for x in work)
+    return Refined([(quads, rgb)], rays, int(status), n_iter, n_iter * kc * RAYS_PER_BLOCK, float(w_drop), work)
