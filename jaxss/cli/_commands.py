@@ -15,11 +15,12 @@ import numpy as np
 
 from jaxss import metrics
 from jaxss.cli._demo import PAPER_STUDY, run_demo
+from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
-from jaxss.scene import BUILTIN_SCENES, get_scene, list_builtins
+from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
 from jaxss.study import equal_quality, measured_curves, sweep, timing, update_readme, write_maps, write_report
 from jaxss.trace import status_names
 
@@ -183,19 +184,25 @@ def cmd_render(args) -> int:
     atomic.write_json(out.with_suffix(".json"), rec)
     r = result.rays
     n_dropped = result.extra.get("dropped_branches", 0)
-    dropped = f" (dropped at the stream limit: {n_dropped})" if n_dropped else ""
+    w = result.extra.get("dropped_weight_per_ray", 0.0)
+    dropped = f" (dropped at the stream limit: {n_dropped}, throughput {w:.2e} per camera ray)" if n_dropped else ""
     print(
         f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
         f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
         f"{r['refraction']}{dropped} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | "
         f"status {', '.join(result.status_names) or 'ok'}{eq_text} | {rec['device']}"
     )
+    warn_status(str(out), result.status)
+    if budget is not None and budget.get("status"):
+        warn_status(f"{out} (budget calibration)", budget["status"])
     return 0
 
 
 def _score(prep, result, ref_spp: int) -> dict:
     """A render's score against the reference and its equal-quality record against the measured curves."""
     ref = reference(prep, spp=ref_spp)
+    if ref.status:
+        warn_status(f"reference {ref.path}", ref.status)
     sc = metrics.score(result.image, ref.image, ref.obj)
     measured = measured_curves(prep, ref, ref_spp)
     row = {
@@ -245,8 +252,11 @@ def cmd_compare(args) -> int:
     h, w = image.shape[:2]
     prep = prepare(get_scene(scene_name), w, h)
     ref = reference(prep, spp=args.ref_spp)
+    if ref.status:
+        warn_status(f"reference {ref.path}", ref.status)
     m = metrics.score(image, ref.image, ref.obj)
     m.update({"image": str(img_path), "scene": scene_name, "reference": str(ref.path), "reference_spp": args.ref_spp})
+    m["reference_status"] = None if ref.status is None else status_names(ref.status)
     out = img_path.with_name(img_path.stem + ".metrics.json")
     atomic.write_json(out, m)
     flip = "n/a (flip-evaluator not installed)" if m["flip"] is None else f"{m['flip']:.4f}"
@@ -286,4 +296,12 @@ def cmd_demo(args) -> int:
     report = run_demo(Path(args.out), args.scene, args.size, args.repeats, args.ref_spp, study)
     print(report.read_text())
     print(f"wrote {report}")
+    return 0
+
+
+def cmd_export_mitsuba(args) -> int:
+    """``jaxss export-mitsuba``: the scene's cross-check integrand as a Mitsuba 3 XML scene with its meshes."""
+    scene = get_scene(args.scene)
+    xml = export_mitsuba(scene, Path(args.out), args.width, args.height, args.integrand, args.spp)
+    print(f"wrote {xml} ({args.integrand}, {args.width}x{args.height}, {args.spp} spp): render it with `mitsuba {xml}`")
     return 0

@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from jaxss import metrics
+from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare, to_uint8
 from jaxss.sampling import method_frames, reference, render_method
@@ -97,6 +98,7 @@ def run_demo(
             f"{label}: {res.rays_per_pixel:.2f} rays/pixel, {res.run_seconds:.3f} s/frame, status "
             f"{', '.join(res.status_names) or 'ok'}",
         )
+        warn_status(label, res.status)
         stem = f"{scene_name}_{method}" + (f"{params['spp']}" if method == "grid" else f"_{params['variant']}")
         path = out / f"{stem}.png"
         atomic.write_png(path, to_uint8(res.image))
@@ -105,7 +107,7 @@ def run_demo(
         rows.append((label, res, path.name, maps, score))
     k = 3 + len(runs)
     say(k, f"uniform curves: grid and jittered at {', '.join(map(str, CURVE_SPP))} spp", end="")
-    measured = measured_curves(prep, ref, ref_spp, repeats=repeats, progress=False)
+    measured = measured_curves(prep, ref, ref_spp, repeats=1, progress=False)  # 1 timed frame per setting
     curves = measured["curves"]
     say(k, f"uniform curves: {'read from' if measured['cached'] else 'measured and written to'} {measured['cache']}")
     sas_row = _row(prep, rows[2][1], rows[2][4]["ssim"])

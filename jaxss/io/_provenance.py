@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import hashlib
 import platform
 import subprocess
 from pathlib import Path
@@ -36,6 +37,29 @@ def commit() -> str:
         return "unknown"
 
 
+# The packages whose code decides an image (scene loading, tracing, shading, sampling); study, report and command
+# line code does not, so changing it leaves references and rows valid.
+IMAGE_PACKAGES = ("scene", "trace", "render", "sampling")
+
+
+@functools.cache
+def source_digest(packages: tuple[str, ...] = IMAGE_PACKAGES) -> str:
+    """16 hex digits of the SHA-256 of the Python sources of `packages` (paths and contents, in path order).
+
+    Cache keys of references and the run hashes of sweeps include it, so a changed tracer or shader never reuses
+    images made by the old one (whether or not the tree is a git checkout).
+
+    Args:
+        packages: subpackages of jaxss.
+    """
+    root = Path(__file__).resolve().parents[1]
+    h = hashlib.sha256()
+    for pkg in packages:
+        for p in sorted((root / pkg).rglob("*.py")):
+            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def device() -> str:
     """The first JAX device, as ``platform:kind`` (and the processor on the CPU)."""
     d = jax.devices()[0]
@@ -45,8 +69,8 @@ def device() -> str:
 
 
 def record() -> dict:
-    """``{"device", "jax", "commit"}``: what every record and benchmark line carries."""
-    return {"device": device(), "jax": jax.__version__, "commit": commit()}
+    """``{"device", "jax", "commit", "source_digest"}``: what every record and benchmark line carries."""
+    return {"device": device(), "jax": jax.__version__, "commit": commit(), "source_digest": source_digest()}
 
 
 def banner() -> str:

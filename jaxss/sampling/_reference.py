@@ -16,8 +16,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss.io import atomic
-from jaxss.render import Prepared
+from jaxss.io import atomic, provenance
+from jaxss.render import Prepared, ShadeConfig
 from jaxss.sampling._uniform import render_jittered
 from jaxss.trace import camera_closest_hit, image_blocks, status_names
 
@@ -56,10 +56,13 @@ def cache_dir() -> Path:
 
 
 def scene_key(prep: Prepared) -> str:
-    """A digest of everything that determines the image: geometry, materials, lights, camera, resolution, effects.
+    """A digest of everything that determines the image: geometry, materials, lights, camera, resolution, effects,
+    and the code and settings that render it.
 
     The effects include how each light's shadow rays are traced (`Effects.shadow_paths`), so a reference made
-    on one shadow path is not read back for another.
+    on one shadow path is not read back for another; the digest of the image-making sources
+    (`jaxss.io.provenance.source_digest`), the BVH's `TraceConfig` and the reference's `ShadeConfig` are in it
+    too, so references made by other code or settings are never read back.
 
     Args:
         prep: the prepared scene.
@@ -82,6 +85,8 @@ def scene_key(prep: Prepared) -> str:
                 h.update(np.ascontiguousarray(a).tobytes())
     h.update(f"{prep.width}x{prep.height}".encode())
     h.update(repr(sorted(prep.effects.record().items())).encode())
+    # the code and the settings that make the image: a changed tracer, shader or sampler is a new key
+    h.update(repr((provenance.source_digest(), prep.host.trace, ShadeConfig())).encode())
     return h.hexdigest()[:16]
 
 

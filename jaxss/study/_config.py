@@ -15,6 +15,7 @@ import json
 import tomllib
 from pathlib import Path
 
+from jaxss.io import provenance
 from jaxss.sampling import METHODS, ParamError
 from jaxss.sampling.sas import VARIANTS
 from jaxss.scene import BUILTIN_SCENES
@@ -218,5 +219,13 @@ def uses_tau(run: dict) -> bool:
 
 
 def run_hash(run: dict) -> str:
-    """A run's key: 16 hex digits of the SHA-256 of its sorted JSON."""
-    return hashlib.sha256(json.dumps(run, sort_keys=True).encode()).hexdigest()[:16]
+    """A run's key: 16 hex digits of the SHA-256 of its sorted JSON and of the image-making sources' digest.
+
+    Args:
+        run: one run of `expand`.
+
+    A sweep resumes by these keys, so after a change to the tracer, shader or samplers
+    (`jaxss.io.provenance.source_digest`) every run is redone rather than kept from the old code.
+    """
+    key = {"run": run, "source_digest": provenance.source_digest()}
+    return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]

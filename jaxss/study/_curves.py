@@ -62,10 +62,19 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
                         "run_seconds": res.run_seconds,
                         "rays_per_pixel": res.rays_per_pixel,
                         "rays": res.rays,
+                        "status": res.status_names,
                     }
                 )
         if progress:
             sys.stderr.write("\n")
         atomic.write_json(path, {"commit": commit, "spp": list(CURVE_SPP), "rows": rows, **provenance.record()})
-    curves: list[Curve] = [uniform_curve(rows, m) for m in UNIFORM]
+    flagged = [r for r in rows if r.get("status")]
+    for r in flagged:  # a curve point whose rays were not all answered exactly is left out, and said so
+        print(
+            f"jaxss: warning: uniform curve {r['run']['method']} {r['run']['spp']} spp: status "
+            f"{', '.join(r['status'])}; left out of the curve",
+            file=sys.stderr,
+        )
+    clean = [r for r in rows if not r.get("status")]
+    curves: list[Curve] = [uniform_curve(clean, m) for m in UNIFORM]
     return {"curves": curves, "rows": rows, "cache": str(path), "cached": cached, "commit": commit}

@@ -15,6 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from jaxss.study._jsonl import row_status_names
+
 # A setting matches a target (a grid) when its error 1 - SSIM is at most this many times the target's.
 MATCH_RATIO = 1.1
 UNIFORM = ("grid", "jittered")  # the uniform samplers a curve is drawn for
@@ -178,13 +180,18 @@ def scene_curves(rows: list[dict]) -> list[Curve]:
 
 
 def annotate(rows: list[dict]) -> None:
-    """Give every one of `rows` (in place) its `equal_quality` record against its own scene's uniform curves."""
+    """Give every one of `rows` (in place) its `equal_quality` record against its own scene's uniform curves.
+
+    Args:
+        rows: result rows of any scenes and sizes; each is set against the curves of its own scene and size,
+            drawn from the rows whose status is clear only.
+    """
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         run = r["run"]
         groups.setdefault((run["scene"], run["width"], run["height"]), []).append(r)
     for rs in groups.values():
-        curves = scene_curves(rs)
+        curves = scene_curves([r for r in rs if not row_status_names(r)])  # no curve point from a flagged run
         for r in rs:
             r["equal_quality"] = equal_quality(r, curves)
 
@@ -192,7 +199,8 @@ def annotate(rows: list[dict]) -> None:
 def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
     """At the quality of the `spp` grid: the cheapest matching SAS setting and the cheapest matching uniform one.
 
-    A setting matches when its 1 - SSIM is at most `ratio` times the grid's; cheapest is least sweep time.
+    A setting matches when its 1 - SSIM is at most `ratio` times the grid's; cheapest is least sweep time. Rows
+    whose status has a bit set (`row_status_names`) are no candidates, nor the target.
 
     Args:
         rows: result rows of one scene and resolution.
@@ -203,6 +211,7 @@ def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
         ``{"target": grid row, "error": the largest matching error, "sas": row or None, "uniform": row}``, or
         None without that grid row.
     """
+    rows = [r for r in rows if not row_status_names(r)]  # a run with a status bit set is no candidate
     grid = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
     if not grid:
         return None

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 from jaxss.io import atomic
+from jaxss.trace import status_names
 
 
 def read_rows(path) -> tuple[list[dict], list[str]]:
@@ -37,3 +38,28 @@ def read_rows(path) -> tuple[list[dict], list[str]]:
 
 def _write_rows(path: Path, rows: list[dict]):
     atomic.write_text(path, "".join(json.dumps(r, sort_keys=True) + "\n" for r in rows))
+
+
+def row_status_names(row: dict) -> list[str]:
+    """The status names of a row: its run's, and its reference's and sample cache's, prefixed.
+
+    Args:
+        row: a result row (rows written before names were recorded hold the status word as an int).
+
+    Returns:
+        For example ``["step_limit", "reference: stack_overflow"]``; ``[]`` when every ray was answered exactly.
+        A status word with bits no `jaxss.trace.Status` names is reported as such, never dropped.
+    """
+
+    def names(st):
+        if isinstance(st, int):
+            try:
+                return status_names(st)
+            except ValueError:
+                return [f"unknown status word {st}"]
+        return [str(x) for x in st or []]
+
+    out = names(row.get("status"))
+    out += [f"reference: {n}" for n in names(row.get("reference_status"))]
+    out += [f"sample cache: {n}" for n in names(row.get("cache_status"))]
+    return out

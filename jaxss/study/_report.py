@@ -20,7 +20,7 @@ from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import TARGET_SPP, annotate, headline
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
-from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status
+from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status, split_status
 
 
 def _n_pixels(r):
@@ -68,21 +68,34 @@ def _table_row(r):
     )
 
 
+_WORK = ("shadow_tests", "bvh_slots")  # lane counts that are not camera-ray lanes
+
+
 def lane_lines(rows: list[dict]) -> list[str]:
-    """A table of the camera-ray lanes each stage computed (padding included) beside the camera rays traced."""
+    """A table of the work each setting computed per frame beside the rays it traced (padding included)."""
     out = [
-        "Camera-ray lanes computed per frame (fixed-shape blocks, padding included) against camera rays traced:",
+        "Work computed per frame beside the rays traced (fixed shapes, padding included): camera-ray lanes by "
+        "stage against camera rays; the shadow bundles' ray-triangle tests against shadow rays; the slots of the "
+        "fixed-shape BVH queries (reflection, refraction, and shadow rays on the BVH path) against those rays:",
         "",
-        "| setting | lanes by stage | lanes | camera rays | lanes per ray |",
-        "|---|---|---|---|---|",
+        "| setting | camera lanes by stage | camera lanes per camera ray | shadow tests per shadow ray "
+        "| BVH slots | reflection + refraction rays |",
+        "|---|---|---|---|---|---|",
     ]
     for r in rows:
         lanes = r.get("lanes")
         if not isinstance(lanes, dict) or not r.get("rays"):
             continue
-        n, rays = sum(lanes.values()), r["rays"]["primary"]
-        by = ", ".join(f"{k} {v}" for k, v in lanes.items())
-        out.append(f"| {label(r['run'])} | {by} | {n} | {rays} | {n / max(rays, 1):.3f} |")
+        cam = {k: v for k, v in lanes.items() if k not in _WORK}
+        rays = r["rays"]
+        by = ", ".join(f"{k} {v}" for k, v in cam.items())
+        per_shadow = (
+            f"{lanes['shadow_tests'] / rays['shadow']:.1f}" if "shadow_tests" in lanes and rays["shadow"] else "-"
+        )
+        out.append(
+            f"| {label(r['run'])} | {by} | {sum(cam.values()) / max(rays['primary'], 1):.3f} | {per_shadow} "
+            f"| {lanes.get('bvh_slots', '-')} | {rays['reflection'] + rays['refraction']} |"
+        )
     return out if len(out) > 4 else []
 
 
@@ -101,7 +114,7 @@ def read_timings(base: Path) -> tuple[dict, list[str]]:
 
 
 def default_setting(rows: list[dict]) -> dict | None:
-    """The SAS row of the paper's default setting: variant both at the default threshold, every other default."""
+    """The SAS row among `rows` of the paper's default setting: both tests at the default tau, all else default."""
     tau = COLOR_MEASURES["max_channel"].default_tau
     for r in rows:
         run = r["run"]
@@ -224,7 +237,8 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     """
     results = Path(results)
     base = results if results.is_dir() else results.parent
-    rows, problems = _rows(results)
+    every, problems = _rows(results)
+    rows, bad = split_status(every)  # rows with a status bit set stay out of curves, fronts, matches and ratios
     annotate(rows)
     timings, tproblems = read_timings(base)
     problems += tproblems
@@ -232,13 +246,13 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     by_scene: dict[tuple, list[dict]] = {}
     for r in rows:
         by_scene.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
-    provenance = sorted({f"{r.get('device')} | JAX {r.get('jax')} | commit {r.get('commit')}" for r in rows})
-    studies = sorted({r["run"].get("study", "?") + (" (smoke)" if r["run"].get("smoke") else "") for r in rows})
-    frames = sorted({len(r.get("run_seconds_all") or []) or r["run"].get("repeats") for r in rows})
+    provenance = sorted({f"{r.get('device')} | JAX {r.get('jax')} | commit {r.get('commit')}" for r in every})
+    studies = sorted({r["run"].get("study", "?") + (" (smoke)" if r["run"].get("smoke") else "") for r in every})
+    frames = sorted({len(r.get("run_seconds_all") or []) or r["run"].get("repeats") for r in every})
     lines = [
         f"# What accuracy costs in time: {', '.join(studies)}",
         "",
-        f"{len(rows)} runs from `{results}`. Measured on: " + "; ".join(provenance) + ".",
+        f"{len(every)} runs from `{results}`. Measured on: " + "; ".join(provenance) + ".",
         "",
     ]
     if len(provenance) > 1:
@@ -257,9 +271,12 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     ]
     if problems:
         lines += ["Skipped while reading:", ""] + [f"- {p}" for p in problems] + [""]
-    bad = [r for r in rows if row_status(r)]
     if bad:
-        lines += ["Runs whose status reports rays not answered exactly (their numbers may be wrong):", ""]
+        lines += [
+            "Runs whose status reports rays not answered exactly (their numbers may be wrong; they are left out of "
+            "every curve, front, match and ratio below):",
+            "",
+        ]
         lines += [f"- {r['run']['scene']}, {label(r['run'])}: {', '.join(row_status(r))}" for r in bad] + [""]
     else:
         lines += ["Status: every run answered every ray exactly (no status bit set in any row).", ""]

@@ -8,8 +8,7 @@ import numpy as np
 
 from jaxss.sampling import METHODS
 from jaxss.study._equal import MATCH_RATIO
-from jaxss.study._jsonl import read_rows
-from jaxss.trace import status_names
+from jaxss.study._jsonl import read_rows, row_status_names
 
 VARIANT_ORDER = ("geometry", "color", "both", "features")
 
@@ -44,22 +43,14 @@ def _rows(results: Path) -> tuple[list[dict], list[str]]:
 
 
 def row_status(row: dict) -> list[str]:
-    """The status names of a row: its run's, and its reference's and sample cache's, prefixed.
+    """The status names of a row (see `row_status_names`): its run's, its reference's and its sample cache's."""
+    return row_status_names(row)
 
-    Args:
-        row: a result row (rows written before names were recorded hold the status word as an int).
 
-    Returns:
-        For example ``["pair_overflow", "reference: step_limit"]``; ``[]`` when every ray was answered exactly.
-    """
-
-    def names(st):
-        return status_names(st) if isinstance(st, int) else [str(x) for x in st or []]
-
-    out = names(row.get("status"))
-    out += [f"reference: {n}" for n in names(row.get("reference_status"))]
-    out += [f"sample cache: {n}" for n in names(row.get("cache_status"))]
-    return out
+def split_status(rows: list[dict]) -> tuple[list[dict], list[dict]]:
+    """(rows whose status is clear, rows with a status bit set): the latter stay out of fronts, matches and ratios."""
+    flagged = [r for r in rows if row_status_names(r)]
+    return [r for r in rows if not row_status_names(r)], flagged
 
 
 # Parameters the labels name anyway (or that do not change a setting's curve: seeds are crossed, not plotted).
@@ -152,7 +143,7 @@ def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
     """Per SAS variant, the fastest run whose error matches the 16-spp grid's (or None).
 
     A run matches when its 1 - SSIM is at most `ratio` times the grid's (`match_threshold`): a relative rule,
-    as tight at SSIM 0.9999 as at 0.99.
+    as tight at SSIM 0.9999 as at 0.99. Rows whose status has a bit set are left out.
 
     Args:
         rows: result rows of one scene and resolution.
@@ -164,6 +155,7 @@ def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
         (least ``run_seconds``); and the fastest of those. Without a 16-spp grid row, 'variants' is empty and
         'best' None.
     """
+    rows = [r for r in rows if not row_status_names(r)]  # a run with a status bit set matches nothing
     g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
     grid16 = g16[0] if g16 else None
     out = {"grid16": grid16, "variants": {}, "best": None}

@@ -25,7 +25,7 @@ from jaxss.sampling.sas import SampleCache, SASConfig
 from jaxss.scene import get_scene
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
-from jaxss.study._jsonl import _write_rows, read_rows
+from jaxss.study._jsonl import _write_rows, read_rows, row_status_names
 from jaxss.study._maps import write_maps
 from jaxss.study._retime import retime, run_params
 from jaxss.study._timing import FRAMES, timing
@@ -84,11 +84,15 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         samples = cache[key]
         cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
         image = cached.image
+        same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
+        if not same:  # the quality numbers would not be the real run's: never a silent mismatch
+            raise RuntimeError(
+                f"run {run_hash(run)} ({run['scene']}, sas {params}): the sample cache's image differs from the real "
+                "run's; its quality numbers cannot stand for the run"
+            )
         extra = {
             "quality_from": "sample_cache",
-            "cache_equals_run": bool(
-                np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags)
-            ),
+            "cache_equals_run": same,
             "cache_build_seconds": samples.build_seconds,
             "cache_status": status_names(samples.status),
         }
@@ -107,6 +111,7 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         "rays": res.rays,
         "flagged_fraction": res.extra.get("flagged_fraction"),
         "dropped_branches": res.extra.get("dropped_branches"),
+        "dropped_weight_per_ray": res.extra.get("dropped_weight_per_ray"),
         "ssim": sc["ssim"],
         "psnr": sc["psnr"],
         "psnr_capped": sc["psnr_capped"],
@@ -171,6 +176,10 @@ def sweep(
         row = {"hash": run_hash(run), "config_hash": config_hash, "run": run, **provenance.record()}
         row.update(execute(run, out, cache))
         rows.append(row)
+        bad = row_status_names(row)
+        if bad:
+            what = f"run {row['hash']} ({run['scene']}, {run['method']})"
+            sys.stderr.write(f"\njaxss: warning: {what}: rays not answered exactly: {', '.join(bad)}\n")
         _write_rows(results, rows)
         if progress:
             _progress(len(rows), len(runs), t0, first)

@@ -23,7 +23,8 @@ def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
     assert eq["equivalent_spp"]["grid"][0] == pytest.approx(4.0) and set(eq["equivalent_spp"]) == {"grid", "jittered"}
     assert eq["best"] in ("grid", "jittered") and rec["score"]["ssim"] > 0 and not rec["uniform_curves"]["cached"]
     assert "equivalent spp grid 4.0" in capsys.readouterr().out
-    assert rec["lanes"] == {"camera": 16 * 16 * 4} and rec["timing"]["median"] == rec["run_seconds"]
+    assert rec["lanes"]["camera"] == 16 * 16 * 4 and rec["timing"]["median"] == rec["run_seconds"]
+    assert rec["lanes"]["shadow_tests"] == rec["rays"]["shadow"] == 0 == rec["lanes"]["bvh_slots"]  # fence: unshadowed
     assert main([*argv, "--out", str(out)]) == 0  # the curves are read back from their cache
     assert json.loads(out.with_suffix(".json").read_text())["uniform_curves"]["cached"]
     assert main([*argv, "--no-score", "--out", str(out)]) == 0

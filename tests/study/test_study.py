@@ -321,3 +321,38 @@ def test_a_method_equal_to_the_4_spp_grid_has_equivalent_spp_4(tmp_path, monkeyp
     assert curve.error[0] > curve.error[1] > curve.error[2]  # the curve falls: the test is not vacuous
     v, _ = equivalent_spp(err, curve)
     assert v == pytest.approx(4.0, rel=1e-3)
+
+
+def test_run_hashes_and_reference_keys_change_with_the_image_making_code(monkeypatch):
+    """A changed tracer, shader or sampler (a new source digest) never reuses rows or references of the old one."""
+    from jaxss.io import provenance
+    from jaxss.render import prepare
+    from jaxss.sampling import scene_key
+    from jaxss.scene import get_scene
+
+    run = {"scene": "fence", "method": "grid", "spp": 1, "width": 8, "height": 8}
+    prep = prepare(get_scene("fence"), 8, 8)
+    h, k = run_hash(run), scene_key(prep)
+    assert provenance.source_digest() in json.dumps(provenance.record())
+    monkeypatch.setattr(provenance, "source_digest", lambda *a: "0123456789abcdef")
+    assert run_hash(run) != h and scene_key(prep) != k
+
+
+def test_a_sample_cache_that_differs_from_its_real_run_stops_the_sweep(tmp_path, monkeypatch):
+    import jaxss.study._sweep as sw
+
+    class Wrong(sw.SampleCache):
+        def render(self, *a, **k):
+            res = super().render(*a, **k)
+            res.image = res.image * 0.5
+            return res
+
+    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(sw, "SampleCache", Wrong)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(
+        SAS.replace("[fixed]\n", "[fixed]\nwidth = 16\nheight = 16\nrepeats = 1\nref_spp = 4\n")
+        + "variant = ['geometry']\n"
+    )
+    with pytest.raises(RuntimeError, match="sample cache's image differs from the real run's"):
+        sweep(cfg, tmp_path / "out", progress=False)
