@@ -14,6 +14,7 @@ from jaxss.cli._commands import (
     _positive_int,
     cmd_compare,
     cmd_demo,
+    cmd_export_mitsuba,
     cmd_render,
     cmd_report,
     cmd_sweep,
@@ -96,6 +97,17 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--study", default=None, help="study config whose smoke mode runs on the scene (default: paper)")
     d.add_argument("--no-study", action="store_true", help="skip the smoke study")
     d.set_defaults(func=cmd_demo)
+    x = sub.add_parser(
+        "export-mitsuba",
+        help="write a scene for Mitsuba 3: the coverage or direct-light integrand both renderers compute",
+    )
+    x.add_argument("scene", help="a built-in scene name or a scene .toml file")
+    x.add_argument("out", help="output folder: scene.xml and meshes/")
+    x.add_argument("--integrand", choices=["coverage", "direct"], default="direct")
+    x.add_argument("--width", type=_positive_int("--width"), default=256)
+    x.add_argument("--height", type=_positive_int("--height"), default=256)
+    x.add_argument("--spp", type=_positive_int("--spp"), default=64, help="stratified samples per pixel (a square)")
+    x.set_defaults(func=cmd_export_mitsuba)
     return p
 
 

@@ -7,6 +7,7 @@ arrays. Geometry is in world space once loaded; an object's index in `Scene.obje
 from jaxss.scene._builtins import BUILTIN_SCENES, DEFAULT_SCENE, SCENES_DIR, builtin_path, get_scene, list_builtins
 from jaxss.scene._files import read_image, read_mesh
 from jaxss.scene._load import load_scene
+from jaxss.scene._mitsuba import INTEGRANDS, cross_check_scene, export_mitsuba, mitsuba_dict
 from jaxss.scene._primitives import PRIMITIVES, box, cylinder, plane, sphere, wire
 from jaxss.scene._srgb import linear_to_srgb, srgb_to_linear
 from jaxss.scene._transform import apply_transform, transform_matrix
@@ -27,6 +28,10 @@ from jaxss.scene._types import (
 )
 
 __all__ = [
+    "INTEGRANDS",
+    "cross_check_scene",
+    "export_mitsuba",
+    "mitsuba_dict",
     "BUILTIN_SCENES",
     "DEFAULT_SCENE",
     "LIGHT_KINDS",

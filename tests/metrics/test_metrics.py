@@ -76,7 +76,7 @@ def test_flip_when_installed():
     try:
         import flip_evaluator  # noqa: F401
     except ImportError:
-        assert flip(a, b) is None
-        return
+        assert flip(a, b) is None  # missing: None in every record, never a made-up number
+        pytest.skip("flip-evaluator is not installed (make test installs it: pip install -e '.[flip]')")
     assert flip(a, a) == pytest.approx(0.0, abs=1e-6)
     assert flip(a, b) > 0.01
