@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -49,7 +50,7 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     from jaxss.render import ShadeConfig
     from jaxss.sampling.sas import SASConfig, render_sas
     from jaxss.scene import Camera, Light, Material, Object, Scene
-    from jaxss.trace import TraceConfig
+    from jaxss.trace import Status, TraceConfig
 
     v, f, uv, n = primitives.plane((10.0, 10.0))
     floor = Object("floor", v, f, Material(color=(0.8, 0.8, 0.8)), uvs=uv, normals=n)
@@ -77,3 +78,15 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     s = render_sas(prep, config=SASConfig(shade=short), flags_override=np.zeros((16, 16, 4), bool), repeats=0)
     assert "step_limit" in s.status_names  # from pass 1: nothing was refined
     assert s.extra["refine_iterations"] == 0
+    # ... and from the refinement alone (pass 1's status left out), and in the sample cache's
+    from jaxss.sampling.sas import SampleCache, compact, refine
+
+    refined = refine(prep, compact(prep, jnp.ones((16, 16, 4), bool)), SASConfig(shade=short))
+    assert refined.status & Status.STEP_LIMIT
+    assert SampleCache(prep, SASConfig(shade=short)).status & Status.STEP_LIMIT
+    # a stack of one entry overflows on the BVH path, and says so
+    deep = render_grid(prep, 1, repeats=0, config=ShadeConfig(trace=TraceConfig(stack_size=1, shadow_bvh=True)))
+    assert "stack_overflow" in deep.status_names
+    # the work beside the rays is counted: the bundles' ray-triangle tests, or the BVH query's slots
+    assert ok.extra["lanes"]["shadow_tests"] > 0 and ok.extra["lanes"]["bvh_slots"] == 0
+    assert ref.extra["lanes"]["bvh_slots"] >= ref.rays["shadow"] > 0 and ref.extra["lanes"]["shadow_tests"] == 0
