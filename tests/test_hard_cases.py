@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 from oracle import closest_hit_f64
 
 from jaxss import scene as P
-from jaxss.render import prepare
+from jaxss.render import ShadeConfig, prepare
 from jaxss.sampling.sas import pass1
 from jaxss.scene import Camera, Light, Material, Object, Scene
 from jaxss.scene._primitives import _grid_faces
@@ -467,7 +467,7 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
 
     imgs, rays = {}, {}
     for depth in (0, 1, 2):
-        r = render_grid(prepare(_glass_scene(depth), 24, 24), 1)
+        r = render_grid(prepare(_glass_scene(depth), 24, 24), 1, repeats=0)
         lin = np.asarray(r.linear)
         assert np.all(np.isfinite(lin)) and np.all(lin >= 0), depth
         assert r.extra["dropped_branches"] == 0  # up to depth 2, four streams hold every branch
@@ -486,7 +486,6 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
 
 
 def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
-    from jaxss.render import ShadeConfig
     from jaxss.sampling import render_grid
 
     # Depth 2 at the size of the test above (its four-stream program is shared): level 1 needs four streams.
@@ -500,6 +499,25 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
     traced = lambda r: r.rays["reflection"] + r.rays["refraction"]  # noqa: E731
     assert traced(four) - traced(two) >= two.extra["dropped_branches"]
     assert np.all(four.linear >= two.linear - 1e-6)  # a dropped branch only takes light away
+
+
+def test_deep_glass_truncated_by_its_streams_stays_within_its_dropped_weight_of_the_untruncated_tree():
+    # Depth 5 through nested and touching glass: four streams drop the lighter branches from level 2 on, 32
+    # streams (2**5) hold the whole tree. Here every ray's radiance is at most 1 (the only light a glass path
+    # gathers is the unlit white wall's; glass has no local term), so the light a dropped branch of throughput
+    # w carries is at most w: per pixel the truncated image is never brighter, and over the image the light
+    # lost is at most the recorded dropped weight (summed over pixels, mean over RGB).
+    from jaxss.sampling import render_grid
+
+    prep = prepare(_glass_scene(5), 16, 16)
+    cut = render_grid(prep, 1, repeats=0)
+    full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=32))
+    assert cut.extra["dropped_branches"] > 0 and full.extra["dropped_branches"] == 0
+    assert float(full.linear.max()) <= 1.0 + 1e-6  # the premise of the bound
+    lost = full.linear - cut.linear
+    assert lost.min() >= -1e-6
+    w = cut.extra["dropped_weight_per_ray"] * cut.rays["primary"]
+    assert 0.0 < float(lost.mean(-1).sum()) <= w + 1e-4
 
 
 def test_total_internal_reflection_inside_glass_is_finite_and_reflects():

@@ -36,7 +36,7 @@ out = {}
 for name in json.loads(sys.argv[1]):
     prep = prepare(get_scene(name), int(sys.argv[2]), int(sys.argv[3]))
     assert prep.dev.geom.tris.dtype == np.float64
-    r = render_grid(prep, 1)
+    r = render_grid(prep, 1, repeats=0)
     assert r.linear.dtype == np.float64, r.linear.dtype
     out[name + ".linear"] = r.linear
     out[name + ".obj"] = centre_object_ids(prep)
@@ -85,7 +85,7 @@ def test_float32_render_agrees_with_float64(name, f64_passes):
     # reflection, refraction and texture edges), where an edge may move by a fraction of a pixel between
     # precisions. Outside it, ObjectIDs are equal and colours agree within TOLERANCE.
     prep = prepare(get_scene(name), W, H)
-    lin = render_grid(prep, 1).linear
+    lin = render_grid(prep, 1, repeats=0).linear
     obj = centre_object_ids(prep)
     assert lin.dtype == np.float32
     lin64, obj64 = f64_passes[name + ".linear"], f64_passes[name + ".obj"]

@@ -15,7 +15,7 @@ from jaxss.scene import get_scene, list_builtins
 def test_every_builtin_scene_renders(name):
     # the size of the float32-against-float64 test (tests/render/test_precision.py): it reuses these programs
     prep = prepare(get_scene(name), 64, 48)
-    res = render_grid(prep, 1)
+    res = render_grid(prep, 1, repeats=0)
     assert res.linear.shape == (48, 64, 3) and res.image.shape == (48, 64, 3)
     assert np.all(np.isfinite(res.linear)) and np.all(res.linear >= 0)
     assert 0.0 <= res.image.min() and res.image.max() <= 1.0
@@ -39,7 +39,7 @@ def test_grid_offsets():
 def test_more_samples_converge_on_an_edge():
     """A 4-spp grid lies between the 1-spp image and the 16-spp image on silhouette pixels."""
     prep = prepare(get_scene("fence"), 32, 32)
-    i1, i4, i16 = (render_grid(prep, s).linear for s in (1, 4, 16))
+    i1, i4, i16 = (render_grid(prep, s, repeats=0).linear for s in (1, 4, 16))
     e1, e4 = np.abs(i1 - i16).mean(), np.abs(i4 - i16).mean()
     assert e4 < e1
 
