@@ -7,6 +7,8 @@ leaves out is stated in its test.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -354,7 +356,13 @@ def test_a_scene_too_large_for_the_float32_camera_path_stops_with_a_clear_error(
     from jaxss.scene import SceneError
 
     with pytest.raises(SceneError, match=r"triangles cannot be traced in float32 from this camera.*rescale"):
+        prepare(dataclasses.replace(_boxes_scene(1e30, 0.0), lights=()), SIZE, SIZE)
+    # with its light, the light's shadow records overflow first (a far light alone does not: its records are
+    # products of the triangle's size and its distance, not of the distance cubed)
+    with pytest.raises(SceneError, match=r"cannot be tested for the shadows of light 0 \(light_tiles\).*rescale"):
         prepare(_boxes_scene(1e30, 0.0), SIZE, SIZE)
+    far = dataclasses.replace(_boxes_scene(1.0, 0.0), lights=(Light("point", position=(0.0, 1e20, 0.0)),))
+    assert prepare(far, SIZE, SIZE).dev.light_tiles[0].n_lost == 0
 
 
 @pytest.mark.parametrize(
@@ -470,6 +478,9 @@ def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
         r = render_grid(prepare(_glass_scene(depth), 24, 24), 1, repeats=0)
         lin = np.asarray(r.linear)
         assert np.all(np.isfinite(lin)) and np.all(lin >= 0), depth
+        # energy: the only light is the unlit white wall (radiance 1) and Fresnel splits conserve throughput,
+        # so no pixel may exceed 1 at any depth (the shader does not clamp: this checks its sums)
+        assert lin.max() <= 1.0 + 1e-6, depth
         assert r.extra["dropped_branches"] == 0  # up to depth 2, four streams hold every branch
         imgs[depth], rays[depth] = lin, r.rays
     assert rays[0]["refraction"] == 0 and rays[0]["reflection"] == 0

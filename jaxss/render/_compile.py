@@ -16,7 +16,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from jaxss.render._effects import Effects, derive_effects
-from jaxss.scene import LightKind, Scene, TextureKind
+from jaxss.scene import LightKind, Scene, SceneError, TextureKind
 from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, build_sun_tiles, real_dtype
 
 
@@ -88,6 +88,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
 
     Raises:
         ValueError: the BVH is deeper than `config.stack_size`, or the scene has 2**24 triangles or more.
+        SceneError: triangles a light's float32 shadow test cannot use (the message says how many).
     """
     import time
 
@@ -215,6 +216,14 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         else None
         for i, (lt, path) in enumerate(zip(lights, effects.shadow_paths, strict=True))
     )
+    for i, lt_tiles in enumerate(tiles):
+        lost = 0 if lt_tiles is None else int(lt_tiles.n_lost)
+        if lost:  # such a triangle would never cast its shadow: stop rather than render light through it
+            raise SceneError(
+                f"{scene.source or scene.name}: {lost} of {scene.n_triangles} triangles cannot be tested for the "
+                f"shadows of light {i} ({effects.shadow_paths[i]}) in float32: their records over- or underflow "
+                "(the scene is far too large or too small around the light); rescale the scene"
+            )
     dev = dev._replace(light_tiles=tiles)
     host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds, config)
     return dev, effects, host

@@ -53,6 +53,7 @@ class LightTiles(NamedTuple):
     light: Float[Array, " 3"]
     records: Float[Array, "T1 13"]  # oriented edge normals (9), plane normal N (3), w = N . a; dummy never hits
     bins: Bins  # 6 G^2 cells: face-major, then rows of G cells
+    n_lost: Array | int = 0  # triangles whose float32 record over- or underflowed: they could never block
 
     @property
     def grid(self) -> int:
@@ -107,7 +108,9 @@ def _records(tri_verts, light):
     ok = (w != 0) & jnp.isfinite(w) & jnp.all(jnp.isfinite(n_plane), -1)
     rec = jnp.concatenate([cols[0] * sgn, cols[1] * sgn, cols[2] * sgn, n_plane * sgn, (w * sgn[:, 0])[:, None]], -1)
     rec = jnp.where(ok[:, None], rec, 0.0)  # w = 0: never crosses (see `_cross_test`)
-    return jnp.concatenate([rec, jnp.zeros((1, 13), rec.dtype)], 0), ok
+    # dropped although not edge-on to the light (w = 0 exactly): its float32 record over- or underflowed
+    lost = jnp.sum(~ok & (w != 0), dtype=jnp.int32)
+    return jnp.concatenate([rec, jnp.zeros((1, 13), rec.dtype)], 0), ok, lost
 
 
 @partial(jax.jit, static_argnames=("grid",))
@@ -168,17 +171,19 @@ def build_light_tiles(tri_verts, light, grid: int | None = None) -> LightTiles:
             `light_grid(T)`.
 
     Returns:
-        `LightTiles`; the entry capacity is planned from an exact count, so `bins.status` is 0.
+        `LightTiles`; the entry capacity is planned from an exact count, so `bins.status` is 0; ``n_lost``
+        counts the triangles the test cannot use although they are not edge-on to the light (a scene far too
+        large or too small around it; `jaxss.render.compile_scene` stops on any).
     """
     tv = jnp.asarray(tri_verts, jnp.float32).reshape(-1, 3, 3)
     lp = jnp.asarray(light, jnp.float32)
     t = tv.shape[0]
     g = light_grid(t) if grid is None else int(grid)
-    records, ok = _records(tv, lp)
+    records, ok, lost = _records(tv, lp)
     ranges = _light_ranges(tv, ok, lp, g)
     need = int(count_entries(*ranges[1:5], ranges[6]))
     bins = bin_ranges(*ranges, n_cells=6 * g * g, grid_w=g, n_tris=t, capacity=bucket(max(need, 1)), order="morton")
-    return LightTiles(lp, records, bins)
+    return LightTiles(lp, records, bins, lost)
 
 
 def _cross_test(rec, d, own_tri, tris):

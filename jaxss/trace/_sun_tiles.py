@@ -47,6 +47,7 @@ class SunTiles(NamedTuple):
     inv_cell: Float[Array, ""]  # cells per unit length
     records: Float[Array, "T1 18"]  # 3 edges (px, py, dx, dy), x0, y0, z0, gx, gy, magnitude; dummy never hits
     bins: Bins  # G^2 cells in Morton order
+    n_lost: Array | int = 0  # triangles whose float32 record over- or underflowed: they could never block
 
     @property
     def grid(self) -> int:
@@ -100,6 +101,7 @@ def _build(tri_verts, l_dir, grid):
     mag = jnp.max(jnp.maximum(jnp.maximum(jnp.abs(x), jnp.abs(y)), jnp.abs(z)), axis=1)
     rec = jnp.stack(edges + [x[:, 0], y[:, 0], z[:, 0], gx, gy, mag], axis=1)
     ok = ok_rows & (area != 0) & jnp.isfinite(area) & jnp.isfinite(gx) & jnp.isfinite(gy)
+    lost = jnp.sum(ok_rows & ~ok & (area != 0), dtype=jnp.int32)  # not edge-on, yet its record overflowed
     rec = jnp.where(ok[:, None], rec, 0.0)
     # The grid spans the middle 99.8% of the valid triangles' projected centroids (a few large triangles, such as
     # a floor, would otherwise spread the detail over a few cells), in square cells over the longer side. Any
@@ -118,7 +120,7 @@ def _build(tri_verts, l_dir, grid):
     records = jnp.concatenate([rec, jnp.zeros((1, _N_REC), rec.dtype)], 0)
     owner = jnp.arange(v.shape[0], dtype=jnp.int32)
     ranges = (jnp.zeros_like(owner), cx0, cx1, cy0, cy1, owner, ok)
-    return frame, centre, lo, inv_cell, records, ranges
+    return frame, centre, lo, inv_cell, records, ranges, lost
 
 
 def build_sun_tiles(tri_verts, to_light, grid: int | None = None) -> SunTiles:
@@ -132,17 +134,19 @@ def build_sun_tiles(tri_verts, to_light, grid: int | None = None) -> SunTiles:
             `light_grid(T)`.
 
     Returns:
-        `SunTiles`; the entry capacity is planned from an exact count, so `bins.status` is 0.
+        `SunTiles`; the entry capacity is planned from an exact count, so `bins.status` is 0; ``n_lost``
+        counts the triangles the test cannot use although their projection has an area (a scene far too large
+        or too small; `jaxss.render.compile_scene` stops on any).
     """
     tv = jnp.asarray(tri_verts, jnp.float32).reshape(-1, 3, 3)
     l_dir = jnp.asarray(to_light, jnp.float32)
     l_dir = l_dir / jnp.linalg.norm(l_dir)
     t = tv.shape[0]
     g = light_grid(t) if grid is None else int(grid)
-    frame, centre, lo, inv_cell, records, ranges = _build(tv, l_dir, g)
+    frame, centre, lo, inv_cell, records, ranges, lost = _build(tv, l_dir, g)
     need = int(count_entries(*ranges[1:5], ranges[6]))
     bins = bin_ranges(*ranges, n_cells=g * g, grid_w=g, n_tris=t, capacity=bucket(max(need, 1)), order="morton")
-    return SunTiles(frame, centre, lo, inv_cell, records, bins)
+    return SunTiles(frame, centre, lo, inv_cell, records, bins, lost)
 
 
 def _cross_test(rec, x, y, z, mag, own, tris):

@@ -83,7 +83,7 @@ def _ties(t, margin, det, scale):
 def test_directional_occlusion_agrees_with_float64_brute_force_and_the_bvh(case):
     name, v, f, l_dir, o = case
     st = build_sun_tiles(v[f], l_dir, GRID)
-    assert int(st.bins.status) == 0
+    assert int(st.bins.status) == 0 and int(st.n_lost) == 0
     act = np.ones(o.shape[0], bool)
     act[::7] = False
     occ, cnt = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), jnp.asarray(act))
@@ -141,3 +141,9 @@ def test_hard_case_scales_agree_with_the_bvh(scale, case):
     tie = _ties(t, margin, det, scale)
     assert not ((np.asarray(occ) != _bvh(v, f, o, l_dir, act)) & ~tie).any(), name
     assert np.isfinite(np.asarray(st.records)).all()
+
+
+def test_records_that_overflow_in_float32_are_counted_not_silently_dropped():
+    tri = np.array([[[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]] * 4) + np.arange(4)[:, None, None]
+    assert int(build_sun_tiles(tri, np.array([0.2, 0.3, 1.0]), GRID).n_lost) == 0
+    assert int(build_sun_tiles(tri * 1e25, np.array([0.2, 0.3, 1.0]), GRID).n_lost) == 4  # areas overflow
