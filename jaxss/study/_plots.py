@@ -158,7 +158,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     ref = _read_png(base / ref_rel) if ref_rel and (base / ref_rel).exists() else None
     if ref is not None:
         panels.append(("reference", ref))
-    if sas is not None and (base / sas["image"]).exists():
+    if sas is not None and sas.get("image") and (base / sas["image"]).exists():
         img = _read_png(base / sas["image"])
         panels.append((label(sas["run"]), img))
         for m in sas.get("maps", []):
@@ -170,7 +170,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
             panels.append((f"error x4: {label(sas['run'])}", error_map(img, ref)))
     for spp in (1, 16):
         g = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
-        if g and ref is not None and (base / g[0]["image"]).exists():
+        if g and ref is not None and g[0].get("image") and (base / g[0]["image"]).exists():
             panels.append((f"error x4: grid {spp} spp", error_map(_read_png(base / g[0]["image"]), ref)))
     if not panels:
         return None

@@ -16,6 +16,7 @@ from jaxss.trace._bundle import bin_ranges, canonical_edge_normal, count_entries
 from jaxss.trace._camera import CameraFrame
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket
+from jaxss.trace._status import status_names
 from jaxss.trace._tiles import (
     _MARGIN_PX,
     RAYS_PER_BLOCK,
@@ -113,6 +114,8 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     n_cells = bucket(ntx * nty, minimum=16)
     bins = bin_ranges(*ranges, n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=bucket(max(need, 1)))
     tiles = CameraTiles(planes=planes, item_tris=bins.item_tris, tile_start=bins.cell_start, origin=frame.origin)
+    if int(bins.status):  # planned from an exact count, so this is a bug, never a quietly incomplete list
+        raise RuntimeError(f"camera binning: status {status_names(int(bins.status))} with a planned capacity")
     start = np.asarray(bins.cell_start)[: ntx * nty + 1]
     per_tile = np.diff(start)
     stats = TileStats(

@@ -356,3 +356,25 @@ def test_a_sample_cache_that_differs_from_its_real_run_stops_the_sweep(tmp_path,
     )
     with pytest.raises(RuntimeError, match="sample cache's image differs from the real run's"):
         sweep(cfg, tmp_path / "out", progress=False)
+
+
+def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_listed(tmp_path):
+    """A run whose rays were not all answered exactly is no candidate anywhere, and the report names it."""
+    from jaxss.study import cheapest_matches, headline, write_report
+
+    def row(h, method, ssim, secs, status=(), commit="abc", **params):
+        run = {"scene": "fence", "width": 8, "height": 8, "method": method, **params}
+        rays = {"primary": 64, "total": 64}
+        return {"hash": h, "run": run, "ssim": ssim, "run_seconds": secs, "rays_per_pixel": 1.0, "rays": rays,
+                "status": list(status), "commit": commit, "device": "cpu", "jax": "0"}  # fmt: skip
+
+    rows = [row("g16", "grid", 0.99, 1.0, spp=16), row("g9", "grid", 0.98, 0.5, spp=9, commit="def")]
+    fast = row("s1", "sas", 0.995, 0.01, status=["step_limit"], variant="both", tau=0.1)
+    slow = row("s2", "sas", 0.9895, 0.2, variant="both", tau=0.05)
+    rows += [fast, slow]
+    assert headline(rows, 1.1, 16)["sas"] is slow and cheapest_matches(rows)["best"] is slow
+    (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    text = write_report(tmp_path).read_text()
+    assert "fence, SAS both tau=0.1: step_limit" in text and "left out of every curve, front, match" in text
+    assert "more than one code version" in text  # rows of commits abc and def
+    assert "SAS both tau=0.05" in text.split("## Summary")[1].split("## fence")[0]  # the clean one leads
