@@ -26,8 +26,9 @@ def scalar():
     return mi
 
 
-@pytest.mark.parametrize("name", ["fence", "shadows"])
-@pytest.mark.parametrize("integrand", ["coverage", "direct"])
+# shadows has a point and a directional light; fence adds thin wires to the coverage (every built-in scene, both
+# integrands: experiments/crosscheck_mitsuba.py, whose output the README shows)
+@pytest.mark.parametrize("name,integrand", [("fence", "coverage"), ("shadows", "coverage"), ("shadows", "direct")])
 def test_jaxss_and_mitsuba_agree_on_the_integrands_both_compute(scalar, name, integrand, tmp_path):
     scene = cross_check_scene(get_scene(name), integrand)
     ours = render_jittered(prepare(scene, SIZE, SIZE), spp=SPP, seed=3, repeats=0)
