@@ -520,7 +520,8 @@ def test_deep_glass_truncated_by_its_streams_stays_within_its_dropped_weight_of_
     # lost is at most the recorded dropped weight (summed over pixels, mean over RGB).
     from jaxss.sampling import render_grid
 
-    prep = prepare(_glass_scene(5), 16, 16)
+    # without the point light (glass has no local term, so it only adds shadow queries to compile)
+    prep = prepare(dataclasses.replace(_glass_scene(5), lights=()), 16, 16)
     cut = render_grid(prep, 1, repeats=0)
     full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=32))
     assert cut.extra["dropped_branches"] > 0 and full.extra["dropped_branches"] == 0
