@@ -146,7 +146,10 @@ def main(argv=None):
     agree("camera: tiles vs BVH, triangle", np.mean(np.asarray(bvh_cam.tri)[valid] == tri_tiles))
 
     # --- shadow rays from the camera hits towards the first point light, built exactly as the shader does ----
-    lights = [i for i, lt in enumerate(scene.lights) if lt.kind == "point"]
+    # (a point light that casts shadows: the scene's effects give it light tiles)
+    lights = [i for i, lt in enumerate(scene.lights) if lt.kind == "point" and dev.light_tiles[i] is not None]
+    if not lights:
+        print("# shadow rays: no shadow-casting point light in this scene; skipped", flush=True)
     if lights:
         li = lights[0]
         hit = jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:]), cam_hit)
