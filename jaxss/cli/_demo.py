@@ -19,6 +19,7 @@ from jaxss.sampling import method_frames, reference, render_method
 from jaxss.scene import DEFAULT_SCENE, get_scene
 from jaxss.study import (
     CURVE_SPP,
+    FRAMES,
     MATCH_RATIO,
     equal_quality,
     interleaved,
@@ -27,8 +28,6 @@ from jaxss.study import (
     write_maps,
     write_report,
 )
-
-TIMED_FRAMES = 5  # frames each when SAS and its uniform rival are timed interleaved
 
 PAPER_STUDY = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "paper.toml"
 
@@ -119,14 +118,14 @@ def run_demo(
     lead = []
     if rival is not None:
         rname = f"{rival['run']['method']} {rival['run']['spp']} spp"
-        say(k + 1, f"timing SAS both against {rname}, interleaved, {TIMED_FRAMES} frames each", end="")
+        say(k + 1, f"timing SAS both against {rname}, interleaved, {FRAMES} frames each", end="")
         fns = {"SAS both": method_frames(prep, "sas", variant="both")}
         fns[rname] = method_frames(prep, rival["run"]["method"], spp=rival["run"]["spp"])
-        t = interleaved(fns, TIMED_FRAMES)
+        t = interleaved(fns, FRAMES)
         ts, tu = t["SAS both"], t[rname]
         say(k + 1, f"SAS both {ts.median:.4f} s, {rname} {tu.median:.4f} s per frame (median, interleaved)")
         lead = [
-            f"- Timed interleaved ({TIMED_FRAMES} frames each, A B A B ...) against the cheapest uniform setting "
+            f"- Timed interleaved ({FRAMES} frames each, A B A B ...) against the cheapest uniform setting "
             f"whose 1 - SSIM is at most {MATCH_RATIO}x SAS's, **{rname}**: SAS {ts.median:.4f} s (range "
             f"{ts.low:.4f}-{ts.high:.4f}), {rname} {tu.median:.4f} s (range {tu.low:.4f}-{tu.high:.4f}) per frame: "
             f"**time ratio {tu.median / ts.median:.2f}x**, camera-ray ratio "

@@ -16,10 +16,12 @@ from jaxss.study._equal import (
     UNIFORM,
     Curve,
     annotate,
+    cheapest_match,
     equal_quality,
     equivalent_spp,
     headline,
     interpolate_cost,
+    match_threshold,
     scene_curves,
     uniform_curve,
 )
@@ -33,7 +35,6 @@ from jaxss.study._rows import (
     ReportError,
     cheapest_matches,
     label,
-    match_threshold,
     pareto,
     row_status,
 )
@@ -41,6 +42,7 @@ from jaxss.study._sweep import execute, read_rows, sweep
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
+    "cheapest_match",
     "CURVE_SPP",
     "measured_curves",
     "FRAMES",

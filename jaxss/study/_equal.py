@@ -23,6 +23,17 @@ UNIFORM = ("grid", "jittered")  # the uniform samplers a curve is drawn for
 TARGET_SPP = (9, 16)  # the grids whose quality the headline ratios are taken at
 
 
+def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:
+    """The lowest SSIM that matches a target of SSIM `target_ssim`: 1 - SSIM at most `ratio` times the target's."""
+    return 1.0 - ratio * (1.0 - float(target_ssim))
+
+
+def cheapest_match(rows: list[dict], target_ssim: float, ratio: float = MATCH_RATIO) -> dict | None:
+    """The fastest of `rows` whose 1 - SSIM is at most `ratio` times that of SSIM `target_ssim`, or None."""
+    limit = match_threshold(target_ssim, ratio)
+    return min((r for r in rows if r["ssim"] >= limit), key=lambda r: r["run_seconds"], default=None)
+
+
 class Curve(NamedTuple):
     """The error curve of one uniform sampler in one scene: arrays [K] in ascending spp.
 
@@ -215,15 +226,10 @@ def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
     grid = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
     if not grid:
         return None
-    limit = ratio * (1.0 - float(grid[0]["ssim"]))
-
-    def cheapest(rs):
-        ok = [r for r in rs if 1.0 - float(r["ssim"]) <= limit]
-        return min(ok, key=lambda r: r["run_seconds"]) if ok else None
-
+    target = grid[0]["ssim"]
     return {
         "target": grid[0],
-        "error": limit,
-        "sas": cheapest([r for r in rows if r["run"]["method"] == "sas"]),
-        "uniform": cheapest([r for r in rows if r["run"]["method"] in UNIFORM]),
+        "error": 1.0 - match_threshold(target, ratio),
+        "sas": cheapest_match([r for r in rows if r["run"]["method"] == "sas"], target, ratio),
+        "uniform": cheapest_match([r for r in rows if r["run"]["method"] in UNIFORM], target, ratio),
     }

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.io import atomic
-from jaxss.study._rows import MATCH_RATIO, _variant_key, label, match_threshold, pareto, series_name
+from jaxss.study._equal import MATCH_RATIO, match_threshold
+from jaxss.study._rows import _variant_key, label, pareto, series_name
 
 
 def _series(rows):

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.sampling import METHODS
-from jaxss.study._equal import MATCH_RATIO
+from jaxss.study._equal import MATCH_RATIO, cheapest_match
 from jaxss.study._jsonl import read_rows, row_status_names
 
 VARIANT_ORDER = ("geometry", "color", "both", "features")
@@ -134,11 +134,6 @@ def pareto(points: list[tuple[float, float]]) -> list[int]:
     return front
 
 
-def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:
-    """The lowest SSIM that matches a target of SSIM `target_ssim`: 1 - SSIM at most `ratio` times the target's."""
-    return 1.0 - ratio * (1.0 - float(target_ssim))
-
-
 def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
     """Per SAS variant, the fastest run whose error matches the 16-spp grid's (or None).
 
@@ -161,12 +156,10 @@ def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
     out = {"grid16": grid16, "variants": {}, "best": None}
     if grid16 is None:
         return out
-    target = match_threshold(grid16["ssim"], ratio)
     sas = [r for r in rows if r["run"]["method"] == "sas"]
     # a variant with other parameters off their defaults (normal angle, jitter, tests) is a variant of its own
     for v in sorted({_variant_name(r["run"]) for r in sas}, key=_variant_key):
-        ok = [r for r in sas if _variant_name(r["run"]) == v and r["ssim"] >= target]
-        out["variants"][v] = min(ok, key=lambda r: r["run_seconds"]) if ok else None
+        out["variants"][v] = cheapest_match([r for r in sas if _variant_name(r["run"]) == v], grid16["ssim"], ratio)
     found = [r for r in out["variants"].values() if r is not None]
     out["best"] = min(found, key=lambda r: r["run_seconds"]) if found else None
     return out
