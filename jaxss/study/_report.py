@@ -20,7 +20,16 @@ from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import TARGET_SPP, annotate, headline
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
-from jaxss.study._rows import MATCH_RATIO, _rows, cheapest_matches, label, pareto, row_status, split_status
+from jaxss.study._rows import (
+    MATCH_RATIO,
+    _rows,
+    cheapest_matches,
+    label,
+    pareto,
+    row_status,
+    setting_extras,
+    split_status,
+)
 
 
 def _n_pixels(r):
@@ -118,9 +127,14 @@ def default_setting(rows: list[dict]) -> dict | None:
     tau = COLOR_MEASURES["max_channel"].default_tau
     for r in rows:
         run = r["run"]
-        if run["method"] == "sas" and run["variant"] == "both" and run.get("measure", "max_channel") == "max_channel":
-            if (run.get("tau") is None or abs(run["tau"] - tau) < 1e-12) and label(run) == f"SAS both tau={tau:g}":
-                return r
+        if (
+            run["method"] == "sas"
+            and run["variant"] == "both"
+            and run.get("measure", "max_channel") == "max_channel"
+            and run.get("tau") in (None, tau)  # None: the measure's default
+            and not setting_extras(run)
+        ):
+            return r
     return None
 
 
