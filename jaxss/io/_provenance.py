@@ -50,12 +50,12 @@ def source_digest(packages: tuple[str, ...] = IMAGE_PACKAGES) -> str:
     images made by the old one (whether or not the tree is a git checkout).
 
     Args:
-        packages: subpackages of jaxss.
+        packages: subpackages of jaxss, or its modules by file name (``"metrics.py"``).
     """
     root = Path(__file__).resolve().parents[1]
     h = hashlib.sha256()
     for pkg in packages:
-        for p in sorted((root / pkg).rglob("*.py")):
+        for p in [root / pkg] if pkg.endswith(".py") else sorted((root / pkg).rglob("*.py")):
             h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
     return h.hexdigest()[:16]
 

@@ -3,8 +3,8 @@
 `jaxss render` gives every record its equivalent spp and its cost against the cheapest uniform sampler of the
 same quality. That needs the scene's uniform curves at its size: `measured_curves` renders the grid and the
 jittered sampler at `CURVE_SPP`, scores them against the reference and caches the rows beside the references,
-keyed by the scene, the reference and the code's commit (a cache of another commit is measured anew, and the
-record says which was used).
+keyed by the scene and the reference (whose key holds the image-making sources' digest) and by the digest of
+those sources with the metrics (a cache made by other code is measured anew; the record says whether it was read).
 """
 
 from __future__ import annotations
@@ -32,15 +32,17 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
         progress: a line per setting on stderr while measuring.
 
     Returns:
-        ``{"curves": [Curve], "rows": [row], "cache": path, "cached": bool, "commit": str}``.
+        ``{"curves": [Curve], "rows": [row], "cache": path, "cached": bool, "commit": str}`` (the commit of
+        the process that asks).
     """
+    code = provenance.source_digest(provenance.IMAGE_PACKAGES + ("metrics.py",))
     commit = provenance.commit()
     path = cache_dir() / "curves" / f"curve-{prep.scene.name}-{scene_key(prep)}-ref{ref_spp}.json"
     rows = None
     if path.exists():
         try:
             data = json.loads(path.read_text())
-            if data.get("commit") == commit and data.get("spp") == list(CURVE_SPP):
+            if data.get("code") == code and data.get("spp") == list(CURVE_SPP):
                 rows = data["rows"]
         except (json.JSONDecodeError, KeyError, TypeError):
             print(f"jaxss: warning: {path}: unreadable cached curve; measuring it anew", file=sys.stderr)
@@ -67,7 +69,7 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
                 )
         if progress:
             sys.stderr.write("\n")
-        atomic.write_json(path, {"commit": commit, "spp": list(CURVE_SPP), "rows": rows, **provenance.record()})
+        atomic.write_json(path, {"code": code, "spp": list(CURVE_SPP), "rows": rows, **provenance.record()})
     flagged = [r for r in rows if r.get("status")]
     for r in flagged:  # a curve point whose rays were not all answered exactly is left out, and said so
         print(
