@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,18 @@ from jaxss.render import prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
-from jaxss.study import equal_quality, measured_curves, sweep, timing, update_readme, write_maps, write_report
+from jaxss.study import (
+    FAILED,
+    RayOptions,
+    equal_quality,
+    measured_curves,
+    read_failures,
+    sweep,
+    timing,
+    update_readme,
+    write_maps,
+    write_report,
+)
 from jaxss.trace import status_names
 
 
@@ -269,8 +281,20 @@ def cmd_compare(args) -> int:
 
 def cmd_sweep(args) -> int:
     """``jaxss sweep``: run a study config (resumable)."""
-    results = sweep(args.config, args.out, smoke=args.smoke, progress=not args.quiet)
+    ray = None
+    if args.ray is not None:
+        address = None if args.ray == "local" else args.ray
+        ray = RayOptions(address=address, workers=args.ray_workers, timers=args.ray_timers)
+    results = sweep(args.config, args.out, smoke=args.smoke, progress=not args.quiet, ray=ray)
     print(f"wrote {results}")
+    failed = read_failures(results.parent)
+    if failed:
+        print(
+            f"jaxss: {len(failed)} run(s) failed (listed with their errors in {results.parent / FAILED}); "
+            "the same command tries them again",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 

@@ -78,6 +78,22 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--smoke", action="store_true", help="the config's smoke mode (seconds)")
     w.add_argument("--out", default=None, help="results folder (default out/studies/NAME[-smoke])")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.add_argument(
+        "--ray",
+        nargs="?",
+        const="local",
+        default=None,
+        metavar="ADDRESS",
+        help="run the runs as Ray tasks: on a local Ray instance over every core (no ADDRESS), or on a running "
+        "cluster ('auto' or ray://HOST:PORT); needs the cluster extra",
+    )
+    w.add_argument("--ray-workers", type=_positive_int("--ray-workers"), default=None, help="local Ray: CPUs")
+    w.add_argument(
+        "--ray-timers",
+        type=_positive_int("--ray-timers"),
+        default=1,
+        help="local Ray: timed tasks at once (default 1, so timed runs never share cores; rows record it)",
+    )
     w.set_defaults(func=cmd_sweep)
     rp = sub.add_parser("report", help="figures and a Markdown report (SSIM against time and rays) from sweep rows")
     rp.add_argument("results", help="a results.jsonl written by `jaxss sweep`, or its folder")

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import os
 import platform
+import socket
 import subprocess
 from pathlib import Path
 
@@ -71,6 +73,11 @@ def device() -> str:
 def record() -> dict:
     """``{"device", "jax", "commit", "source_digest"}``: what every record and benchmark line carries."""
     return {"device": device(), "jax": jax.__version__, "commit": commit(), "source_digest": source_digest()}
+
+
+def where() -> dict:
+    """``{"host", "pid", "device"}``: the machine and process that measured a number (rows record who timed them)."""
+    return {"host": socket.gethostname(), "pid": os.getpid(), "device": device()}
 
 
 def banner() -> str:

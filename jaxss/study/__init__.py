@@ -5,10 +5,12 @@ runs (`load_config`, `expand`); `sweep` renders and scores each run against the 
 one JSONL row per run, resumably, then gives every row its `equal_quality` record (equivalent spp and cost
 ratios against the uniform curves, `annotate`) and times the headline pairs again, interleaved (`interleaved`,
 into ``timings.json``); `write_report` draws what accuracy costs in time from the rows alone, and
-`update_readme` regenerates a Markdown file's result blocks from committed result files. This package knows
+`update_readme` regenerates a Markdown file's result blocks from committed result files. A sweep runs in this
+process or as Ray tasks (`RayOptions`: a local instance or a cluster), with the same rows. This package knows
 methods and metrics through their registries; it knows nothing of rays.
 """
 
+from jaxss.study._cluster import TIMER, ClusterError, RayOptions
 from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
 from jaxss.study._curves import CURVE_SPP, measured_curves
 from jaxss.study._equal import (
@@ -25,10 +27,12 @@ from jaxss.study._equal import (
     scene_curves,
     uniform_curve,
 )
+from jaxss.study._execute import execute, scene_state
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import update_readme
 from jaxss.study._report import default_setting, headline_pairs, write_report
+from jaxss.study._retime import time_settings
 from jaxss.study._rows import (
     MATCH_RATIO,
     VARIANT_ORDER,
@@ -38,10 +42,17 @@ from jaxss.study._rows import (
     pareto,
     row_status,
 )
-from jaxss.study._sweep import execute, read_rows, sweep
+from jaxss.study._sweep import FAILED, read_failures, read_rows, sweep
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
+    "FAILED",
+    "TIMER",
+    "ClusterError",
+    "RayOptions",
+    "read_failures",
+    "scene_state",
+    "time_settings",
     "cheapest_match",
     "CURVE_SPP",
     "measured_curves",

@@ -43,7 +43,40 @@ def chosen_rows(rows: list[dict], ratio: float = MATCH_RATIO) -> list[dict]:
     return out
 
 
-def retime(rows: list[dict], out: Path, cache: dict, frames: int, ratio: float = MATCH_RATIO, progress=True) -> Path:
+def time_settings(prep, chosen: list[dict], frames: int, progress=True) -> dict:
+    """Time the settings of `chosen` rows on `prep` interleaved, `frames` frames each, in this process.
+
+    Args:
+        prep: the rows' prepared scene.
+        chosen: rows of one scene (`chosen_rows`).
+        frames: frames per setting.
+        progress: one line on stderr naming the settings.
+
+    Returns:
+        The ``timings.json`` entry: ``{"hashes", "device", "jax", "commit", "source_digest", "timed_on", "frames",
+        "settings": {row hash: Timing record with its "label"}}``.
+    """
+    names = {}
+    for r in chosen:
+        name = label(r["run"])
+        names[name if name not in names else f"{name} [{r['hash'][:8]}]"] = r
+    if progress:
+        where = f"{prep.scene.name} {prep.width}x{prep.height}"
+        sys.stderr.write(f"retiming {where}, interleaved x{frames}: {', '.join(names)}\n")
+    fns = {n: method_frames(prep, r["run"]["method"], **run_params(r["run"])) for n, r in names.items()}
+    times = interleaved(fns, frames)
+    return {
+        "hashes": [r["hash"] for r in chosen],
+        **provenance.record(),
+        "timed_on": provenance.where(),
+        "frames": frames,
+        "settings": {r["hash"]: {**times[n].record(), "label": n} for n, r in names.items()},
+    }
+
+
+def retime(
+    rows: list[dict], out: Path, cache: dict, frames: int, ratio: float = MATCH_RATIO, progress=True, timer=None
+) -> Path:
     """Time each scene's headline settings interleaved, `frames` frames each, into ``<out>/timings.json``.
 
     A scene's entry is kept when its chosen settings and the code's commit are those it was timed with.
@@ -55,10 +88,12 @@ def retime(rows: list[dict], out: Path, cache: dict, frames: int, ratio: float =
         frames: frames per setting.
         ratio: the matching rule's factor.
         progress: one line per scene on stderr.
+        timer: ``timer(jobs) -> entries``, where each job is ``(scene key (scene, W, H, ref_spp), chosen rows)``
+            and each entry is `time_settings`'s; it may time the jobs elsewhere (Ray workers). None: here, one
+            scene after another.
 
     Returns:
-        The path of ``timings.json``: ``{"<scene> <W>x<H>": {"hashes", "commit", "device", "jax", "frames",
-        "settings": {row hash: Timing record with its "label"}}}``.
+        The path of ``timings.json``: ``{"<scene> <W>x<H>": entry}`` with the entries of `time_settings`.
     """
     path = Path(out) / TIMINGS
     try:
@@ -70,35 +105,28 @@ def retime(rows: list[dict], out: Path, cache: dict, frames: int, ratio: float =
         run = r["run"]
         groups.setdefault((run["scene"], run["width"], run["height"], run["ref_spp"]), []).append(r)
     prov = provenance.record()
-    for (scene, w, h, ref_spp), rs in groups.items():
+    jobs = []
+    for key, rs in groups.items():
         chosen = chosen_rows(rs, ratio)
-        key = f"{scene} {w}x{h}"
-        hashes = [r["hash"] for r in chosen]
-        prev = data.get(key, {})
-        if prev.get("hashes") == hashes and prev.get("commit") == prov["commit"]:
+        name = f"{key[0]} {key[1]}x{key[2]}"
+        prev = data.get(name, {})
+        if prev.get("hashes") == [r["hash"] for r in chosen] and prev.get("commit") == prov["commit"]:
             continue
         if not chosen:
-            data[key] = {"hashes": [], **prov, "frames": frames, "settings": {}}
-            data[key]["note"] = "no target grid has both a matching SAS setting and a matching uniform one"
+            data[name] = {"hashes": [], **prov, "frames": frames, "settings": {}}
+            data[name]["note"] = "no target grid has both a matching SAS setting and a matching uniform one"
             atomic.write_json(path, data)
             continue
-        if cache.get("key") != (scene, w, h, ref_spp):
-            cache.clear()
-            cache.update(key=(scene, w, h, ref_spp), prep=prepare(get_scene(scene), w, h))
-        prep = cache["prep"]
-        names = {}
-        for r in chosen:
-            name = label(r["run"])
-            names[name if name not in names else f"{name} [{r['hash'][:8]}]"] = r
-        if progress:
-            sys.stderr.write(f"retiming {key}, interleaved x{frames}: {', '.join(names)}\n")
-        fns = {n: method_frames(prep, r["run"]["method"], **run_params(r["run"])) for n, r in names.items()}
-        times = interleaved(fns, frames)
-        data[key] = {
-            "hashes": hashes,
-            **prov,
-            "frames": frames,
-            "settings": {r["hash"]: {**times[n].record(), "label": n} for n, r in names.items()},
-        }
+        jobs.append((key, chosen))
+
+    def here(jobs):
+        for (scene, w, h, ref_spp), chosen in jobs:
+            if cache.get("key") != (scene, w, h, ref_spp):
+                cache.clear()
+                cache.update(key=(scene, w, h, ref_spp), prep=prepare(get_scene(scene), w, h))
+            yield time_settings(cache["prep"], chosen, frames, progress)
+
+    for (key, _), entry in zip(jobs, (timer or here)(jobs), strict=True):
+        data[f"{key[0]} {key[1]}x{key[2]}"] = entry
         atomic.write_json(path, data)
     return path

@@ -1,9 +1,10 @@
 """Sweeps: every run of a study rendered, scored and written as one JSONL row.
 
-`sweep` renders each run of `jaxss.study.expand`, scores it against the
-scene's cached reference and appends a row. Rows are keyed by a hash of the run, so an interrupted sweep
+`sweep` renders each run of `jaxss.study.expand` (`jaxss.study.execute`), here or as Ray tasks
+(`jaxss.study.RayOptions`), and appends its row. Rows are keyed by a hash of the run, so an interrupted sweep
 resumes where it stopped; the results file is rewritten atomically after each row, so a row is there whole
-or not at all. A results file whose lines are corrupt or cut off is reported, its good rows kept.
+or not at all. A results file whose lines are corrupt or cut off is reported, its good rows kept. Runs that
+fail on Ray (twice) are kept in ``failed.json`` beside the rows, and tried again by a resumed sweep.
 
 This module knows methods and metrics through their registries; it knows nothing of rays.
 """
@@ -11,25 +12,19 @@ This module knows methods and metrics through their registries; it knows nothing
 from __future__ import annotations
 
 import hashlib
+import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
-from jaxss import metrics
 from jaxss.io import atomic, provenance
-from jaxss.render import prepare, to_uint8
-from jaxss.sampling import get_method, reference, render_method
-from jaxss.sampling.sas import SampleCache, SASConfig
-from jaxss.scene import get_scene
+from jaxss.study._cluster import RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
+from jaxss.study._execute import execute
 from jaxss.study._jsonl import _write_rows, read_rows, row_status_names
-from jaxss.study._maps import write_maps
-from jaxss.study._retime import retime, run_params
-from jaxss.study._timing import FRAMES, timing
-from jaxss.trace import status_names
+from jaxss.study._retime import retime
+from jaxss.study._timing import FRAMES
 
 
 def _progress(done, total, t0, first_done):
@@ -45,92 +40,67 @@ def _progress(done, total, t0, first_done):
     sys.stderr.flush()
 
 
-def _timing_record(seconds) -> dict | None:
-    return timing(seconds, f"sweep: {len(seconds)} frame(s) after a warm-up, alone").record() if seconds else None
+class _Book:
+    """The driver's record of a sweep: rows and failures, each written atomically as it arrives."""
+
+    def __init__(self, out: Path, rows: list[dict], total: int, config_hash: str, progress: bool):
+        self.out, self.rows, self.total, self.config_hash, self.progress = out, rows, total, config_hash, progress
+        self.results = out / "results.jsonl"
+        self.failed = read_failures(out)
+        self.t0, self.first = time.perf_counter(), len(rows)
+        if progress:
+            _progress(len(rows), total, self.t0, self.first)
+
+    def add(self, row: dict):
+        """A finished run's row: kept, warned about when its status has a bit set, and written."""
+        row["config_hash"] = self.config_hash
+        self.rows.append(row)
+        bad = row_status_names(row)
+        if bad:
+            what = f"run {row['hash']} ({row['run']['scene']}, {row['run']['method']})"
+            sys.stderr.write(f"\njaxss: warning: {what}: rays not answered exactly: {', '.join(bad)}\n")
+        _write_rows(self.results, self.rows)
+        if self.failed.pop(row["hash"], None) is not None:
+            self._write_failures()
+        if self.progress:
+            _progress(len(self.rows), self.total, self.t0, self.first)
+
+    def fail(self, run: dict, error: str, attempts: int, where: dict | None):
+        """A run that failed its last try: recorded in ``failed.json`` (a resumed sweep tries it again)."""
+        h = run_hash(run)
+        self.failed[h] = {"run": run, "error": error, "attempts": attempts, "where": where}
+        self._write_failures()
+        sys.stderr.write(f"\njaxss: warning: run {h} ({run['scene']}, {run['method']}) failed {attempts}x: {error}\n")
+
+    def _write_failures(self):
+        path = self.out / FAILED
+        if self.failed:
+            atomic.write_json(path, self.failed)
+        elif path.exists():
+            path.unlink()
 
 
-def execute(run: dict, out_dir: Path, cache: dict) -> dict:
-    """Render and score one run; returns its row (without the bookkeeping fields).
+FAILED = "failed.json"
 
-    Args:
-        run: one run of `expand`.
-        out_dir: the study's output folder (images, maps and references go beneath it).
-        cache: kept between calls: the prepared scene, its reference and sample caches (one scene at a time).
 
-    Times always come from the real run (its median frame after a warm-up). For SAS, the quality numbers come
-    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene), and the
-    row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
-    """
-    key = (run["scene"], run["width"], run["height"], run["ref_spp"])
-    if cache.get("key") != key:
-        cache.clear()  # one scene at a time in memory
-        prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
-        ref = reference(prep, spp=run["ref_spp"])
-        ref_png = out_dir / "references" / f"{run['scene']}_{run['width']}x{run['height']}.png"
-        if not ref_png.exists():
-            atomic.write_png(ref_png, to_uint8(ref.image))
-        cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
-    prep, ref = cache["prep"], cache["ref"]
-    method = get_method(run["method"])
-    params = run_params(run)
-    res = render_method(prep, run["method"], repeats=run["repeats"], **params)
-    image, extra = res.image, {}
-    if run["method"] == "sas":
-        p = method.parse(params)
-        seed = p["seed"] if p["jitter"] else 0  # without jitter the seed moves no sample: one cache serves all
-        key = ("samples", p["jitter"], seed)
-        if key not in cache:
-            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed))
-        samples = cache[key]
-        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
-        image = cached.image
-        same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
-        if not same:  # the quality numbers would not be the real run's: never a silent mismatch
-            raise RuntimeError(
-                f"run {run_hash(run)} ({run['scene']}, sas {params}): the sample cache's image differs from the real "
-                "run's; its quality numbers cannot stand for the run"
-            )
-        extra = {
-            "quality_from": "sample_cache",
-            "cache_equals_run": same,
-            "cache_build_seconds": samples.build_seconds,
-            "cache_status": status_names(samples.status),
-        }
-    sc = metrics.score(image, ref.image, ref.obj)
-    img = out_dir / "images" / f"{run_hash(run)}.png"
-    atomic.write_png(img, to_uint8(image))
-    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if run["method"] == "sas" else []
-    return {
-        "compile_seconds": res.compile_seconds,
-        "run_seconds": res.run_seconds,
-        "run_seconds_all": res.run_seconds_all,
-        "timing": _timing_record(res.run_seconds_all),
-        "lanes": res.extra.get("lanes"),
-        "stage_seconds": res.stage_seconds,
-        "rays_per_pixel": res.rays_per_pixel,
-        "rays": res.rays,
-        "flagged_fraction": res.extra.get("flagged_fraction"),
-        "dropped_branches": res.extra.get("dropped_branches"),
-        "dropped_weight_per_ray": res.extra.get("dropped_weight_per_ray"),
-        "ssim": sc["ssim"],
-        "psnr": sc["psnr"],
-        "psnr_capped": sc["psnr_capped"],
-        "ssim_edges": sc["ssim_edges"],
-        "psnr_edges": sc["psnr_edges"],
-        "flip": sc["flip"],
-        "ssim_settings": sc["ssim_settings"],
-        "image": str(img.relative_to(out_dir)),
-        "maps": maps,
-        "reference_image": str(cache["ref_png"].relative_to(out_dir)),
-        "status": status_names(res.status),
-        "reference_status": None if ref.status is None else status_names(ref.status),
-        "density_mean": float(np.mean(res.density)),
-        **extra,
-    }
+def read_failures(out) -> dict:
+    """The runs of study folder `out` that failed their last try: ``{hash: {"run", "error", "attempts", "where"}}``."""
+    path = Path(out) / FAILED
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except json.JSONDecodeError as exc:
+        sys.stderr.write(f"{path}: unreadable ({exc}); its runs are tried again\n")
+        return {}
 
 
 def sweep(
-    config_path, out_dir=None, smoke: bool = False, progress: bool = True, scenes=None, retime_frames: int = FRAMES
+    config_path,
+    out_dir=None,
+    smoke: bool = False,
+    progress: bool = True,
+    scenes=None,
+    retime_frames: int = FRAMES,
+    ray: RayOptions | None = None,
 ) -> Path:
     """Run every run of a study that has no row yet in ``<out_dir>/results.jsonl``, then retime the headlines.
 
@@ -146,12 +116,15 @@ def sweep(
         progress: show a progress bar with the time left on stderr.
         scenes: scene names that replace the study's.
         retime_frames: frames per setting in the interleaved retiming (0: none).
+        ray: run on Ray (`jaxss.study.RayOptions`: a local instance or a cluster) instead of in this process.
+            Runs that fail there twice are recorded in ``failed.json`` and left for a resumed sweep.
 
     Returns:
         The path of the results file.
 
     Raises:
         ConfigError: an invalid config or scene name.
+        ClusterError: `ray` is asked for and Ray is missing, or the cluster cannot time runs.
     """
     cfg = load_config(config_path)
     if scenes:
@@ -166,23 +139,23 @@ def sweep(
     todo = [r for r in runs if run_hash(r) not in done]
     if problems:  # rewrite without the broken lines, keeping every good row
         _write_rows(results, rows)
-    cache: dict = {}
-    t0 = time.perf_counter()
-    first = len(runs) - len(todo)
     config_hash = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()[:16]
-    if progress:
-        _progress(first, len(runs), t0, first)
+    book = _Book(out, rows, len(runs), config_hash, progress)
+    cache: dict = {}
+    if ray is not None:
+        with ray_session(ray) as session:
+            session.run(todo, out, book)
+            annotate(rows)
+            _write_rows(results, rows)
+            if progress:
+                sys.stderr.write("\n")
+            if retime_frames:
+                session.retime(rows, out, retime_frames, progress=progress)
+        return results
     for run in todo:
-        row = {"hash": run_hash(run), "config_hash": config_hash, "run": run, **provenance.record()}
+        row = {"hash": run_hash(run), "run": run, **provenance.record()}
         row.update(execute(run, out, cache))
-        rows.append(row)
-        bad = row_status_names(row)
-        if bad:
-            what = f"run {row['hash']} ({run['scene']}, {run['method']})"
-            sys.stderr.write(f"\njaxss: warning: {what}: rays not answered exactly: {', '.join(bad)}\n")
-        _write_rows(results, rows)
-        if progress:
-            _progress(len(rows), len(runs), t0, first)
+        book.add(row)
     if progress:
         sys.stderr.write("\n")
     annotate(rows)

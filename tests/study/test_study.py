@@ -339,7 +339,7 @@ def test_run_hashes_and_reference_keys_change_with_the_image_making_code(monkeyp
 
 
 def test_a_sample_cache_that_differs_from_its_real_run_stops_the_sweep(tmp_path, monkeypatch):
-    import jaxss.study._sweep as sw
+    import jaxss.study._execute as sw
 
     class Wrong(sw.SampleCache):
         def render(self, *a, **k):

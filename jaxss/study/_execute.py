@@ -1,0 +1,127 @@
+"""One run of a study: rendered, scored against its scene's reference, its images written; returns its row.
+
+`execute` is what a sweep does per run, in this process (`jaxss.study.sweep`) or in a Ray worker
+(`jaxss.study.RayOptions`); `scene_state` keeps one prepared scene and its reference between runs.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from jaxss import metrics
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare, to_uint8
+from jaxss.sampling import get_method, reference, render_method
+from jaxss.sampling.sas import SampleCache, SASConfig
+from jaxss.scene import get_scene
+from jaxss.study._config import run_hash
+from jaxss.study._maps import write_maps
+from jaxss.study._retime import run_params
+from jaxss.study._timing import timing
+from jaxss.trace import status_names
+
+
+def _timing_record(seconds) -> dict | None:
+    return timing(seconds, f"sweep: {len(seconds)} frame(s) after a warm-up, alone").record() if seconds else None
+
+
+def scene_key(run: dict) -> tuple:
+    """What runs that share a prepared scene and a reference have in common: (scene, width, height, ref_spp)."""
+    return (run["scene"], run["width"], run["height"], run["ref_spp"])
+
+
+def scene_state(run: dict, out_dir: Path, cache: dict, ref=None) -> None:
+    """Make `cache` hold the prepared scene and reference of `run`'s scene (one scene at a time in memory).
+
+    Args:
+        run: one run of `expand`.
+        out_dir: the study's output folder (the reference PNG goes to ``references/``).
+        cache: the sweep's cache, filled in place (kept when it already holds this scene).
+        ref: the scene's `Reference` when it was rendered elsewhere (by another process); None renders or reads it.
+    """
+    key = scene_key(run)
+    if cache.get("key") == key:
+        return
+    cache.clear()
+    prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
+    ref = reference(prep, spp=run["ref_spp"]) if ref is None else ref
+    ref_png = Path(out_dir) / "references" / f"{run['scene']}_{run['width']}x{run['height']}.png"
+    if not ref_png.exists():
+        atomic.write_png(ref_png, to_uint8(ref.image))
+    cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
+
+
+def execute(run: dict, out_dir: Path, cache: dict) -> dict:
+    """Render and score one run; returns its row (without the bookkeeping fields).
+
+    Args:
+        run: one run of `expand`.
+        out_dir: the study's output folder (images, maps and references go beneath it).
+        cache: kept between calls: the prepared scene, its reference and sample caches (one scene at a time).
+
+    Times always come from the real run (its median frame after a warm-up); ``timed_on`` names the host, process
+    and device that timed it. For SAS, the quality numbers come
+    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene), and the
+    row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
+    """
+    scene_state(run, out_dir, cache)
+    prep, ref = cache["prep"], cache["ref"]
+    method = get_method(run["method"])
+    params = run_params(run)
+    res = render_method(prep, run["method"], repeats=run["repeats"], **params)
+    image, extra = res.image, {}
+    if run["method"] == "sas":
+        p = method.parse(params)
+        seed = p["seed"] if p["jitter"] else 0  # without jitter the seed moves no sample: one cache serves all
+        key = ("samples", p["jitter"], seed)
+        if key not in cache:
+            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed))
+        samples = cache[key]
+        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
+        image = cached.image
+        same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
+        if not same:  # the quality numbers would not be the real run's: never a silent mismatch
+            raise RuntimeError(
+                f"run {run_hash(run)} ({run['scene']}, sas {params}): the sample cache's image differs from the real "
+                "run's; its quality numbers cannot stand for the run"
+            )
+        extra = {
+            "quality_from": "sample_cache",
+            "cache_equals_run": same,
+            "cache_build_seconds": samples.build_seconds,
+            "cache_status": status_names(samples.status),
+        }
+    sc = metrics.score(image, ref.image, ref.obj)
+    img = out_dir / "images" / f"{run_hash(run)}.png"
+    atomic.write_png(img, to_uint8(image))
+    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if run["method"] == "sas" else []
+    return {
+        "compile_seconds": res.compile_seconds,
+        "run_seconds": res.run_seconds,
+        "run_seconds_all": res.run_seconds_all,
+        "timing": _timing_record(res.run_seconds_all),
+        "lanes": res.extra.get("lanes"),
+        "stage_seconds": res.stage_seconds,
+        "rays_per_pixel": res.rays_per_pixel,
+        "rays": res.rays,
+        "flagged_fraction": res.extra.get("flagged_fraction"),
+        "dropped_branches": res.extra.get("dropped_branches"),
+        "dropped_weight_per_ray": res.extra.get("dropped_weight_per_ray"),
+        "ssim": sc["ssim"],
+        "psnr": sc["psnr"],
+        "psnr_capped": sc["psnr_capped"],
+        "ssim_edges": sc["ssim_edges"],
+        "psnr_edges": sc["psnr_edges"],
+        "flip": sc["flip"],
+        "ssim_settings": sc["ssim_settings"],
+        "image": str(img.relative_to(out_dir)),
+        "maps": maps,
+        "reference_image": str(cache["ref_png"].relative_to(out_dir)),
+        "status": status_names(res.status),
+        "reference_status": None if ref.status is None else status_names(ref.status),
+        "density_mean": float(np.mean(res.density)),
+        "timed_on": provenance.where(),
+        **extra,
+    }
