@@ -28,6 +28,7 @@ from jaxss.study._equal import (
     uniform_curve,
 )
 from jaxss.study._execute import execute, scene_state
+from jaxss.study._jsonl import FAILED, read_failures
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import update_readme
@@ -42,7 +43,7 @@ from jaxss.study._rows import (
     pareto,
     row_status,
 )
-from jaxss.study._sweep import FAILED, read_failures, read_rows, sweep
+from jaxss.study._sweep import read_rows, sweep
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [

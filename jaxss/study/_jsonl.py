@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 from jaxss.io import atomic
@@ -63,3 +64,16 @@ def row_status_names(row: dict) -> list[str]:
     out += [f"reference: {n}" for n in names(row.get("reference_status"))]
     out += [f"sample cache: {n}" for n in names(row.get("cache_status"))]
     return out
+
+
+FAILED = "failed.json"
+
+
+def read_failures(out) -> dict:
+    """The runs of study folder `out` that failed their last try: ``{hash: {"run", "error", "attempts", "where"}}``."""
+    path = Path(out) / FAILED
+    try:
+        return json.loads(path.read_text()) if path.exists() else {}
+    except json.JSONDecodeError as exc:
+        sys.stderr.write(f"{path}: unreadable ({exc}); its runs are tried again\n")
+        return {}

@@ -18,6 +18,7 @@ from pathlib import Path
 from jaxss.io import atomic
 from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import TARGET_SPP, annotate, headline
+from jaxss.study._jsonl import FAILED, read_failures
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
 from jaxss.study._rows import (
@@ -285,6 +286,10 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     ]
     if problems:
         lines += ["Skipped while reading:", ""] + [f"- {p}" for p in problems] + [""]
+    failed = read_failures(base)
+    if failed:
+        lines += [f"**{len(failed)} runs failed and have no row** (`{FAILED}`; a resumed sweep tries them again):", ""]
+        lines += [f"- {f['run']['scene']}, {label(f['run'])}: {f['error']}" for f in failed.values()] + [""]
     if bad:
         lines += [
             "Runs whose status reports rays not answered exactly (their numbers may be wrong; they are left out of "

@@ -12,7 +12,6 @@ This module knows methods and metrics through their registries; it knows nothing
 from __future__ import annotations
 
 import hashlib
-import json
 import sys
 import time
 from pathlib import Path
@@ -22,7 +21,7 @@ from jaxss.study._cluster import RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
 from jaxss.study._execute import execute
-from jaxss.study._jsonl import _write_rows, read_rows, row_status_names
+from jaxss.study._jsonl import FAILED, _write_rows, read_failures, read_rows, row_status_names
 from jaxss.study._retime import retime
 from jaxss.study._timing import FRAMES
 
@@ -78,19 +77,6 @@ class _Book:
             atomic.write_json(path, self.failed)
         elif path.exists():
             path.unlink()
-
-
-FAILED = "failed.json"
-
-
-def read_failures(out) -> dict:
-    """The runs of study folder `out` that failed their last try: ``{hash: {"run", "error", "attempts", "where"}}``."""
-    path = Path(out) / FAILED
-    try:
-        return json.loads(path.read_text()) if path.exists() else {}
-    except json.JSONDecodeError as exc:
-        sys.stderr.write(f"{path}: unreadable ({exc}); its runs are tried again\n")
-        return {}
 
 
 def sweep(

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from jaxss.cli import main
-from jaxss.study import FAILED, TIMER, RayOptions, read_failures, read_rows, sweep
+from jaxss.study import FAILED, TIMER, RayOptions, read_failures, read_rows, sweep, write_report
 
 # Ray starts its processes with subprocess (fork, then exec at once), which JAX's fork warning flags
 pytestmark = pytest.mark.filterwarnings("ignore:os.fork:RuntimeWarning")
@@ -44,6 +44,7 @@ def test_a_ray_sweep_gives_the_serial_rows_and_a_dead_worker_loses_nothing(tmp_p
         failed = read_failures(out)
         assert set(failed) == {twice} and failed[twice]["attempts"] == 2
         assert "worker died" in failed[twice]["error"] and failed[twice]["run"] == rows[twice]["run"]
+        assert "**1 runs failed and have no row**" in write_report(out).read_text()  # and the report says so
         # the resumed sweep runs only the failed run, and clears the record of its failure
         before = {h: r["run_seconds"] for h, r in got.items()}
         results = sweep(PAPER, out, smoke=True, progress=False, retime_frames=0, ray=RayOptions())
