@@ -2,22 +2,43 @@
 
 `prepare` compiles a host scene for one camera and resolution (device tables, BVH, screen tiles); `shade`
 turns closest hits into radiance with only the effects the scene calls for; `render_samples` turns sub-pixel
-sample positions into an image, its ray counts and times, as the one result type `RenderResult`. This
+sample positions into an image, its ray counts and times, as the one result type `RenderResult`. Given a device
+mesh (`block_mesh`), `prepare` shards every frame's ray blocks over it, with the one-device image. This
 package knows nothing of sampling patterns or metrics.
 """
 
 from jaxss.render._color import display, to_uint8
 from jaxss.render._compile import DeviceScene, HostScene, compile_scene
+from jaxss.render._devices import (
+    AXIS,
+    UNIT_BLOCKS,
+    active,
+    block_mesh,
+    camera_units,
+    computed_blocks,
+    first,
+    local,
+    over_units,
+    pad_rows,
+    pad_units,
+    replicate,
+    shard,
+    shards,
+    units,
+)
 from jaxss.render._effects import Effects, derive_effects
 from jaxss.render._prepare import Prepared, bin_camera, prepare
 from jaxss.render._result import RAY_KINDS, RenderResult
 from jaxss.render._samples import (
     SampleFrames,
+    pixel_sums,
     render_samples,
     sample_frames,
+    shade_blocks,
     shade_camera_blocks,
     time_runs,
     trace_blocks,
+    trace_units,
 )
 from jaxss.render._shading import (
     Features,
@@ -30,6 +51,21 @@ from jaxss.render._shading import (
 from jaxss.render._surface import ShadowRays, shadow_rays
 
 __all__ = [
+    "AXIS",
+    "UNIT_BLOCKS",
+    "active",
+    "block_mesh",
+    "camera_units",
+    "computed_blocks",
+    "first",
+    "local",
+    "over_units",
+    "pad_rows",
+    "pad_units",
+    "replicate",
+    "shard",
+    "shards",
+    "units",
     "RAY_KINDS",
     "DeviceScene",
     "Effects",
@@ -55,5 +91,8 @@ __all__ = [
     "shadow_rays",
     "time_runs",
     "to_uint8",
+    "pixel_sums",
+    "shade_blocks",
     "trace_blocks",
+    "trace_units",
 ]

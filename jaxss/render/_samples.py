@@ -17,11 +17,13 @@ import numpy as np
 
 from jaxss.render._color import display
 from jaxss.render._compile import DeviceScene
+from jaxss.render._devices import active, camera_units, computed_blocks, local, over_units
 from jaxss.render._effects import Effects
 from jaxss.render._prepare import Prepared, bin_camera
 from jaxss.render._result import RAY_KINDS, RenderResult
 from jaxss.render._shading import ShadeConfig, shade
 from jaxss.trace import (
+    RAYS_PER_BLOCK,
     CameraFrame,
     CameraTiles,
     camera_closest_hit,
@@ -62,7 +64,62 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, config
     return shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
 
 
-@partial(jax.jit, static_argnames=("effects", "config", "n_pixels"))
+@partial(jax.jit, static_argnames=("effects", "config"))
+def shade_blocks(dev, tiles, frame, xy, block_tile, pixel, *, effects: Effects, config: ShadeConfig):
+    """The per-block program of `trace_blocks`: camera rays shaded, before any per-pixel sum.
+
+    Args:
+        dev, tiles, frame, xy, block_tile: as for `shade_camera_blocks` (xy [B, 64, 2], block_tile [B]).
+        pixel: [B, 64] the pixel of each sample, -1 outside the image (those rays spawn nothing).
+        effects, config: static, as for `shade_camera_blocks`.
+
+    Returns:
+        (rgb [B * 64, 3] linear, status [B * 64], `RayCounts` over the blocks).
+    """
+    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
+    return res.rgb, res.status, res.counts
+
+
+@partial(jax.jit, static_argnames=("n_pixels",))
+def pixel_sums(rgb, status, counts, pixel, *, n_pixels: int):
+    """The per-pixel program of `trace_blocks`: the samples of `shade_blocks` summed per pixel.
+
+    Args:
+        rgb, status, counts: `shade_blocks`'s outputs.
+        pixel: [B, 64] the pixel of each sample, -1 for samples neither summed nor counted.
+        n_pixels: static W * H.
+
+    Returns:
+        (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], `RayCounts` with the camera rays counted,
+        OR of `Status` bits).
+    """
+    pix = pixel.reshape(-1)
+    keep = pix >= 0
+    idx = jnp.where(keep, pix, n_pixels)
+    sums = jnp.zeros((n_pixels + 1, 3), rgb.dtype).at[idx].add(rgb)[:n_pixels]
+    n_samples = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
+    rays = counts._replace(primary=jnp.sum(keep, dtype=jnp.int32))
+    return sums, n_samples, rays, status_or(jnp.where(keep, status, 0))
+
+
+def trace_units(dev, tiles, frame, work: list, pixel, *, effects, config, n_pixels: int, mesh=None):
+    """Shade work units of camera samples on their devices (`shade_blocks`), then sum them per pixel.
+
+    Args:
+        dev, tiles, frame: the scene data and camera, replicated on `mesh`.
+        work: the units of (xy, block_tile, pixel) blocks (`jaxss.render.units`).
+        pixel: all the units' pixel ids in block order [B, 64], on the first device.
+        effects, config: static, as for `shade_camera_blocks`.
+        n_pixels: static W * H.
+        mesh: the device mesh the units lie on; None: one device.
+
+    Returns:
+        As `trace_blocks`, on the first device; the same bits on any number of devices (`over_units`).
+    """
+    rgb, status, counts = over_units(shade_blocks, mesh, (dev, tiles, frame), work, effects=effects, config=config)
+    return pixel_sums(rgb, status, counts, pixel, n_pixels=n_pixels)
+
+
 def trace_blocks(
     dev: DeviceScene,
     tiles: CameraTiles,
@@ -75,7 +132,7 @@ def trace_blocks(
     config: ShadeConfig,
     n_pixels: int,
 ):
-    """Shade blocks of camera samples and sum them per pixel.
+    """Shade blocks of camera samples and sum them per pixel, on one device: `shade_blocks`, then `pixel_sums`.
 
     Args:
         dev, tiles, frame, xy, block_tile: as for `shade_camera_blocks` (xy [B, 64, 2], block_tile [B]).
@@ -87,17 +144,8 @@ def trace_blocks(
     Returns:
         (sums [n_pixels, 3] of linear RGB, sample counts [n_pixels], `RayCounts`, OR of `Status` bits).
     """
-    # clamped positions outside the image get no secondary or shadow rays
-    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
-    pix = pixel.reshape(-1)
-    keep = pix >= 0
-    idx = jnp.where(keep, pix, n_pixels)
-    sums = jnp.zeros((n_pixels + 1, 3), res.rgb.dtype).at[idx].add(res.rgb)[:n_pixels]
-    counts = jnp.zeros((n_pixels + 1,), jnp.int32).at[idx].add(1)[:n_pixels]
-    n_valid = jnp.sum(keep, dtype=jnp.int32)
-    rays = res.counts._replace(primary=n_valid)
-    status = status_or(jnp.where(keep, res.status, 0))
-    return sums, counts, rays, status
+    rgb, status, counts = shade_blocks(dev, tiles, frame, xy, block_tile, pixel, effects=effects, config=config)
+    return pixel_sums(rgb, status, counts, pixel, n_pixels=n_pixels)
 
 
 def time_runs(fn, repeats: int):
@@ -159,19 +207,28 @@ class SampleFrames:
             if nr < chunk:
                 which = np.tile(np.arange(chunk), bt.shape[0] // chunk)
                 pix = np.where((which < nr)[:, None], pix, -1)
-            return xy, bt, pix
+            return camera_units(xy, bt, pix, prep.unit_blocks, prep.mesh)  # work units on the devices
 
         self.group = group
-        self.kw = dict(effects=prep.effects, config=config, n_pixels=w * h)
+        self.kw = dict(effects=prep.effects, config=config, n_pixels=w * h, mesh=prep.mesh)
         # Sample positions are inputs, prepared outside the timed frame; beyond 64 spp they are made on the fly
         # (references), which bounds memory.
-        self.cached = {i0: tuple(jnp.asarray(a) for a in group(i0)) for i0 in self.starts} if s <= 64 else None
+        self.cached = {i0: group(i0) for i0 in self.starts} if s <= 64 else None
         self.frames = 0
         t0 = time.perf_counter()
-        xy0, bt0, pix0 = group(0)
-        trace_blocks.lower(prep.dev, prep.tiles, prep.frame, xy0, bt0, pix0, **self.kw).compile()
+        work0, pix0 = group(0)
+        one = work0[0][1]  # every unit has this shape, on every device
+        rep = (prep.dev, prep.tiles, prep.frame)
+        rep = rep if active(prep.mesh) is None else local(rep, 0, prep.mesh)
+        sk = dict(effects=prep.effects, config=config)
+        shade_blocks.lower(*rep, *one, **sk).compile()
+        shaded = jax.eval_shape(partial(shade_blocks, **sk), *rep, *one)
+        nu = len(work0)  # the per-pixel program sees every unit's outputs at once
+        grow = lambda x: jax.ShapeDtypeStruct((x.shape[0] * nu,) + x.shape[1:] if x.shape else (), x.dtype)  # noqa: E731
+        pixel_sums.lower(*jax.tree.map(grow, shaded), pix0, n_pixels=w * h).compile()
         self.compile_seconds = time.perf_counter() - t0
-        self.lanes = int(np.prod(xy0.shape[:2])) * len(self.starts)  # camera lanes per frame, padding included
+        # camera lanes per frame, padding included (padding-only units are not computed)
+        self.lanes = computed_blocks(work0) * RAYS_PER_BLOCK * len(self.starts)
         self.bin_seconds: list[float] = []
 
     def frame(self):
@@ -181,8 +238,8 @@ class SampleFrames:
         self.bin_seconds.append(time.perf_counter() - t)
         outs = []
         for i0 in self.starts:
-            xy, bt, pix = self.cached[i0] if self.cached is not None else self.group(i0)
-            outs.append(trace_blocks(p.dev, p.tiles, p.frame, xy, bt, pix, **self.kw))
+            work, pix = self.cached[i0] if self.cached is not None else self.group(i0)
+            outs.append(trace_units(p.dev, p.tiles, p.frame, work, pix, **self.kw))
             if self.progress is not None and self.frames == 0:
                 jax.block_until_ready(outs[-1])
                 self.progress(min(i0 + self.chunk, self.n_samples), self.n_samples)

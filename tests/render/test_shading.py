@@ -172,7 +172,7 @@ def test_effects_follow_the_materials_and_lights():
 
 def test_shading_is_jit_stable_across_scenes_with_the_same_effects():
     """A different scene with the same effects and sizes reuses the compiled shading program."""
-    from jaxss.render import ShadeConfig, prepare, trace_blocks
+    from jaxss.render import ShadeConfig, prepare, shade_blocks, trace_blocks
     from jaxss.trace import image_blocks
 
     l1 = [Light("point", position=(0, 3, 0), shadows=True)]
@@ -184,9 +184,9 @@ def test_shading_is_jit_stable_across_scenes_with_the_same_effects():
     kw = dict(config=ShadeConfig(), n_pixels=256)
     p1, p2 = prepare(s1, 16, 16), prepare(s2, 16, 16)
     out1 = trace_blocks(p1.dev, p1.tiles, p1.frame, *args, effects=p1.effects, **kw)
-    size = trace_blocks._cache_size()
+    size = shade_blocks._cache_size()
     out2 = trace_blocks(p2.dev, p2.tiles, p2.frame, *args, effects=p2.effects, **kw)
-    assert trace_blocks._cache_size() == size
+    assert shade_blocks._cache_size() == size
     assert not np.allclose(np.asarray(out1[0]), np.asarray(out2[0]))
     jax.block_until_ready(out2)
 

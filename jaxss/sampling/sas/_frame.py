@@ -229,7 +229,7 @@ def render_sas(
             "refine_iterations": out.refine_iterations,
             "refine_lanes": out.refine_lanes,
             "lanes": {
-                "pass1": pass1_lanes(w, h),
+                "pass1": pass1_lanes(prep),
                 "refinement": out.refine_lanes,
                 "shadow_tests": out.work[0],
                 "bvh_slots": out.work[1],

@@ -11,9 +11,17 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Bool, Float, Int
 
-from jaxss.render import Prepared, display, shade_camera_blocks
+from jaxss.render import (
+    UNIT_BLOCKS,
+    Prepared,
+    camera_units,
+    computed_blocks,
+    display,
+    over_units,
+    shade_camera_blocks,
+)
 from jaxss.sampling.sas._config import SASConfig
-from jaxss.trace import image_blocks, real_dtype, status_or
+from jaxss.trace import RAYS_PER_BLOCK, image_blocks, real_dtype, status_or
 
 
 class Pass1(NamedTuple):
@@ -33,10 +41,20 @@ class Pass1(NamedTuple):
     work: Float[Array, " 2"] | None = None  # shadow-bundle ray-triangle tests, BVH query slots (float32 sums)
 
 
-@partial(jax.jit, static_argnames=("effects", "config", "width", "height"))
-def _pass1(dev, tiles, frame, xy, block_tile, pixel, *, effects, config, width, height):
+@partial(jax.jit, static_argnames=("effects", "config"))
+def _centre_shade(dev, tiles, frame, xy, block_tile, pixel, *, effects, config):
+    """The per-block program of pass 1: the centre rays shaded (on one device, or each device's share)."""
+    return shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
+
+
+@partial(jax.jit, static_argnames=("width", "height"))
+def _images(res, pixel, *, width, height):
+    return _record(res, pixel, width, height)
+
+
+def _record(res, pixel, width, height) -> Pass1:
+    """The per-pixel record of the shaded centre rays `res` (flat over the blocks of `pixel`)."""
     n = width * height
-    res = shade_camera_blocks(dev, tiles, frame, xy, block_tile, pixel >= 0, effects, config)
     pix = pixel.reshape(-1)
     idx = jnp.where(pix >= 0, pix, n)
 
@@ -74,28 +92,24 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
     Returns:
         The `Pass1` record ([H, W] leading axes, device arrays).
     """
-    xy, bt, pix = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name)
-    return _pass1(
-        prep.dev,
-        prep.tiles,
-        prep.frame,
-        xy,
-        bt,
-        pix,
-        effects=prep.effects,
-        config=config.shade,
-        width=prep.width,
-        height=prep.height,
-    )
+    work, pix = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name, prep.mesh, prep.unit_blocks)
+    kw = dict(effects=prep.effects, config=config.shade)
+    # work units of the same shape on one device or many (over a mesh, equal shares); images on the first
+    res = over_units(_centre_shade, prep.mesh, (prep.dev, prep.tiles, prep.frame), work, **kw)
+    return _images(res, pix, width=prep.width, height=prep.height)
 
 
 @functools.lru_cache(maxsize=16)
-def _centre_blocks(width: int, height: int, dtype: str):
-    """The pixel-centre ray blocks of a resolution, on the device (kept: every frame reuses them)."""
-    return tuple(jnp.asarray(a) for a in image_blocks(width, height, np.array([[0.5, 0.5]])))
+def _centre_blocks(width: int, height: int, dtype: str, mesh=None, unit: int = UNIT_BLOCKS):
+    """The pixel-centre ray blocks of a resolution as work units, and their pixel ids (kept: frames reuse them).
+
+    Units of at most `unit` blocks, in equal shares of `mesh`'s devices (`jaxss.render.camera_units`).
+    """
+    xy, bt, pix = image_blocks(width, height, np.array([[0.5, 0.5]]))
+    return camera_units(xy, bt, pix, unit, mesh)
 
 
-def pass1_lanes(width: int, height: int) -> int:
-    """Camera-ray lanes pass 1 computes at `width` x `height`: its blocks x 64, padding included."""
-    xy = _centre_blocks(width, height, np.dtype(real_dtype()).name)[0]
-    return int(xy.shape[0] * xy.shape[1])
+def pass1_lanes(prep: Prepared) -> int:
+    """Camera-ray lanes pass 1 computes for `prep` (its mesh and units): its blocks x 64, padding included."""
+    work, _ = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name, prep.mesh, prep.unit_blocks)
+    return computed_blocks(work) * RAYS_PER_BLOCK

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxss.render import Prepared, shade_camera_blocks
+from jaxss.render import Prepared, active, first, local, shade_camera_blocks
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
@@ -72,32 +72,38 @@ def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, 
     quads_all = jnp.concatenate([comp.quads, jnp.full((pad,), -1, jnp.int32)])
     tile_all = jnp.concatenate([comp.quad_tile, jnp.full((pad,), -1, jnp.int32)])
     n_iter = (comp.n_flagged + per - 1) // per
-    j = jnp.arange(per, dtype=jnp.int32)
+
+    def blocks(dev, tiles, frame, seed, q, t):
+        """The quadrants `q` (in tiles `t`; -1: none) of whole blocks of 16: four rays each, shaded."""
+        n = q.shape[0]
+        j = jnp.arange(n, dtype=jnp.int32)
+        ok = q >= 0
+        xy = quadrant_ray_positions(jnp.maximum(q, 0), width, jitter, seed).reshape(-1, RAYS_PER_BLOCK, 2)
+        # Work groups: each run of one tile within a block of 16 quadrants pairs the block with that tile's items.
+        prev = jnp.concatenate([jnp.full((1,), -2, jnp.int32), t[:-1]])
+        start = ok & ((t != prev) | (j % QUADS_PER_BLOCK == 0))
+        slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, n)
+        g_tile = jnp.full((n,), -1, jnp.int32).at[slot].set(t, mode="drop")
+        g_block = jnp.full((n,), xy.shape[0] - 1, jnp.int32).at[slot].set(j // QUADS_PER_BLOCK, mode="drop")
+        # Empty slots (the last chunk's tail) are computed (fixed shapes) but not shaded further.
+        keep = jnp.repeat(ok, 4).reshape(-1, RAYS_PER_BLOCK)
+        ray_tile = jnp.repeat(t, 4).reshape(-1, RAYS_PER_BLOCK)
+        groups = (g_tile, g_block, ray_tile)
+        res = shade_camera_blocks(dev, tiles, frame, xy, None, keep, effects, config, groups=groups)
+        c = res.counts
+        rays = (4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped)
+        work = (c.shadow_tests, c.bvh_slots)
+        status = jnp.where(jnp.repeat(ok, 4), res.status, 0)
+        return res.rgb.reshape(n, 4, 3).mean(axis=1), rays, status, c.dropped_weight, work
 
     def body(i, carry):
         rgb_all, rays, status, w_drop, work = carry
         q = jax.lax.dynamic_slice_in_dim(quads_all, i * per, per)
         t = jax.lax.dynamic_slice_in_dim(tile_all, i * per, per)
-        ok = q >= 0
-        xy = quadrant_ray_positions(jnp.maximum(q, 0), width, jitter, seed).reshape(kc, RAYS_PER_BLOCK, 2)
-        # Work groups: each run of one tile within a block of 16 quadrants pairs the block with that tile's items.
-        prev = jnp.concatenate([jnp.full((1,), -2, jnp.int32), t[:-1]])
-        start = ok & ((t != prev) | (j % QUADS_PER_BLOCK == 0))
-        slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, per)
-        g_tile = jnp.full((per,), -1, jnp.int32).at[slot].set(t, mode="drop")
-        g_block = jnp.full((per,), kc - 1, jnp.int32).at[slot].set(j // QUADS_PER_BLOCK, mode="drop")
-        # Empty slots (the last chunk's tail) are computed (fixed shapes) but not shaded further.
-        keep = jnp.repeat(ok, 4).reshape(kc, RAYS_PER_BLOCK)
-        ray_tile = jnp.repeat(t, 4).reshape(kc, RAYS_PER_BLOCK)
-        groups = (g_tile, g_block, ray_tile)
-        res = shade_camera_blocks(dev, tiles, frame, xy, None, keep, effects, config, groups=groups)
-        rgb = res.rgb.reshape(per, 4, 3).mean(axis=1)
+        rgb, r, st, wd, wk = blocks(dev, tiles, frame, seed, q, t)
         rgb_all = jax.lax.dynamic_update_slice_in_dim(rgb_all, rgb.astype(rgb_all.dtype), i * per, axis=0)
-        c = res.counts
-        rays = rays + jnp.stack([4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped])
-        status = status | status_or(jnp.where(jnp.repeat(ok, 4), res.status, 0))
-        work = work + jnp.stack([c.shadow_tests, c.bvh_slots])
-        return rgb_all, rays, status, w_drop + c.dropped_weight, work
+        rays = rays + jnp.stack(r)
+        return rgb_all, rays, status | status_or(st), w_drop + wd, work + jnp.stack(wk)
 
     zw = jnp.zeros((), dev.ambient.dtype)
     zwork = jnp.zeros((2,), jnp.float32)
@@ -117,6 +123,8 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
 
     The flagged quadrants are traced `refine_chunk` blocks of 64 rays at a time in a loop whose trip count is
     traced: one compiled program serves every flag count, none is dropped, and only the last chunk is padded.
+    Over a device mesh (`prep.mesh`) the flagged blocks are split into equal shares, and each device runs that
+    program on its share (the blend takes the shares' blocks in order).
 
     Args:
         prep: the prepared scene.
@@ -127,18 +135,42 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
         `Refined`: the quadrant ids and mean colours, the rays traced, the status bits and the work done.
     """
     kc = refine_chunk(prep, config)
-    quads, rgb, rays, status, n_iter, w_drop, work = _refine(
-        prep.dev,
-        prep.tiles,
-        prep.frame,
-        comp,
-        jnp.uint32(config.seed & 0xFFFFFFFF),
-        effects=prep.effects,
-        chunk_blocks=kc,
-        config=config.shade,
-        width=prep.width,
-        jitter=config.jitter,
-    )
-    n_iter = int(n_iter)
-    work = tuple(int(round(float(x))) for x in work)
-    return Refined([(quads, rgb)], rays, int(status), n_iter, n_iter * kc * RAYS_PER_BLOCK, float(w_drop), work)
+    seed = jnp.uint32(config.seed & 0xFFFFFFFF)
+    kw = dict(effects=prep.effects, chunk_blocks=kc, config=config.shade, width=prep.width, jitter=config.jitter)
+    mesh = active(prep.mesh)
+    if mesh is None:
+        parts = [_refine(prep.dev, prep.tiles, prep.frame, comp, seed, **kw)]
+    else:  # each device refines an equal share of the flagged blocks, with the one-device program
+        shares = _split(comp, n=mesh.size)
+        parts = [
+            _refine(*local((prep.dev, prep.tiles, prep.frame, share, seed), i, mesh), **kw)
+            for i, share in enumerate(shares)
+        ]
+        parts = [first(p, mesh) for p in parts]
+    blocks = [(quads, rgb) for quads, rgb, *_ in parts]
+    rays, status = parts[0][2], 0
+    for p in parts:
+        rays = rays if p is parts[0] else rays + p[2]
+        status |= int(p[3])
+    n_iter = sum(int(p[4]) for p in parts)
+    w_drop = float(sum(float(p[5]) for p in parts))
+    work = tuple(int(round(sum(float(p[6][k]) for p in parts))) for k in range(2))
+    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work)
+
+
+@partial(jax.jit, static_argnames=("n",))
+def _split(comp: Compacted, n: int) -> list[Compacted]:
+    """`comp` in `n` shares of equal whole blocks of 16 (the last ones may hold fewer or none), in order."""
+    nq = comp.quads.shape[0]
+    cap = -(-nq // (QUADS_PER_BLOCK * n)) * QUADS_PER_BLOCK  # quadrants a share can hold: all flagged / n
+    share = -(-comp.n_blocks // n) * QUADS_PER_BLOCK  # quadrants per share (whole blocks of 16)
+    pad = jnp.full((n * cap - nq,), -1, jnp.int32)
+    quads, tiles = jnp.concatenate([comp.quads, pad]), jnp.concatenate([comp.quad_tile, pad])
+    out = []
+    for i in range(n):
+        m = jnp.clip(comp.n_flagged - i * share, 0, share)
+        keep = jnp.arange(cap) < m
+        q = jnp.where(keep, jax.lax.dynamic_slice_in_dim(quads, i * share, cap), -1)
+        t = jnp.where(keep, jax.lax.dynamic_slice_in_dim(tiles, i * share, cap), -1)
+        out.append(Compacted(q, t, (m + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK, m))
+    return out
