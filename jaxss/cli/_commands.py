@@ -18,7 +18,7 @@ from jaxss import metrics
 from jaxss.cli._demo import PAPER_STUDY, run_demo
 from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, provenance
-from jaxss.render import prepare, to_uint8
+from jaxss.render import block_mesh, prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
@@ -140,7 +140,7 @@ def cmd_render(args) -> int:
     if out.suffix.lower() != ".png":
         raise ValueError(f"--out: expected a .png path, got {args.out!r}")
     scene = get_scene(args.scene)
-    prep = prepare(scene, args.width, args.height)
+    prep = prepare(scene, args.width, args.height, mesh=_device_mesh(args.devices), unit_blocks=args.unit_blocks)
     budget = None
     if method == "sas" and args.rays_per_pixel is not None:
         rb = budget_threshold(
@@ -180,6 +180,7 @@ def cmd_render(args) -> int:
         rec["budget"] = budget
     rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
     rec["lanes"] = result.extra.get("lanes")
+    rec["devices"] = {"n": args.devices, "unit_blocks": prep.unit_blocks}  # the frame's devices and work unit
     rec["timing"] = timing(result.run_seconds_all, f"{len(result.run_seconds_all)} frame(s) after a warm-up").record()
     eq_text = ""
     if args.score:
@@ -277,6 +278,18 @@ def cmd_compare(args) -> int:
         f"(edges {m['psnr_edges']:.2f}) | FLIP {flip} | vs {ref.path.name} -> {out}"
     )
     return 0
+
+
+def _device_mesh(n: int):
+    """A mesh over the first `n` devices for `--devices` (None for one), or a ValueError naming the option."""
+    import jax
+
+    if n == 1:
+        return None
+    devices = jax.devices()
+    if n > len(devices):
+        raise ValueError(f"--devices: {n} asked for, but JAX sees {len(devices)} ({', '.join(map(str, devices))})")
+    return block_mesh(devices[:n])
 
 
 def cmd_sweep(args) -> int:

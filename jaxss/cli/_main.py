@@ -19,6 +19,7 @@ from jaxss.cli._commands import (
     cmd_report,
     cmd_sweep,
 )
+from jaxss.render import UNIT_BLOCKS
 from jaxss.sampling import METHODS
 from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_NORMAL_ANGLE_DEG, VARIANTS
 from jaxss.scene import DEFAULT_SCENE, SceneError
@@ -60,6 +61,18 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height", type=_positive_int("--height"), default=256)
     r.add_argument("--out", default="out/render.png", help="PNG path; the record goes to the same name .json")
     r.add_argument("--repeats", type=_positive_int("--repeats"), default=1, help="timed runs after warm-up")
+    r.add_argument(
+        "--devices",
+        type=_positive_int("--devices"),
+        default=1,
+        help="shard the frame's ray blocks over this many devices (the image is the one-device image, bit for bit)",
+    )
+    r.add_argument(
+        "--unit-blocks",
+        type=_positive_int("--unit-blocks"),
+        default=UNIT_BLOCKS,
+        help=f"blocks of 64 camera rays per work unit, the shape dealt to devices (default {UNIT_BLOCKS})",
+    )
     r.add_argument(
         "--no-score",
         dest="score",
