@@ -85,14 +85,33 @@ def _where(timers) -> dict:
     return {**provenance.where(), "ray_node": ray.get_runtime_context().get_node_id(), "timers_per_node": timers}
 
 
-def _reference(key: tuple):
+def _compile_cache() -> tuple | None:
+    """The driver's persistent compilation cache (folder, least compile seconds kept), for its workers to share."""
+    import jax
+
+    folder = jax.config.jax_compilation_cache_dir
+    return (folder, jax.config.jax_persistent_cache_min_compile_time_secs) if folder else None
+
+
+def _use_compile_cache(cache: tuple | None):
+    """On a worker: keep compiled programs where the driver keeps them (a worker would otherwise compile all)."""
+    import jax
+
+    if cache and not jax.config.jax_compilation_cache_dir:
+        jax.config.update("jax_compilation_cache_dir", cache[0])
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", cache[1])
+
+
+def _reference(key: tuple, cache=None):
     """Task: a scene's reference (cached on the worker's disk), for the runs of its scene to share."""
+    _use_compile_cache(cache)
     scene, w, h, ref_spp = key
     return reference(prepare(get_scene(scene), w, h), spp=ref_spp)
 
 
-def _runs(runs: list[dict], ref, timers, kill: list[str]):
+def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
     """Streaming task: `execute` each run in turn; yields each row with its files, or the run's error."""
+    _use_compile_cache(cache)
     tmp = Path(tempfile.mkdtemp(prefix="jaxss-ray-"))
     cache: dict = {}
     try:
@@ -117,8 +136,9 @@ def _runs(runs: list[dict], ref, timers, kill: list[str]):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _retime_job(job, frames: int, timers):
+def _retime_job(job, frames: int, timers, cache=None):
     """Task: one scene's headline settings timed interleaved on this worker (`time_settings`)."""
+    _use_compile_cache(cache)
     (scene, w, h, _), chosen = job
     entry = time_settings(prepare(get_scene(scene), w, h), chosen, frames, progress=False)
     return {**entry, "timed_on": _where(timers)}
@@ -130,6 +150,7 @@ class _Session:
     def __init__(self, ray, options: RayOptions):
         self.ray, self.options = ray, options
         self.digest = provenance.source_digest()
+        self.cache = _compile_cache()
         self.timers = options.timers if options.address is None else None  # per node; unknown on a cluster
         self.remote_ref = ray.remote(num_cpus=1, max_retries=1)(_reference)
         self.remote_runs = ray.remote(num_cpus=1, max_retries=0)(_runs)
@@ -154,7 +175,7 @@ class _Session:
         groups: dict[tuple, list[dict]] = {}
         for r in todo:
             groups.setdefault(scene_key(r), []).append(r)
-        refs = {k: self.remote_ref.remote(k) for k in groups}  # quality-only, concurrent, before any timing
+        refs = {k: self.remote_ref.remote(k, self.cache) for k in groups}  # quality-only, concurrent, before any timing
         ready = {}
         for k, ref in refs.items():
             try:
@@ -168,7 +189,7 @@ class _Session:
         def submit(runs):
             kill = [run_hash(r) for r in runs if opts.kills(run_hash(r), tried.get(run_hash(r), 0))]
             task = self.remote_runs.options(resources={TIMER: 1} if timed else {})
-            pending[task.remote(runs, ready[scene_key(runs[0])], self.timers, kill)] = list(runs)
+            pending[task.remote(runs, ready[scene_key(runs[0])], self.timers, kill, self.cache)] = list(runs)
 
         def failed(run, error, where):
             h = run_hash(run)
@@ -215,7 +236,7 @@ class _Session:
         def timer(jobs):
             if jobs:
                 self._check_timer()
-            tasks = [self.remote_retime.remote(j, frames, self.timers) for j in jobs]
+            tasks = [self.remote_retime.remote(j, frames, self.timers, self.cache) for j in jobs]
             for (key, chosen), t in zip(jobs, tasks, strict=True):
                 if progress:
                     names = ", ".join(r["hash"][:8] for r in chosen)
