@@ -16,9 +16,11 @@ setup: $(VENV)/.installed
 demo: setup
 	$(BIN)/jaxss demo --out out/demo
 
-# Two test workers share compiled programs through JAX's persistent compilation cache, kept per checkout in
-# .cache/xla (a fresh clone starts with it empty; later runs reuse it).
-PYTEST := JAX_COMPILATION_CACHE_DIR=$(CURDIR)/.cache/xla $(BIN)/python -m pytest -q -n 2 --dist worksteal
+# Two test workers (and the processes they start: Ray workers, child processes) share compiled programs through
+# JAX's persistent compilation cache, every program kept however fast its compile, per checkout in .cache/xla
+# (a fresh clone starts with it empty; later runs reuse it).
+PYTEST := JAX_COMPILATION_CACHE_DIR=$(CURDIR)/.cache/xla JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 \
+	$(BIN)/python -m pytest -q -n 2 --dist worksteal
 
 # The whole suite, slow tests included (CI runs this).
 test: setup

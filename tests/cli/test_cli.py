@@ -65,8 +65,9 @@ def test_cli_list(capsys):
 def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "sas.png"
-    argv = ["render", "shadows", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
-    rc = main(argv + ["--width", "24", "--height", "24", "--out", str(out)])
+    # the smoke `paper` study's scene, size and setting: its compiled programs serve both
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
+    rc = main(argv + ["--width", "32", "--height", "32", "--out", str(out)])
     assert rc == 0
     rec = json.loads(out.with_suffix(".json").read_text())
     assert rec["method"]["name"] == "sas" and rec["method"]["tau"] == 0.1

@@ -3,13 +3,25 @@
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from jaxss.cli import main
-from jaxss.study import ConfigError, expand, load_config, read_rows, run_hash, sweep
+from jaxss.study import (
+    FAILED,
+    TIMER,
+    ConfigError,
+    RayOptions,
+    expand,
+    load_config,
+    read_failures,
+    read_rows,
+    run_hash,
+    sweep,
+)
 
 BASE = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n'
 SAS = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "sas"\n'
@@ -87,6 +99,9 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch, capsys):
         assert not problems2 and len(rows2) == len(runs)
         for h, r in before.items():  # finished runs were not redone
             assert next(x for x in rows2 if x["hash"] == h)["run_seconds"] == r["run_seconds"]
+        # The same study on a local Ray instance with 2 workers gives the same rows (every field but times and
+        # hosts), and a worker that dies loses nothing (`tests/study/test_cluster.py` has the helpers).
+        check_ray_sweep(path, tmp_path, {r["hash"]: r for r in rows2})
 
 
 @pytest.mark.parametrize(
@@ -374,7 +389,60 @@ def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_li
     rows += [fast, slow]
     assert headline(rows, 1.1, 16)["sas"] is slow and cheapest_matches(rows)["best"] is slow
     (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    # a run that failed on Ray (twice) has no row: the report lists it with its error
+    lost = {"run": {"scene": "fence", "method": "grid", "spp": 4}, "error": "worker died: boom", "attempts": 2}
+    (tmp_path / "failed.json").write_text(json.dumps({"g4": {**lost, "where": None}}))
     text = write_report(tmp_path).read_text()
+    assert "**1 runs failed and have no row**" in text and "- fence, grid 4 spp: worker died: boom" in text
     assert "fence, SAS both tau=0.1: step_limit" in text and "left out of every curve, front, match" in text
     assert "more than one code version" in text  # rows of commits abc and def
     assert "SAS both tau=0.05" in text.split("## Summary")[1].split("## fence")[0]  # the clean one leads
+
+
+# what differs between two sweeps of the same runs: the times, and who measured them
+TIMES = {"compile_seconds", "run_seconds", "run_seconds_all", "timing", "stage_seconds", "cache_build_seconds"}
+WHO = {"timed_on"}
+
+
+def comparable(row: dict) -> dict:
+    """A row without its times and hosts; of `equal_quality`, the equivalent spp (read off SSIM alone)."""
+    out = {k: v for k, v in row.items() if k not in TIMES | WHO}
+    out["equal_quality"] = row["equal_quality"]["equivalent_spp"]
+    return out
+
+
+def check_ray_sweep(config, tmp_path, rows: dict):
+    """Run `config`'s smoke study on a local Ray instance with 2 workers, killing workers, against serial `rows`.
+
+    One run's worker dies on its first try (the run is retried, alone) and another's on both tries (recorded as
+    failed; the resumed sweep finishes it). Called by the paper study's smoke test, which made the serial rows.
+    """
+    ray = pytest.importorskip("ray", reason="Ray is the cluster extra, which `make test` installs")
+    hashes = list(rows)  # in run order: uniform runs first, SAS last
+    once, twice = hashes[-1], hashes[-2]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)  # fork, then exec at once
+        ray.init(num_cpus=2, resources={TIMER: 1}, include_dashboard=False, log_to_driver=False)
+    try:
+        out = tmp_path / "ray"
+        opts = RayOptions(kill=((once, 1), (twice, 2)))
+        results = sweep(config, out, smoke=True, progress=False, retime_frames=0, ray=opts)
+        got = {r["hash"]: r for r in read_rows(results)[0]}
+        assert set(got) == set(hashes) - {twice}
+        failed = read_failures(out)
+        assert set(failed) == {twice} and failed[twice]["attempts"] == 2
+        assert "worker died" in failed[twice]["error"] and failed[twice]["run"] == rows[twice]["run"]
+        # the resumed sweep runs only the failed run, and clears the record of its failure
+        before = {h: r["run_seconds"] for h, r in got.items()}
+        results = sweep(config, out, smoke=True, progress=False, retime_frames=0, ray=RayOptions())
+        got = {r["hash"]: r for r in read_rows(results)[0]}
+        assert not (out / FAILED).exists() and set(got) == set(hashes)
+        assert all(got[h]["run_seconds"] == s for h, s in before.items())
+    finally:
+        ray.shutdown()
+    for h in hashes:  # every field but the times and who measured them, equal to the serial sweep's
+        assert comparable(got[h]) == comparable(rows[h]), h
+        assert (out / got[h]["image"]).read_bytes() == (tmp_path / "out" / rows[h]["image"]).read_bytes()
+        where = got[h]["timed_on"]
+        assert where["ray_node"] and where["timers_per_node"] == 1 and where["pid"] != rows[h]["timed_on"]["pid"]
+        assert "ray_node" not in rows[h]["timed_on"]  # the serial sweep timed it in its own process
