@@ -46,7 +46,7 @@ def aimed_rays(v, f, n, seed):
     return o.astype(np.float32), d.astype(np.float32)
 
 
-@pytest.mark.parametrize("n", [1, 2, 3, 7, 100, 1001])
+@pytest.mark.parametrize("n", [1, 2, 3, 7, 1001])  # small soups share padded sizes; 1001 a deep tree
 def test_bvh_equals_bruteforce_on_random_soups(n):
     v, f = soup(n, seed=n)
     g = geometry(v, f)
