@@ -8,7 +8,7 @@ BIN := $(VENV)/bin
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet --no-compile -e '.[test,flip,cluster]'  # (bytecode compiled on import)
+	$(BIN)/python -m pip install --quiet -e '.[test,flip,cluster]'
 	touch $@
 
 setup: $(VENV)/.installed

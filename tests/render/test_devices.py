@@ -27,36 +27,33 @@ from jaxss.sampling.sas import SampleCache, SASConfig
 from jaxss.scene import get_scene
 
 assert len(jax.devices()) == 2, jax.devices()
+def compare(a, b, status, flags):
+    return {
+        "linear": bool(np.array_equal(a.linear, b.linear)),
+        "image": bool(np.array_equal(a.image, b.image)),
+        "max_diff": float(np.abs(a.linear - b.linear).max()),
+        "rays": [a.rays, b.rays],
+        "status": status,
+        "flags": flags,
+    }
+
+
 out = {}
 for scene, size in json.loads(sys.argv[1]):
     sc = get_scene(scene)
     one = prepare(sc, size, size, unit_blocks=4)
     two = prepare(sc, size, size, mesh=block_mesh(), unit_blocks=4)
-    shards = {str(s.device) for s in two.dev.geom.tri_verts.addressable_shards}
+    shards = sorted({str(s.device) for s in two.dev.geom.tri_verts.addressable_shards})
     runs = [("grid", {"spp": 4}), ("jittered", {"spp": 4, "seed": 3}), ("sas", {"variant": "both", "tau": 0.05})]
     for name, kw in runs:
         a, b = render_method(one, name, repeats=0, **kw), render_method(two, name, repeats=0, **kw)
-        out[f"{sc.name} {name}"] = {
-            "linear": bool(np.array_equal(a.linear, b.linear)),
-            "image": bool(np.array_equal(a.image, b.image)),
-            "max_diff": float(np.abs(a.linear - b.linear).max()),
-            "rays": [a.rays, b.rays],
-            "status": [a.status, b.status],
-            "flags": bool(np.array_equal(a.maps["flags"], b.maps["flags"])) if name == "sas" else None,
-            "replicated_on": sorted(shards),
-        }
+        flags = bool(np.array_equal(a.maps["flags"], b.maps["flags"])) if name == "sas" else None
+        out[f"{sc.name} {name}"] = {**compare(a, b, [a.status, b.status], flags), "replicated_on": shards}
     ca, cb = SampleCache(one, SASConfig()), SampleCache(two, SASConfig())
     ra = ca.render("both", 0.05, "max_channel", 30.0, None)
     rb = cb.render("both", 0.05, "max_channel", 30.0, None)
-    out[f"{sc.name} sample cache"] = {
-        "linear": bool(np.array_equal(ra.linear, rb.linear)),
-        "image": bool(np.array_equal(ra.image, rb.image)),
-        "max_diff": float(np.abs(ra.linear - rb.linear).max()),
-        "rays": [ra.rays, rb.rays],
-        "status": [ca.status, cb.status],
-        "flags": bool(np.array_equal(ra.flags, rb.flags)),
-        "replicated_on": sorted(shards),
-    }
+    flags = bool(np.array_equal(ra.flags, rb.flags))
+    out[f"{sc.name} sample cache"] = {**compare(ra, rb, [ca.status, cb.status], flags), "replicated_on": shards}
 print("RESULT " + json.dumps(out))
 """
 
