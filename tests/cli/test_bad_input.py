@@ -148,8 +148,8 @@ def test_bad_arguments_fail_with_one_line(argv, fragments, tmp_path, capsys, mon
 STUDY = """\
 name = "tiny"
 [fixed]
-width = 16
-height = 16
+width = 32
+height = 32
 repeats = 1
 ref_spp = 4
 [study]
@@ -164,9 +164,9 @@ spp = [1, 4]
     "old,new,fragments",
     [
         ("repeats = 1", "repeats = 1\nrepeat = 3", ["fixed.repeat", "unknown key"]),
-        ("width = 16", "width = -8", ["fixed.width", "-8"]),
-        ("width = 16", 'width = "8"', ["fixed.width", "'8'"]),
-        ("width = 16", "width = 8", ["fixed.width", "at least 16"]),
+        ("width = 32", "width = -8", ["fixed.width", "-8"]),
+        ("width = 32", 'width = "8"', ["fixed.width", "'8'"]),
+        ("width = 32", "width = 8", ["fixed.width", "at least 16"]),
         ('scenes = ["fence"]', 'scenes = ["fence", "attic"]', ["study.scenes", "attic"]),
         ('name = "grid"\nspp = [1, 4]', 'name = "sas"\ntau = [0.1, -0.5]', ["tau", "-0.5"]),
     ],

@@ -13,17 +13,18 @@ from jaxss.scene import list_builtins
 def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "img.png"
-    argv = ["render", "fence", "--spp", "4", "--width", "16", "--height", "16", "--ref-spp", "16"]
+    # the smoke `paper` study's scene, size and reference: its compiled programs serve both
+    argv = ["render", "fence", "--spp", "4", "--width", "32", "--height", "32", "--ref-spp", "4"]
     rc = main([*argv, "--out", str(out)])
     assert rc == 0 and out.exists()
     rec = json.loads(out.with_suffix(".json").read_text())
-    assert rec["rays"]["primary"] == 16 * 16 * 4
+    assert rec["rays"]["primary"] == 32 * 32 * 4
     # the record carries its equivalent spp: the 4-spp grid sits on its own curve at 4 spp
     eq = rec["equal_quality"]
     assert eq["equivalent_spp"]["grid"][0] == pytest.approx(4.0) and set(eq["equivalent_spp"]) == {"grid", "jittered"}
     assert eq["best"] in ("grid", "jittered") and rec["score"]["ssim"] > 0 and not rec["uniform_curves"]["cached"]
     assert "equivalent spp grid 4.0" in capsys.readouterr().out
-    assert rec["lanes"]["camera"] == 16 * 16 * 4 and rec["timing"]["median"] == rec["run_seconds"]
+    assert rec["lanes"]["camera"] == 32 * 32 * 4 and rec["timing"]["median"] == rec["run_seconds"]
     assert rec["lanes"]["shadow_tests"] == rec["rays"]["shadow"] == 0 == rec["lanes"]["bvh_slots"]  # fence: unshadowed
     assert main([*argv, "--out", str(out)]) == 0  # the curves are read back from their cache
     assert json.loads(out.with_suffix(".json").read_text())["uniform_curves"]["cached"]
@@ -34,7 +35,7 @@ def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
     assert not list(tmp_path.glob(".*.tmp"))
     from PIL import Image
 
-    assert Image.open(out).size == (16, 16)
+    assert Image.open(out).size == (32, 32)
 
 
 @pytest.mark.parametrize(
