@@ -174,8 +174,9 @@ def over_units(fn: Callable, mesh: Mesh | None, replicated: tuple, work: list, *
             if k < len(q) and work[q[k]][1] is not None:
                 dev, arrays = work[q[k]]
                 outs[q[k]] = fn(*reps[dev], *arrays, **static)
-    done = next(o for o in outs if o is not None)
-    outs = [first(o, mesh) if o is not None else jax.tree.map(jnp.zeros_like, first(done, mesh)) for o in outs]
+    outs = [first(o, mesh) if o is not None else None for o in outs]
+    zeros = jax.tree.map(jnp.zeros_like, next(o for o in outs if o is not None))  # a padding-only unit's outputs
+    outs = [zeros if o is None else o for o in outs]
     if len(outs) == 1:
         return outs[0]
     return jax.tree.map(lambda *xs: sum(xs[1:], xs[0]) if jnp.ndim(xs[0]) == 0 else jnp.concatenate(xs), *outs)

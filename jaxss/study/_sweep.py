@@ -11,6 +11,7 @@ This module knows methods and metrics through their registries; it knows nothing
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import sys
 import time
@@ -128,24 +129,20 @@ def sweep(
     config_hash = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()[:16]
     book = _Book(out, rows, len(runs), config_hash, progress)
     cache: dict = {}
-    if ray is not None:
-        with ray_session(ray) as session:
+    with ray_session(ray) if ray is not None else contextlib.nullcontext() as session:
+        if session is not None:
             session.run(todo, out, book)
-            annotate(rows)
-            _write_rows(results, rows)
-            if progress:
-                sys.stderr.write("\n")
-            if retime_frames:
-                session.retime(rows, out, retime_frames, progress=progress)
-        return results
-    for run in todo:
-        row = {"hash": run_hash(run), "run": run, **provenance.record()}
-        row.update(execute(run, out, cache))
-        book.add(row)
-    if progress:
-        sys.stderr.write("\n")
-    annotate(rows)
-    _write_rows(results, rows)
-    if retime_frames:
-        retime(rows, out, cache, retime_frames, progress=progress)
+        else:
+            for run in todo:
+                row = {"hash": run_hash(run), "run": run, **provenance.record()}
+                row.update(execute(run, out, cache))
+                book.add(row)
+        if progress:
+            sys.stderr.write("\n")
+        annotate(rows)
+        _write_rows(results, rows)
+        if retime_frames and session is not None:
+            session.retime(rows, out, retime_frames, progress=progress)
+        elif retime_frames:
+            retime(rows, out, cache, retime_frames, progress=progress)
     return results

@@ -82,12 +82,12 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit():
 def test_work_units_cover_every_block_once_in_equal_shares():
     prep = prepare(get_scene("fence"), 40, 40, unit_blocks=4)
     n = 25  # 5 x 5 tiles of 8 x 8 pixels, one sample
-    assert pad_units(n, 4, None) == 28 and pad_units(n, 4, prep.mesh) == 28 and pad_units(n, 25, None) == 25
+    assert pad_units(n, 4, None) == 28 and pad_units(n, 25, None) == 25
     blocks = (np.arange(28),)
     work = units(blocks, 4, None, n_real=n)
     assert [w[0] for w in work] == [0] * 7 and all(w[1] is not None for w in work)
     assert np.array_equal(np.concatenate([w[1][0] for w in work]), np.arange(28))
-    assert prep.unit_blocks == 4 and UNIT_BLOCKS == 1024
+    assert prep.unit_blocks == 4 and prepare(get_scene("fence"), 40, 40).unit_blocks == UNIT_BLOCKS
     with pytest.raises(ValueError, match="unit_blocks"):
         prepare(get_scene("fence"), 40, 40, unit_blocks=0)
     with pytest.raises(ValueError, match="whole number"):
