@@ -144,7 +144,12 @@ def cmd_render(args) -> int:
     budget = None
     if method == "sas" and args.rays_per_pixel is not None:
         rb = budget_threshold(
-            prep, args.rays_per_pixel, params["variant"], params["measure"], params["normal_angle_deg"]
+            prep,
+            args.rays_per_pixel,
+            params["variant"],
+            params["measure"],
+            params["normal_angle_deg"],
+            levels=params["levels"],
         )
         if not rb.reachable:
             raise ValueError(
@@ -163,6 +168,7 @@ def cmd_render(args) -> int:
             params["measure"],
             params["normal_angle_deg"],
             repeats=max(args.repeats, 1),
+            levels=params["levels"],
         )
         if not tb.reachable:
             raise ValueError(
@@ -235,7 +241,8 @@ def _score(prep, result, ref_spp: int) -> dict:
 
 def _describe(method: dict) -> str:
     if method["name"] == "sas":
-        return f"sas {method['variant']} tau {method['tau']:g} ({method['measure']})"
+        levels = " 2 levels" if method.get("levels", 1) == 2 else ""
+        return f"sas {method['variant']} tau {method['tau']:g} ({method['measure']}){levels}"
     return f"{method['name']} {method['spp']} spp"
 
 

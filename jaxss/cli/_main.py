@@ -49,6 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
     r.add_argument(
+        "--levels",
+        type=int,
+        default=1,
+        help="sas: adaptive levels: 1 (the paper) or 2 (failing 1/4-pixel cells get four more rays, up to 64 spp)",
+    )
+    r.add_argument(
         "--rays-per-pixel", type=float, default=None, help="sas: pick the smallest tau within this budget (no tracing)"
     )
     r.add_argument(

@@ -10,7 +10,9 @@ def write_maps(out: Path, result) -> list[Path]:
 
     Args:
         out: the image's path; maps go to ``<stem>_flags.png`` (SAS only: one sub-pixel per quadrant, white
-            where flagged) and ``<stem>_density.png`` (camera rays per pixel, viridis over 1 to 17).
+            where flagged) and ``<stem>_density.png`` (camera rays per pixel, viridis over 1 to 17, or 1 to 81
+            for two adaptive levels); with two levels also ``<stem>_density_level1.png`` and
+            ``_level2.png`` (the rays each level added per pixel, viridis over 0 to 16 and 0 to 64).
         result: a `jaxss.render.RenderResult`.
 
     Returns:
@@ -37,9 +39,16 @@ def write_maps(out: Path, result) -> list[Path]:
     matplotlib.use("Agg")
     from matplotlib import colormaps
 
-    dens = np.asarray(result.density, np.float64)
-    rgb = colormaps["viridis"]((dens - 1.0) / 16.0)[..., :3]
-    p = out.with_name(out.stem + "_density.png")
-    atomic.write_png(p, (rgb * 255 + 0.5).astype(np.uint8))
-    written.append(p)
+    def viridis(name, a, top):
+        rgb = colormaps["viridis"](np.asarray(a, np.float64) / top)[..., :3]
+        p = out.with_name(out.stem + name)
+        atomic.write_png(p, (rgb * 255 + 0.5).astype(np.uint8))
+        written.append(p)
+
+    levels = (result.maps or {}).get("level_density")
+    two = levels is not None and len(levels) == 3
+    viridis("_density.png", np.asarray(result.density) - 1.0, 80.0 if two else 16.0)
+    if two:
+        viridis("_density_level1.png", levels[1], 16.0)
+        viridis("_density_level2.png", levels[2], 64.0)
     return written

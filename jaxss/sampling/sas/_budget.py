@@ -10,11 +10,12 @@ import numpy as np
 from jaxss.render import Prepared
 from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
+from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, QUADS_PER_BLOCK, SASConfig, enabled_mask
 from jaxss.sampling.sas._frame import SAS_PARAMS, render_sas
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
-from jaxss.sampling.sas._quadrants import flag_quadrants
+from jaxss.sampling.sas._quadrants import flag_quadrants, subcell_flags
+from jaxss.sampling.sas._refine import level1_samples
 
 
 class RayBudget(NamedTuple):
@@ -63,17 +64,39 @@ class TimeBudget(NamedTuple):
     status: int = 0
 
 
-def _flags_at(prep: Prepared, variant: str, measure: str, normal_angle_deg: float):
-    """Pass 1 once; returns (tau -> flags [H, W, 4], pass 1's status): the quadrant tests only, no ray traced."""
-    parse_params("sas", SAS_PARAMS, dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg))
+def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float, levels: int):
+    """Pass 1 once (and at level 2 the level-1 rays of every quadrant, once, with their records).
+
+    Returns (tau -> (flagged quadrants, flagged sub-cells, refinement blocks of 16 items), the status bits of
+    the rays traced for it): the quadrant and sub-cell tests only, no candidate threshold traces a ray.
+    """
+    parse_params(
+        "sas", SAS_PARAMS, dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg, levels=levels)
+    )
     enabled = jnp.asarray(enabled_mask(variant))
     ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
-    p1 = pass1(prep, SASConfig(measure=measure))
+    config = SASConfig(measure=measure, levels=levels)
+    p1 = pass1(prep, config)
+    status = int(p1.status)
+    if levels == 2:
+        h, w = prep.height, prep.width
+        all_quads = compact(prep, jnp.ones((h, w, 4), bool))
+        quads, (rgb4, feat), st = level1_samples(prep, all_quads, config)
+        status |= st
+        q = quads.reshape(-1)
 
-    def flags_at(tau):
-        return flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
+    def count(tau):
+        flags = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
+        comp = compact(prep, flags)
+        n1, blocks = int(comp.n_flagged), int(comp.n_blocks)
+        if levels == 1:
+            return n1, 0, blocks
+        chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
+        f2 = subcell_flags(rgb4, feat, jnp.float32(tau), ncos, enabled, measure=measure)[0] & chosen[:, None]
+        n2 = int(jnp.sum(f2))
+        return n1, n2, blocks + -(-n2 // QUADS_PER_BLOCK)
 
-    return flags_at, int(p1.status)
+    return count, status
 
 
 def budget_threshold(
@@ -84,12 +107,14 @@ def budget_threshold(
     normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
     tau_max: float | None = None,
     iterations: int = 40,
+    levels: int = 1,
 ) -> RayBudget:
     """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
 
     Flags are cheap to count: pass 1 runs once, then a bisection over tau runs only the quadrant tests (no
-    candidate threshold traces a ray). Rays per pixel fall as tau grows (the colour test is monotone); the
-    tests that do not depend on tau set a floor.
+    candidate threshold traces a ray). At level 2 the level-1 rays of every quadrant are traced once too (the
+    16-spp grid's worth), and the sub-cell tests run on their records. Rays per pixel fall as tau grows (the
+    colour test is monotone); the tests that do not depend on tau set a floor.
 
     Args:
         prep: the prepared scene.
@@ -97,6 +122,7 @@ def budget_threshold(
         variant, measure, normal_angle_deg: the SAS setting (see `SAS_PARAMS`).
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         iterations: bisection steps.
+        levels: the adaptive levels (1 or 2).
 
     Returns:
         `RayBudget`.
@@ -106,11 +132,12 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    flags_at, status = _flags_at(prep, variant, measure, normal_angle_deg)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
-        return 1.0 + 4.0 * int(jnp.sum(flags_at(tau))) / n_pix
+        n1, n2, _ = count(tau)
+        return 1.0 + 4.0 * (n1 + n2) / n_pix
 
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
     floor = rpp(hi)
@@ -139,15 +166,16 @@ def budget_threshold_time(
     rounds: int = 4,
     tau_max: float | None = None,
     timer=None,
+    levels: int = 1,
 ) -> TimeBudget:
     """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
 
     Times are not predictable from flags alone, so they come from real adaptive runs; flags still need no
     tracing. The frame time is modelled as a line in the number of flagged tile blocks (the refinement's
-    cost), fitted to real runs: one at the largest threshold (the floor), one half-way in blocks. A
-    bisection over tau then finds the smallest threshold whose block count the line puts within the budget,
-    and a real run checks it; a run over the budget becomes one more point of the fit and the search
-    repeats, at most `rounds` times.
+    cost; at level 2, the blocks of both levels), fitted to real runs: one at the largest threshold (the
+    floor), one half-way in blocks. A bisection over tau then finds the smallest threshold whose block count
+    the line puts within the budget, and a real run checks it; a run over the budget becomes one more point of
+    the fit and the search repeats, at most `rounds` times.
 
     Args:
         prep: the prepared scene.
@@ -157,6 +185,7 @@ def budget_threshold_time(
         rounds: at most this many fitted guesses after the first two runs.
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         timer: `timer(tau) -> seconds` replaces the real run (for tests).
+        levels: the adaptive levels (1 or 2).
 
     Returns:
         `TimeBudget`; its `seconds` are measured, never predicted.
@@ -170,16 +199,22 @@ def budget_threshold_time(
         raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    flags_at, status = _flags_at(prep, variant, measure, normal_angle_deg)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels)
 
     def blocks(tau):
-        return int(compact(prep, flags_at(tau)).n_blocks)
+        return count(tau)[2]
 
     if timer is None:
 
         def timer(tau):
             return render_sas(
-                prep, variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, repeats=repeats
+                prep,
+                variant,
+                tau=tau,
+                measure=measure,
+                normal_angle_deg=normal_angle_deg,
+                levels=levels,
+                repeats=repeats,
             ).run_seconds
 
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max

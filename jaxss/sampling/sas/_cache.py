@@ -7,6 +7,10 @@ once (the 16-spp grid's worth of rays, through the same `refine` stage); the ima
 threshold is then the flag test plus a blend of cached colours, with no ray traced. `tests/sampling/test_sas.py` checks
 that this equals what a real adaptive run gives, bit for bit.
 
+At level 2 (``config.levels == 2``) the cache also keeps each level-1 ray's record and traces all 64 rays of
+the 8 x 8 grid once: the sub-cell tests then run on the cached records, and any threshold's level-2 image is
+again a blend.
+
 This is for quality numbers only. The time of a threshold has to come from a real adaptive run
 (`render_sas`), because the refinement cost follows the flagged blocks, which the cache hides.
 """
@@ -15,6 +19,7 @@ from __future__ import annotations
 
 import time
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -24,10 +29,17 @@ from jaxss.sampling.sas._blend import blend_quadrants
 from jaxss.sampling.sas._compact import compact
 from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
 from jaxss.sampling.sas._frame import SAS_PARAMS, method_record
+from jaxss.sampling.sas._levels import subcell_counts
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
-from jaxss.sampling.sas._quadrants import flag_quadrants
-from jaxss.sampling.sas._refine import refine
+from jaxss.sampling.sas._quadrants import flag_quadrants, subcell_flags
+from jaxss.sampling.sas._refine import all_samples, refine
+
+
+@jax.jit
+def _cells(flags2, sub_rgb, rgb4):
+    """Quadrant colours [Nq / 16, 16, 3]: each cell its level-1 sample, or its level-2 mean where flagged."""
+    return jnp.where(flags2[..., None], sub_rgb, rgb4).mean(axis=1).reshape(-1, 16, 3)
 
 
 class SampleCache:
@@ -37,7 +49,10 @@ class SampleCache:
         prep: the prepared scene.
         config: static SAS settings (jitter and seed fix the samples; the measure is the default one).
         p1: the pass-1 record.
-        quads, rgb: every quadrant's id [K, 16] and mean colour [K, 16, 3].
+        levels: the adaptive levels of its images (``config.levels``).
+        quads, rgb: every quadrant's id [K, 16] and mean colour [K, 16, 3] (level 1).
+        samples, sub_rgb: level 2: every level-1 ray's colour and `Features` ([Nq, 4, ...], by slot of
+            `quads`) and the mean of each sub-cell's four level-2 rays [Nq, 4, 3]: the 64-spp grid's rays.
         status: `jaxss.trace.Status` bits over every ray traced.
         build_seconds: wall time of the build.
     """
@@ -54,10 +69,15 @@ class SampleCache:
         self.p1 = pass1(prep, config)
         h, w = prep.height, prep.width
         comp = compact(prep, jnp.ones((h, w, 4), bool))
-        refined = refine(prep, comp, config)
-        self.status = int(self.p1.status) | refined.status
-        self.quads = jnp.concatenate([q for q, _ in refined.blocks])  # [K, 16] every quadrant once
-        self.rgb = jnp.concatenate([c for _, c in refined.blocks])  # [K, 16, 3]
+        self.levels = config.levels
+        if config.levels == 1:
+            refined = refine(prep, comp, config)
+            self.status = int(self.p1.status) | refined.status
+            self.quads = jnp.concatenate([q for q, _ in refined.blocks])  # [K, 16] every quadrant once
+            self.rgb = jnp.concatenate([c for _, c in refined.blocks])  # [K, 16, 3]
+        else:  # every ray of both levels, and the level-1 records the sub-cell tests compare
+            self.quads, self.samples, self.sub_rgb, status = all_samples(prep, comp, config)
+            self.status = int(self.p1.status) | status
         n = int(np.sum(np.asarray(self.quads) >= 0))
         if n != 4 * h * w:
             raise RuntimeError(f"the sample cache holds {n} of {4 * h * w} quadrants")
@@ -120,40 +140,86 @@ class SampleCache:
             `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``.
         """
         p = self._params(variant, tau, measure, normal_angle_deg, tests)
-        res = self.blend(self._flags(p))
+        res = self.blend(self._flags(p), self._thresholds(p))
         cfg = self.config
         res.method = method_record(
-            p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["enabled"], cfg.jitter, cfg.seed
+            p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["enabled"], cfg.jitter, cfg.seed, cfg.levels
         )
         return res
 
-    def blend(self, flags) -> RenderResult:
-        """Blend pass 1 with the cached samples of the quadrants in `flags`.
+    @staticmethod
+    def _thresholds(p: dict):
+        ncos = np.cos(np.radians(p["normal_angle_deg"]))
+        return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"])
+
+    def subcells(self, flags, thresholds):
+        """Level 2: the flagged sub-cells of each quadrant [H, W, 4] (0..4) for quadrant flags and thresholds.
+
+        Args:
+            flags: bool [H, W, 4] the level-1 flags.
+            thresholds: (tau, normal_cos, enabled [7]) of the sub-cell tests.
+
+        Returns:
+            int32 [H, W, 4] (device array).
+        """
+        h, w = self.prep.height, self.prep.width
+        f2 = self._sub_flags(jnp.asarray(flags, bool), thresholds)
+        return subcell_counts(self.quads.reshape(-1), f2, n=4 * h * w).reshape(h, w, 4)
+
+    def _sub_flags(self, flags, thresholds):
+        q = self.quads.reshape(-1)
+        chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
+        rgb4, feat = self.samples
+        return subcell_flags(rgb4, feat, *thresholds, measure=self.config.measure)[0] & chosen[:, None]
+
+    def blend(self, flags, thresholds=None) -> RenderResult:
+        """Blend pass 1 with the cached samples of the quadrants in `flags` (and, at level 2, their sub-cells).
 
         Args:
             flags: bool [H, W, 4].
+            thresholds: level 2: (tau, normal_cos, enabled [7]) of the sub-cell tests (required there).
 
         Returns:
             `RenderResult` of the blend (``method`` names the cache's jitter and seed; no times).
+
+        Raises:
+            ValueError: a level-2 cache without `thresholds`.
         """
         flags = jnp.asarray(flags, bool)
         q = self.quads
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
-        lin, disp = blend_quadrants(self.p1.linear, jnp.where(chosen, q, -1), self.rgb)
+        h, w = flags.shape[:2]
+        sub = np.zeros((h, w, 4), np.int32)
+        if self.levels == 1:
+            rgb = self.rgb
+        else:
+            if thresholds is None:
+                raise ValueError("thresholds: a level-2 cache blends sub-cells by the tests' thresholds")
+            f2 = self._sub_flags(flags, thresholds)
+            rgb = _cells(f2, self.sub_rgb, self.samples[0])
+            sub = np.asarray(subcell_counts(q.reshape(-1), f2, n=4 * h * w)).reshape(h, w, 4)
+        lin, disp = blend_quadrants(self.p1.linear, jnp.where(chosen, q, -1), rgb)
         f = np.asarray(flags)
-        h, w = f.shape[:2]
         n = int(f.sum())
-        primary = h * w + 4 * n
+        n_sub = int(sub.sum())
+        primary = h * w + 4 * n + 4 * n_sub
+        per_level = np.stack([np.ones((h, w), np.int32), 4 * f.sum(axis=-1), 4 * sub.sum(axis=-1)])
         return RenderResult(
             method={"name": "sas", "jitter": self.config.jitter, "seed": self.config.seed},
             linear=np.asarray(lin),
             image=np.asarray(disp),
             rays={"primary": primary},
             rays_per_pixel=primary / (h * w),
-            density=1 + 4 * f.sum(axis=-1).astype(np.int32),
+            density=per_level.sum(axis=0).astype(np.int32),
             compile_seconds=None,
             run_seconds=None,
             status=self.status,
-            maps={"flags": f},
-            extra={"quality_from": "sample_cache", "flagged_quadrants": n, "flagged_fraction": n / (4 * h * w)},
+            maps={"flags": f, "level_density": per_level[: self.levels + 1]},
+            extra={
+                "quality_from": "sample_cache",
+                "flagged_quadrants": n,
+                "flagged_subcells": n_sub,
+                "levels": self.levels,
+                "flagged_fraction": n / (4 * h * w),
+            },
         )

@@ -24,6 +24,7 @@ DEFAULT_NORMAL_ANGLE_DEG = 30.0
 # the per-iteration costs (sorts of the shadow rays, loop round trips) stay small beside the work, and the
 # padded tail of the last iteration stays a small share of a frame's refinement at 256 x 256 and above.
 REFINE_BLOCKS = 128
+LEVELS = (1, 2)  # adaptive levels: the paper's one, and sub-cells refined again on the 8 x 8 grid
 
 
 @dataclass(frozen=True)
@@ -35,8 +36,11 @@ class SASConfig:
     seed: int = 0
     refine_blocks: int = REFINE_BLOCKS  # blocks per refinement iteration (the last one is padded)
     shade: ShadeConfig = ShadeConfig()
+    levels: int = 1  # 1: the paper (4 rays per flagged quadrant); 2: flagged sub-cells get 4 more (`_levels`)
 
     def __post_init__(self):
+        if self.levels not in LEVELS:
+            raise ValueError(f"levels: expected one of {LEVELS}, got {self.levels!r}")
         if self.measure not in COLOR_MEASURES:
             raise ValueError(f"measure: unknown colour measure {self.measure!r} (known: {', '.join(COLOR_MEASURES)})")
 

@@ -34,7 +34,7 @@ from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, TESTS, VARIANTS, SASConfig, enabled_mask
+from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, LEVELS, TESTS, VARIANTS, SASConfig, enabled_mask
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
@@ -62,6 +62,14 @@ SAS_PARAMS = (
     ),
     Param("jitter", bool, False, "jitter the four extra rays inside their 1/4-pixel cells"),
     Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys)"),
+    Param(
+        "levels",
+        int,
+        1,
+        "adaptive levels: 1 = the paper; 2 = the four samples of a refined quadrant are tested against each other "
+        "and each failing 1/4-pixel cell gets four more rays (the 8 x 8 grid)",
+        choices=LEVELS,
+    ),
 )
 
 
@@ -81,9 +89,12 @@ class SASFrame(NamedTuple):
     refine_lanes: int  # camera-ray lanes the refinement computed (padding included)
     dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches over pass 1's and the refinement's rays
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots, over pass 1 and the refinement
+    subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells per quadrant; None at level 1
 
 
-def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None) -> SASFrame:
+def sas_frame(
+    prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None, sub_override=None
+) -> SASFrame:
     """One SAS frame, stage by stage, with per-stage wall times (each stage waits for its result).
 
     The frame starts by binning the camera again (`jaxss.render.bin_camera`), so its time includes what a moving
@@ -96,6 +107,7 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
         enabled: bool [7] over `TESTS`.
         config: static SAS settings.
         flags_override: [H, W, 4] flags to refine instead of the tests' (tests and timing of stages).
+        sub_override: level 2: True / False refines every / no sub-cell of the flagged quadrants (see `refine`).
 
     Returns:
         The `SASFrame`.
@@ -120,7 +132,7 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     comp = jax.block_until_ready(compact(prep, flags))
     times["compaction"] = time.perf_counter() - t
     t = time.perf_counter()
-    refined = refine(prep, comp, config)
+    refined = refine(prep, comp, config, (tau, normal_cos, enabled), sub_override)
     jax.block_until_ready(refined.blocks)
     times["refinement"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -133,20 +145,33 @@ def sas_frame(prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags
     w1 = [int(round(float(x))) for x in p1.work]
     work = (w1[0] + refined.work[0], w1[1] + refined.work[1])
     return SASFrame(
-        p1, flags, tests, comp, refined.rays, lin, disp, status, times, refined.iterations, refined.lanes, w_drop, work
+        p1,
+        flags,
+        tests,
+        comp,
+        refined.rays,
+        lin,
+        disp,
+        status,
+        times,
+        refined.iterations,
+        refined.lanes,
+        w_drop,
+        work,
+        refined.subcells,
     )
 
 
-def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed) -> dict:
+def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed, levels=1) -> dict:
     """The `RenderResult.method` of an SAS setting: its parameters, `tau` resolved, the enabled tests by name.
 
     Args:
-        variant, measure, normal_angle_deg, jitter, seed: the setting's parameters.
+        variant, measure, normal_angle_deg, jitter, seed, levels: the setting's parameters.
         tau: the threshold used (the measure's default already filled in).
         enabled: bool [7] over `TESTS`.
 
     Returns:
-        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed"}``.
+        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed", "levels"}``.
     """
     return {
         "name": "sas",
@@ -157,6 +182,7 @@ def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed
         "tests": [t for t, e in zip(TESTS, enabled, strict=True) if e],
         "jitter": jitter,
         "seed": seed,
+        "levels": levels,
     }
 
 
@@ -169,19 +195,23 @@ def render_sas(
     tests: tuple[str, ...] | None = None,
     jitter: bool = False,
     seed: int = 0,
+    levels: int = 1,
     repeats: int = 5,
     config: SASConfig | None = None,
     flags_override=None,
+    sub_override=None,
 ) -> RenderResult:
     """Render with selective and adaptive supersampling: a warm-up frame, then `repeats` timed frames.
 
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed: the method's parameters (`SAS_PARAMS`).
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels: the method's parameters
+            (`SAS_PARAMS`).
         repeats: timed frames after the warm-up (medians reported; 0: none, times are then NaN).
-        config: static settings (capacities, shading) whose `measure`, `jitter` and `seed` are used; giving
+        config: static settings (capacities, shading) whose `measure`, `jitter`, `seed` and `levels` are used; giving
             one of those parameters too, off its default and different from the config's, is an error.
         flags_override: [H, W, 4] flags to refine instead of the tests' (for tests and benchmarks).
+        sub_override: level 2: True / False refines every / no sub-cell of the flagged quadrants.
 
     Returns:
         `RenderResult` with per-stage times, the flag and per-test maps, and the flagged fraction.
@@ -189,11 +219,13 @@ def render_sas(
     Raises:
         ParamError: a parameter of the wrong type or out of range, or one that contradicts `config`.
     """
-    p, cfg, tau, enabled, normal_cos = _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, config)
+    p, cfg, tau, enabled, normal_cos = _setting(
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, config
+    )
     t0 = time.perf_counter()
-    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override)
+    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override)
     first = time.perf_counter() - t0
-    runs = [sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override).times for _ in range(repeats)]
+    runs = [sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override).times for _ in range(repeats)]
     if runs:
         stage = {k: float(np.median([r[k] for r in runs])) for k in out.times}
         compile_s = max(0.0, first - stage["frame"])
@@ -207,11 +239,19 @@ def render_sas(
     r2 = np.asarray(out.rays2)
     rays = {k: int(r1[i] + r2[i]) for i, k in enumerate(RAY_KINDS)}
     rays["total"] = sum(rays.values())
-    if rays["primary"] != h * w + 4 * n_flag:
-        raise RuntimeError(f"SAS traced {rays['primary']} camera rays for {n_flag} flagged quadrants")
-    density = 1 + 4 * flags.sum(axis=-1).astype(np.int32)
+    sub = np.zeros(flags.shape, np.int32) if out.subcells is None else np.asarray(out.subcells)
+    n_sub = int(sub.sum())
+    if rays["primary"] != h * w + 4 * n_flag + 4 * n_sub:
+        raise RuntimeError(
+            f"SAS traced {rays['primary']} camera rays for {n_flag} flagged quadrants and {n_sub} sub-cells"
+        )
+    # camera rays per pixel by level: 1 centre ray, 4 per flagged quadrant, 4 per flagged sub-cell
+    per_level = np.stack([np.ones((h, w), np.int32), 4 * flags.sum(axis=-1), 4 * sub.sum(axis=-1)])
+    density = per_level.sum(axis=0).astype(np.int32)
     return RenderResult(
-        method=method_record(p["variant"], tau, cfg.measure, p["normal_angle_deg"], enabled, cfg.jitter, cfg.seed),
+        method=method_record(
+            p["variant"], tau, cfg.measure, p["normal_angle_deg"], enabled, cfg.jitter, cfg.seed, cfg.levels
+        ),
         linear=np.asarray(out.linear),
         image=np.asarray(out.display),
         rays=rays,
@@ -222,9 +262,17 @@ def render_sas(
         run_seconds_all=[r["frame"] for r in runs],
         stage_seconds=stage,
         status=int(out.status),
-        maps={"flags": flags, "tests": np.asarray(out.tests), "obj": np.asarray(out.p1.obj)},
+        maps={
+            "flags": flags,
+            "tests": np.asarray(out.tests),
+            "obj": np.asarray(out.p1.obj),
+            "level_density": per_level[: cfg.levels + 1],
+            **({"subcells": sub} if cfg.levels == 2 else {}),
+        },
         extra={
             "flagged_quadrants": n_flag,
+            "flagged_subcells": n_sub,
+            "levels": cfg.levels,
             "flagged_fraction": n_flag / (4 * h * w),
             "refine_iterations": out.refine_iterations,
             "refine_lanes": out.refine_lanes,
@@ -240,17 +288,17 @@ def render_sas(
     )
 
 
-def _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, config):
+def _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, config):
     """The parsed parameters of an SAS setting: (params, config, tau, enabled [7], cosine of the normal angle)."""
     given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
-    given.update(jitter=jitter, seed=seed)
+    given.update(jitter=jitter, seed=seed, levels=levels)
     p = parse_params("sas", SAS_PARAMS, given)
     if config is not None:
         defaults = {q.name: q.default for q in SAS_PARAMS}
-        for k in ("measure", "jitter", "seed"):
+        for k in ("measure", "jitter", "seed", "levels"):
             if p[k] != defaults[k] and p[k] != getattr(config, k):
                 raise ParamError(k, f"{p[k]!r} contradicts config.{k} = {getattr(config, k)!r}: give one of them")
-    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"])
+    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"], levels=p["levels"])
     tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
     enabled = enabled_mask(p["variant"], p["tests"])
     normal_cos = float(np.cos(np.radians(p["normal_angle_deg"])))
@@ -266,12 +314,14 @@ def sas_frames(
     tests: tuple[str, ...] | None = None,
     jitter: bool = False,
     seed: int = 0,
+    levels: int = 1,
 ):
     """A warm function that renders one SAS frame of this setting (binning included) and waits for it.
 
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed: the method's parameters (`SAS_PARAMS`).
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels: the method's parameters
+            (`SAS_PARAMS`).
 
     Returns:
         ``frame() -> SASFrame``; its stages are compiled (one frame was rendered) before it is returned.
@@ -279,7 +329,9 @@ def sas_frames(
     Raises:
         ParamError: a bad parameter.
     """
-    p, cfg, tau, enabled, normal_cos = _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, None)
+    p, cfg, tau, enabled, normal_cos = _setting(
+        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, None
+    )
 
     def frame():
         return sas_frame(prep, tau, normal_cos, enabled, cfg)

@@ -1,4 +1,9 @@
-"""SAS stage 2, the quadrant tests: each pixel quadrant against its three neighbours, every test at once."""
+"""SAS stage 2, the quadrant tests: each pixel quadrant against its three neighbours, every test at once.
+
+One rule, `differ`, says by which tests two samples differ; level 1 applies it between a pixel quadrant's centre
+sample and its three neighbours (`flag_quadrants`), level 2 between the four samples of a refined quadrant
+(`subcell_flags`).
+"""
 
 from __future__ import annotations
 
@@ -8,11 +13,13 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool
 
+from jaxss.render import display
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1
 
 # quadrant q = 2 * (sy > 0) + (sx > 0), signs (sx, sy)
 _QUAD_SIGNS = ((-1, -1), (1, -1), (-1, 1), (1, 1))
+_FIELDS = ("obj", "display", "shadow_mask", "reflect_obj", "refract_obj", "textured", "normal")
 
 
 def _neighbours(a, sx, sy):
@@ -29,6 +36,32 @@ def _neighbours(a, sx, sy):
         inside = (ys >= 0) & (ys < h) & (xs >= 0) & (xs < w)
         out.append((shifted, inside))
     return out
+
+
+def differ(a: dict, b: dict, tau, normal_cos, measure: str) -> list:
+    """By which tests two samples differ, in `TESTS` order (one bool array per test, broadcast shapes).
+
+    Args:
+        a, b: the samples' records: ``obj``, ``display`` [..., 3], ``shadow_mask``, ``reflect_obj``,
+            ``refract_obj``, ``textured``, ``normal`` [..., 3].
+        tau: the colour threshold of `measure`.
+        normal_cos: the cosine of the normal-angle threshold.
+        measure: the colour measure's name.
+
+    Returns:
+        [geometry, colour, shadow, reflection, refraction, texture, normal] bool arrays.
+    """
+    cos = jnp.sum(a["normal"] * b["normal"], axis=-1)
+    both_hit = (a["obj"] >= 0) & (b["obj"] >= 0)
+    return [
+        a["obj"] != b["obj"],
+        COLOR_MEASURES[measure].fn(a["display"], b["display"]) > tau,
+        a["shadow_mask"] != b["shadow_mask"],
+        a["reflect_obj"] != b["reflect_obj"],
+        a["refract_obj"] != b["refract_obj"],
+        a["textured"] != b["textured"],
+        both_hit & (cos < normal_cos),
+    ]
 
 
 @partial(jax.jit, static_argnames=("measure",))
@@ -52,30 +85,63 @@ def flag_quadrants(
         (flags [H, W, 4]: any enabled test failed, per-test flags [7, H, W, 4] in `TESTS` order, masked by
         `enabled`).
     """
-    fn = COLOR_MEASURES[measure].fn
+    here = {k: getattr(p1, k) for k in _FIELDS}
     per_test = []
     for sx, sy in _QUAD_SIGNS:
-        geo = col = shd = rfl = rfr = tex = nrm = False
-        for (obj_n, inside), (c_n, _), (s_n, _), (rl_n, _), (rr_n, _), (t_n, _), (n_n, _) in zip(
-            _neighbours(p1.obj, sx, sy),
-            _neighbours(p1.display, sx, sy),
-            _neighbours(p1.shadow_mask, sx, sy),
-            _neighbours(p1.reflect_obj, sx, sy),
-            _neighbours(p1.refract_obj, sx, sy),
-            _neighbours(p1.textured, sx, sy),
-            _neighbours(p1.normal, sx, sy),
-            strict=True,
-        ):
-            geo = geo | (inside & (obj_n != p1.obj))
-            col = col | (inside & (fn(p1.display, c_n) > tau))
-            shd = shd | (inside & (s_n != p1.shadow_mask))
-            rfl = rfl | (inside & (rl_n != p1.reflect_obj))
-            rfr = rfr | (inside & (rr_n != p1.refract_obj))
-            tex = tex | (inside & (t_n != p1.textured))
-            cos = jnp.sum(n_n * p1.normal, axis=-1)
-            both_hit = (p1.obj >= 0) & (obj_n >= 0)
-            nrm = nrm | (inside & both_hit & (cos < normal_cos))
-        per_test.append(jnp.stack([geo, col, shd, rfl, rfr, tex, nrm]))
+        acc = None
+        shifted = {k: _neighbours(v, sx, sy) for k, v in here.items()}
+        for j in range(3):
+            inside = shifted["obj"][j][1]
+            there = {k: v[j][0] for k, v in shifted.items()}
+            d = jnp.stack(differ(here, there, tau, normal_cos, measure)) & inside
+            acc = d if acc is None else acc | d
+        per_test.append(acc)
     tests = jnp.stack(per_test, axis=-1)  # [7, H, W, 4]
     tests = tests & enabled[:, None, None, None]
+    return jnp.any(tests, axis=0), tests
+
+
+def sample_record(linear, features) -> dict:
+    """The test record of shaded samples: their display colours and `jaxss.render.Features` fields.
+
+    Args:
+        linear: [..., 3] linear colours.
+        features: the samples' `Features` (leaves [...] or [..., 3]).
+
+    Returns:
+        A dict with the fields `differ` reads.
+    """
+    rec = {k: getattr(features, k) for k in _FIELDS if k != "display"}
+    rec["display"] = display(linear)
+    return rec
+
+
+@partial(jax.jit, static_argnames=("measure",))
+def subcell_flags(
+    linear, features, tau, normal_cos, enabled: Bool[Array, " 7"], *, measure: str = "max_channel"
+) -> tuple[Bool[Array, "N 4"], Bool[Array, "7 N 4"]]:
+    """SAS level 2: the four samples of each refined quadrant against each other, by every enabled test.
+
+    Sample k of a quadrant is its 1/4-pixel cell k (the 2 x 2 grid inside the quadrant, k = 2 j + i); within a
+    2 x 2 grid each cell's three neighbours are the other three, so cell k fails when any of them differs from
+    it by an enabled test (the level-1 rule, one level down).
+
+    Args:
+        linear: [N, 4, 3] the samples' linear colours.
+        features: their `Features` (leaves [N, 4] or [N, 4, 3]).
+        tau: the colour threshold of `measure` (traced scalar).
+        normal_cos: the cosine of the normal-angle threshold (traced scalar).
+        enabled: bool [7] over `TESTS` (traced).
+        measure: the colour measure's name (static).
+
+    Returns:
+        (flags [N, 4], per-test flags [7, N, 4] masked by `enabled`).
+    """
+    rec = sample_record(linear, features)
+    acc = None
+    for shift in (1, 2, 3):
+        other = {k: jnp.roll(v, -shift, axis=1) for k, v in rec.items()}
+        d = jnp.stack(differ(rec, other, tau, normal_cos, measure))
+        acc = d if acc is None else acc | d
+    tests = acc & enabled[:, None, None]
     return jnp.any(tests, axis=0), tests

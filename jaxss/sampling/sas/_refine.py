@@ -1,4 +1,4 @@
-"""SAS stage 4, refinement: four rays per flagged quadrant, traced on the camera-tile path in one looped program."""
+"""SAS stage 4, refinement: four rays per flagged quadrant (and sub-cell, at level 2), on the camera-tile path."""
 
 from __future__ import annotations
 
@@ -8,10 +8,12 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxss.render import Prepared, active, first, local, shade_camera_blocks
+from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
+from jaxss.sampling.sas._levels import combine, compact_subcells, subcell_counts
+from jaxss.sampling.sas._quadrants import subcell_flags
 from jaxss.trace import RAYS_PER_BLOCK, status_or
 
 
@@ -25,6 +27,7 @@ class Refined(NamedTuple):
     lanes: int  # camera-ray lanes computed: iterations x blocks per chunk x 64 (padding included)
     dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches, summed over the rays
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots computed
+    subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells of each quadrant (0..4); None at level 1
 
 
 def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
@@ -61,25 +64,83 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
     return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
 
 
-# The seed is traced: one program per jitter setting serves every seed; the number of flagged quadrants is
-# traced too (the loop's trip count), so one program serves every threshold and flag pattern.
-@partial(jax.jit, static_argnames=("effects", "chunk_blocks", "config", "width", "jitter"))
-def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, config, width, jitter):
+def subcell_ray_positions(qid, k, width: int, jitter: bool, seed):
+    """The image-plane positions of the four level-2 rays of sub-cells: on the pixel's 8 x 8 grid.
+
+    Sub-cell k (= 2 j + i) of quadrant (sx, sy) is cell (ci, cj) = (2 (sx > 0) + i, 2 (sy > 0) + j) of the
+    pixel's 4 x 4 grid; its ray m sits in cell (2 ci + m % 2, 2 cj + m // 2) of the 8 x 8 grid, at the cell
+    centre or jittered there with the key (seed, pixel, 8 row + column), the 64-spp jittered sampler's key.
+
+    Args:
+        qid: [...] global quadrant ids pixel * 4 + q (>= 0).
+        k: [...] the sub-cell in the quadrant, 0..3.
+        width: the image width (static).
+        jitter: jitter inside the cells (static).
+        seed: the jitter seed (an int, or a traced uint32 scalar).
+
+    Returns:
+        [..., 4, 2] positions in pixels, float32.
+    """
+    pixel = qid // 4
+    q = qid % 4
+    px = (pixel % width).astype(jnp.float32)
+    py = (pixel // width).astype(jnp.float32)
+    m = jnp.arange(4)
+    ci = 2 * (2 * (q % 2) + k % 2)[..., None] + m % 2
+    cj = 2 * (2 * (q // 2) + k // 2)[..., None] + m // 2
+    if jitter:
+        idx = 8 * cj + ci
+        u = hash_uniform_device(seed, pixel[..., None], idx, 0)
+        v = hash_uniform_device(seed, pixel[..., None], idx, 1)
+    else:
+        u = v = jnp.float32(0.5)
+    ox = (ci.astype(jnp.float32) + u) / 8.0
+    oy = (cj.astype(jnp.float32) + v) / 8.0
+    return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
+
+
+# The seed is traced: one program per jitter setting serves every seed; the number of flagged items is traced
+# too (the loop's trip count), so one program serves every threshold and flag pattern. An item is a quadrant
+# (level 1: ids pixel * 4 + q) or a sub-cell (level 2: ids slot * 4 + k, slot indexing `parent`, the level-1
+# list of quadrant ids). `records`: keep each ray's colour and features (for the level-2 tests) instead of
+# the items' mean colours.
+@partial(jax.jit, static_argnames=("effects", "chunk_blocks", "config", "width", "jitter", "level", "records"))
+def _refine(
+    dev,
+    tiles,
+    frame,
+    comp: Compacted,
+    seed,
+    parent=None,
+    *,
+    effects,
+    chunk_blocks,
+    config,
+    width,
+    jitter,
+    level=1,
+    records=False,
+):
     kc = chunk_blocks
-    per = kc * QUADS_PER_BLOCK  # quadrants per iteration
+    per = kc * QUADS_PER_BLOCK  # items per iteration
     nq = comp.quads.shape[0]
     pad = (-nq) % per
     quads_all = jnp.concatenate([comp.quads, jnp.full((pad,), -1, jnp.int32)])
     tile_all = jnp.concatenate([comp.quad_tile, jnp.full((pad,), -1, jnp.int32)])
     n_iter = (comp.n_flagged + per - 1) // per
 
-    def blocks(dev, tiles, frame, seed, q, t):
-        """The quadrants `q` (in tiles `t`; -1: none) of whole blocks of 16: four rays each, shaded."""
+    def positions(q):
+        if level == 1:
+            return quadrant_ray_positions(q, width, jitter, seed)
+        return subcell_ray_positions(parent[q // 4], q % 4, width, jitter, seed)
+
+    def blocks(dev, tiles, frame, q, t):
+        """The items `q` (in tiles `t`; -1: none) of whole blocks of 16: four rays each, shaded."""
         n = q.shape[0]
         j = jnp.arange(n, dtype=jnp.int32)
         ok = q >= 0
-        xy = quadrant_ray_positions(jnp.maximum(q, 0), width, jitter, seed).reshape(-1, RAYS_PER_BLOCK, 2)
-        # Work groups: each run of one tile within a block of 16 quadrants pairs the block with that tile's items.
+        xy = positions(jnp.maximum(q, 0)).reshape(-1, RAYS_PER_BLOCK, 2)
+        # Work groups: each run of one tile within a block of 16 items pairs the block with that tile's items.
         prev = jnp.concatenate([jnp.full((1,), -2, jnp.int32), t[:-1]])
         start = ok & ((t != prev) | (j % QUADS_PER_BLOCK == 0))
         slot = jnp.where(start, jnp.cumsum(start, dtype=jnp.int32) - 1, n)
@@ -94,23 +155,42 @@ def _refine(dev, tiles, frame, comp: Compacted, seed, *, effects, chunk_blocks, 
         rays = (4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped)
         work = (c.shadow_tests, c.bvh_slots)
         status = jnp.where(jnp.repeat(ok, 4), res.status, 0)
-        return res.rgb.reshape(n, 4, 3).mean(axis=1), rays, status, c.dropped_weight, work
+        if records:
+            out = jax.tree.map(lambda x: x.reshape((n, 4) + x.shape[1:]), (res.rgb, res.features))
+        else:
+            out = res.rgb.reshape(n, 4, 3).mean(axis=1)
+        return out, rays, status, c.dropped_weight, work
 
     def body(i, carry):
-        rgb_all, rays, status, w_drop, work = carry
+        out_all, rays, status, w_drop, work = carry
         q = jax.lax.dynamic_slice_in_dim(quads_all, i * per, per)
         t = jax.lax.dynamic_slice_in_dim(tile_all, i * per, per)
-        rgb, r, st, wd, wk = blocks(dev, tiles, frame, seed, q, t)
-        rgb_all = jax.lax.dynamic_update_slice_in_dim(rgb_all, rgb.astype(rgb_all.dtype), i * per, axis=0)
+        out, r, st, wd, wk = blocks(dev, tiles, frame, q, t)
+        out_all = jax.tree.map(
+            lambda a, b: jax.lax.dynamic_update_slice_in_dim(a, b.astype(a.dtype), i * per, axis=0), out_all, out
+        )
         rays = rays + jnp.stack(r)
-        return rgb_all, rays, status | status_or(st), w_drop + wd, work + jnp.stack(wk)
+        return out_all, rays, status | status_or(st), w_drop + wd, work + jnp.stack(wk)
 
     zw = jnp.zeros((), dev.ambient.dtype)
     zwork = jnp.zeros((2,), jnp.float32)
-    init = (jnp.zeros((nq + pad, 3), dev.ambient.dtype), jnp.zeros((5,), jnp.int32), jnp.int32(0), zw, zwork)
-    rgb_all, rays, status, w_drop, work = jax.lax.fori_loop(0, n_iter, body, init)
+    out0 = _zeros(nq + pad, dev.ambient.dtype, records)
+    init = (out0, jnp.zeros((5,), jnp.int32), jnp.int32(0), zw, zwork)
+    out_all, rays, status, w_drop, work = jax.lax.fori_loop(0, n_iter, body, init)
     quads = comp.quads.reshape(-1, QUADS_PER_BLOCK)
-    return quads, rgb_all[:nq].reshape(quads.shape + (3,)), rays, status, n_iter, w_drop, work
+    out_all = jax.tree.map(lambda a: a[:nq], out_all)
+    if not records:
+        out_all = out_all.reshape(quads.shape + (3,))
+    return quads, out_all, rays, status, n_iter, w_drop, work
+
+
+def _zeros(n: int, dt, records: bool):
+    """The loop's output buffers for `n` items: mean colours [n, 3], or per-ray colours and `Features`."""
+    if not records:
+        return jnp.zeros((n, 3), dt)
+    i = jnp.zeros((n, 4), jnp.int32)
+    feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt))
+    return jnp.zeros((n, 4, 3), dt), feat
 
 
 def refine_chunk(prep: Prepared, config: SASConfig) -> int:
@@ -118,32 +198,55 @@ def refine_chunk(prep: Prepared, config: SASConfig) -> int:
     return max(1, min(int(config.refine_blocks), -(-prep.tile_stats.n_tiles * QUADS_PER_TILE // QUADS_PER_BLOCK)))
 
 
-def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> Refined:
-    """SAS stage 4: trace four rays in every flagged quadrant, in one program.
+def refine(
+    prep: Prepared, comp: Compacted, config: SASConfig = SASConfig(), thresholds=None, sub_override=None
+) -> Refined:
+    """SAS stage 4: trace four rays in every flagged quadrant (and, at level 2, in every flagged sub-cell).
 
     The flagged quadrants are traced `refine_chunk` blocks of 64 rays at a time in a loop whose trip count is
     traced: one compiled program serves every flag count, none is dropped, and only the last chunk is padded.
-    Over a device mesh (`prep.mesh`) the flagged blocks are split into equal shares, and each device runs that
-    program on its share (the blend takes the shares' blocks in order).
+    With ``config.levels == 2`` the four samples of each quadrant are then compared (`subcell_flags`, with
+    `thresholds`), and the flagged sub-cells go through the same loop on the pixel's 8 x 8 grid
+    (`jaxss.sampling.sas._levels`). Over a device mesh (`prep.mesh`) the flagged blocks are split into equal
+    shares, and each device runs both levels on its share (the blend takes the shares' blocks in order).
 
     Args:
         prep: the prepared scene.
         comp: the compacted flags.
-        config: static SAS settings (jitter, seed, blocks per iteration, shading).
+        config: static SAS settings (levels, jitter, seed, blocks per iteration, shading).
+        thresholds: (tau, normal_cos, enabled [7]) of the level-2 tests; needed when ``config.levels == 2``.
+        sub_override: level 2: True refines every sub-cell of the flagged quadrants, False none (tests and
+            benchmarks); None: the tests decide.
 
     Returns:
         `Refined`: the quadrant ids and mean colours, the rays traced, the status bits and the work done.
+
+    Raises:
+        ValueError: level 2 without `thresholds`.
     """
+    if config.levels == 2 and thresholds is None:
+        raise ValueError("thresholds: level 2 compares the level-1 samples and needs (tau, normal_cos, enabled)")
     kc = refine_chunk(prep, config)
     seed = jnp.uint32(config.seed & 0xFFFFFFFF)
     kw = dict(effects=prep.effects, chunk_blocks=kc, config=config.shade, width=prep.width, jitter=config.jitter)
     mesh = active(prep.mesh)
+    if config.levels == 2:
+        tau, ncos, enabled = thresholds
+        tests = (jnp.float32(tau), jnp.float32(ncos), jnp.asarray(enabled))
+    else:
+        tests = None
+
+    def run(dev, tiles, frame, comp, seed, tests):
+        if tests is None:
+            return _refine(dev, tiles, frame, comp, seed, **kw)
+        return _two_levels(dev, tiles, frame, comp, seed, tests, kw, config.measure, sub_override)
+
     if mesh is None:
-        parts = [_refine(prep.dev, prep.tiles, prep.frame, comp, seed, **kw)]
+        parts = [run(prep.dev, prep.tiles, prep.frame, comp, seed, tests)]
     else:  # each device refines an equal share of the flagged blocks, with the one-device program
         shares = _split(comp, n=mesh.size)
         parts = [
-            _refine(*local((prep.dev, prep.tiles, prep.frame, share, seed), i, mesh), **kw)
+            run(*local((prep.dev, prep.tiles, prep.frame, share, seed, tests), i, mesh))
             for i, share in enumerate(shares)
         ]
         parts = [first(p, mesh) for p in parts]
@@ -155,7 +258,89 @@ def refine(prep: Prepared, comp: Compacted, config: SASConfig = SASConfig()) -> 
     n_iter = sum(int(p[4]) for p in parts)
     w_drop = float(sum(float(p[5]) for p in parts))
     work = tuple(int(round(sum(float(p[6][k]) for p in parts))) for k in range(2))
-    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work)
+    sub = None
+    if config.levels == 2:
+        n = 4 * prep.width * prep.height
+        sub = sum(subcell_counts(q.reshape(-1), p[7], n=n) for (q, _), p in zip(blocks, parts, strict=True))
+        sub = sub.reshape(prep.height, prep.width, 4)
+    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work, sub)
+
+
+def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None):
+    """Both levels on one device: level 1 keeping each ray's record, the sub-cell tests, level 2, the combine.
+
+    Returns `_refine`'s tuple (quads, quadrant colours, rays, status, iterations, dropped weight, work) over
+    both levels, and the sub-cell flags [Nq, 4].
+    """
+    quads, (rgb4, feat), rays, status, n1, wd, work = _refine(dev, tiles, frame, comp, seed, records=True, **kw)
+    flags2, _ = subcell_flags(rgb4, feat, *tests, measure=measure)
+    if override is not None:
+        flags2 = jnp.full(flags2.shape, bool(override))
+    comp2 = compact_subcells(flags2, comp)
+    _, rgb2, rays2, status2, n2, wd2, work2 = _refine(dev, tiles, frame, comp2, seed, comp.quads, level=2, **kw)
+    rgb = combine(rgb4, comp2, rgb2)
+    flags2 = flags2 & (comp.quads >= 0)[:, None]
+    return quads, rgb, rays + rays2, status | status2, n1 + n2, wd + wd2, work + work2, flags2
+
+
+def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
+    """(dev, tiles, frame, comp, seed) on the first device of `prep`'s mesh (or as they are), and `_refine`'s kw."""
+    seed = jnp.uint32(config.seed & 0xFFFFFFFF)
+    kw = dict(
+        effects=prep.effects,
+        chunk_blocks=refine_chunk(prep, config),
+        config=config.shade,
+        width=prep.width,
+        jitter=config.jitter,
+    )
+    args = (prep.dev, prep.tiles, prep.frame, comp, seed)
+    mesh = active(prep.mesh)
+    return (args if mesh is None else local(args, 0, mesh)), kw
+
+
+def _level1(prep: Prepared, comp: Compacted, config: SASConfig):
+    """The level-1 rays of `comp`'s quadrants with each ray's record, on one device (see `level1_samples`)."""
+    args, kw = _first_device(prep, comp, config)
+    quads, (rgb4, feat), _, status, *_ = _refine(*args, records=True, **kw)
+    return quads, (rgb4, feat), status, args, kw
+
+
+def level1_samples(prep: Prepared, comp: Compacted, config: SASConfig):
+    """The level-1 rays of `comp`'s quadrants, each with its record for the sub-cell tests, on one device.
+
+    Args:
+        prep: the prepared scene.
+        comp: the quadrants.
+        config: static SAS settings.
+
+    Returns:
+        (quads [K, 16], (colours [Nq, 4, 3], `Features` [Nq, 4]) by slot of `quads`, the rays' status bits).
+    """
+    quads, rec, status, _, _ = _level1(prep, comp, config)
+    return first(quads, prep.mesh), first(rec, prep.mesh), int(status)
+
+
+def all_samples(prep: Prepared, comp: Compacted, config: SASConfig):
+    """Every ray of both levels for the quadrants of `comp` (all of them, for the sample cache), on one device.
+
+    Args:
+        prep: the prepared scene.
+        comp: the quadrants (every one, for `SampleCache`).
+        config: static SAS settings.
+
+    Returns:
+        (quads [K, 16], (level-1 colours [Nq, 4, 3], their `Features` [Nq, 4]), the mean colour of each
+        sub-cell's four level-2 rays [Nq, 4, 3], the OR of the rays' status bits), by slot of `comp`.
+    """
+    quads, (rgb4, feat), status, args, kw = _level1(prep, comp, config)
+    comp2 = compact_subcells(jnp.ones(rgb4.shape[:2], bool), args[3])
+    _, rgb2, _, status2, *_ = _refine(*args[:3], comp2, args[4], args[3].quads, level=2, **kw)
+    return (
+        first(quads, prep.mesh),
+        first((rgb4, feat), prep.mesh),
+        first(rgb2.reshape(rgb4.shape), prep.mesh),
+        int(status | status2),
+    )
 
 
 @partial(jax.jit, static_argnames=("n",))
