@@ -563,7 +563,19 @@ def test_colour_test_on_black_near_black_and_saturated(measure):
     lin[4:, 4:] = 5.0
     lin = jnp.asarray(lin)
     z = jnp.zeros((8, 8), jnp.int32)
-    p1 = Pass1(lin, display(lin), z, z, z - 1, z - 1, jnp.zeros((8, 8), bool), jnp.zeros((8, 8, 3)), jnp.zeros(4))
+    p1 = Pass1(
+        lin,
+        display(lin),
+        z,
+        z,
+        z - 1,
+        z - 1,
+        jnp.zeros((8, 8), bool),
+        jnp.zeros((8, 8, 3)),
+        jnp.zeros((8, 8, 2)),
+        z - 1,
+        jnp.zeros(4),
+    )
     tau = COLOR_MEASURES[measure].default_tau
     flags, tests = flag_quadrants(
         p1, jnp.float32(tau), jnp.float32(0.5), jnp.asarray(enabled_mask("color")), measure=measure

@@ -150,6 +150,7 @@ def cmd_render(args) -> int:
             params["measure"],
             params["normal_angle_deg"],
             levels=params["levels"],
+            footprint=params["footprint"],
         )
         if not rb.reachable:
             raise ValueError(
@@ -169,6 +170,7 @@ def cmd_render(args) -> int:
             params["normal_angle_deg"],
             repeats=max(args.repeats, 1),
             levels=params["levels"],
+            footprint=params["footprint"],
         )
         if not tb.reachable:
             raise ValueError(

@@ -49,6 +49,12 @@ def build_parser() -> argparse.ArgumentParser:
     )
     r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
     r.add_argument(
+        "--footprint",
+        type=float,
+        default=1.0,
+        help="sas footprint test: flag texture steps of more than this many checker squares or texels",
+    )
+    r.add_argument(
         "--levels",
         type=int,
         default=1,

@@ -27,6 +27,7 @@ from jaxss.render._devices import (
     units,
 )
 from jaxss.render._effects import Effects, derive_effects
+from jaxss.render._mip import MipTables, build_mips, checker_box, mip_contrast, mip_lookup
 from jaxss.render._prepare import Prepared, bin_camera, prepare
 from jaxss.render._result import RAY_KINDS, RenderResult
 from jaxss.render._samples import (
@@ -49,6 +50,7 @@ from jaxss.render._shading import (
     shade,
 )
 from jaxss.render._surface import ShadowRays, shadow_rays
+from jaxss.render._textures import FOOTPRINT_CONTRAST, TextureTables, texture_step, texture_tables
 
 __all__ = [
     "AXIS",
@@ -67,6 +69,15 @@ __all__ = [
     "shards",
     "units",
     "RAY_KINDS",
+    "FOOTPRINT_CONTRAST",
+    "MipTables",
+    "TextureTables",
+    "build_mips",
+    "checker_box",
+    "mip_contrast",
+    "mip_lookup",
+    "texture_step",
+    "texture_tables",
     "DeviceScene",
     "Effects",
     "Features",

@@ -16,6 +16,7 @@ import numpy as np
 from jaxtyping import Array, Float, Int
 
 from jaxss.render._effects import Effects, derive_effects
+from jaxss.render._mip import MipTables, build_mips
 from jaxss.scene import LightKind, Scene, SceneError, TextureKind
 from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, build_sun_tiles, real_dtype
 
@@ -43,6 +44,7 @@ class DeviceScene(NamedTuple):
     tex_index: Int[Array, " M"]
     images: Float[Array, "K h w 3"]
     image_size: Int[Array, "K 2"]  # (w, h) of each image inside the padded array
+    mips: MipTables  # every image's mip pyramid and per-level contrast, flattened (filtered lookups, footprints)
     # lights
     light_pos: Float[Array, "L 3"]  # point lights: position; directional: unused
     light_dir: Float[Array, "L 3"]  # directional: unit direction the light travels; point: unused
@@ -199,6 +201,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         tex_index=jnp.asarray(_pad(np.asarray(tidx, np.int32), n_obj)),
         images=jnp.asarray(img),
         image_size=jnp.asarray(size),
+        mips=build_mips(img, size),
         light_pos=jnp.asarray(lpos.reshape(n_l, 3)),
         light_dir=jnp.asarray(f32(ldir, (0, 3)).reshape(n_l, 3)),
         light_color=jnp.asarray(f32([lt.color for lt in lights], (0, 3)).reshape(n_l, 3)),

@@ -47,7 +47,7 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, config
         keep: [B, R] bool; rays where it is False are computed (fixed shapes) but treated as misses, so they
             spawn no shadow or secondary rays.
         effects: the static `Effects`.
-        config: static `ShadeConfig`.
+        config: static `ShadeConfig` (with ``texture_footprint`` > 0, textures are filtered over that footprint).
         block_valid: optional [B] bool; padding blocks (False) get no work items.
         groups: optional (group_tile, group_block, ray_tile) for blocks whose rays lie in several tiles
             (`jaxss.trace.camera_closest_hit`).
@@ -61,7 +61,11 @@ def shade_camera_blocks(dev, tiles, frame, xy, block_tile, keep, effects, config
     flat = lambda x: x.reshape((-1,) + x.shape[2:])  # noqa: E731
     d = ray_directions(frame, xy).reshape(-1, 3)
     o = jnp.broadcast_to(frame.origin, d.shape)
-    return shade(dev, effects, o, d, jax.tree.map(flat, hit), config)
+    diff = None
+    if config.texture_footprint > 0 and effects.textures:  # ray differentials: the rays a footprint away
+        f = config.texture_footprint
+        diff = tuple(ray_directions(frame, xy + jnp.asarray(s, xy.dtype)).reshape(-1, 3) for s in ((f, 0), (0, f)))
+    return shade(dev, effects, o, d, jax.tree.map(flat, hit), config, diff)
 
 
 @partial(jax.jit, static_argnames=("effects", "config"))

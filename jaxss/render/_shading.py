@@ -50,6 +50,7 @@ class ShadeConfig:
 
     max_streams: int = 4
     trace: TraceConfig = TraceConfig()
+    texture_footprint: float = 0.0  # camera rays' textures filtered over this many pixels (0: point lookups)
 
 
 class Features(NamedTuple):
@@ -61,6 +62,8 @@ class Features(NamedTuple):
     refract_obj: Int[Array, " N"]  # ObjectID hit by the primary's refraction ray, -1 when none
     textured: Array  # bool: the primary surface has a texture
     normal: Float[Array, "N 3"]  # shading normal of the primary hit (facing the camera), 0 on background
+    st: Float[Array, "N 2"]  # texture coordinates of a textured hit (uv times the texture scale), else 0
+    tex: Int[Array, " N"]  # the material of a textured hit (which texture), -1 where untextured
 
 
 _BUNDLES = {"light_tiles": light_occluded, "sun_tiles": sun_occluded}  # `Effects.shadow_paths` -> any-hit query
@@ -203,12 +206,12 @@ def _next_streams(effects: Effects, config: ShadeConfig, k: int) -> int:
     return 2 * k if effects.refraction and 2 * k <= config.max_streams else k
 
 
-def _local(dev, effects, config, tr: _Tree):
-    """Shade the hits of the level's streams (direct light, ambient, unlit, background) into `tr.rgb`."""
+def _local(dev, effects, config, tr: _Tree, diff=None):
+    """Shade the hits of the level's streams into `tr.rgb`; `diff`: level 0's ray differentials (see `shade`)."""
     k, n = tr.alive.shape
     flat = lambda x: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
     of, df, wf, af = flat(tr.o), flat(tr.d), flat(tr.w), flat(tr.alive)
-    s = _surface(dev, effects, of, df, jax.tree.map(flat, tr.hits))
+    s = _surface(dev, effects, of, df, jax.tree.map(flat, tr.hits), diff)
     direct, smask, (ns, work), shadow_status = _direct(dev, effects, s, df, config)
     status = tr.status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
     amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
@@ -313,6 +316,7 @@ def shade(
     directions: Float[Array, "N 3"],
     primary: Hit,
     config: ShadeConfig = ShadeConfig(),
+    diff=None,
 ) -> ShadeResult:
     """Radiance along N primary rays whose closest hits are `primary`: the Whitted ray tree of the module docstring.
 
@@ -323,6 +327,8 @@ def shade(
         directions: [N, 3] unit ray directions.
         primary: the closest hits of those rays ([N] leaves), from any closest-hit query.
         config: static shading settings (streams per sample, traversal settings).
+        diff: optional (dx, dy) [N, 3]: the directions of the rays a footprint away in x and in y from the same
+            origins (ray differentials); the primary hits' textures are then filtered over that footprint.
 
     Returns:
         `ShadeResult`: linear RGB [N, 3], the primary hits' `Features`, `RayCounts` of the rays traced, and the
@@ -347,7 +353,7 @@ def shade(
         jnp.zeros((2,), jnp.float32),
     )
     # Level 0: the primary hits, and their features.
-    tr, s, smask, flat = _local(dev, effects, config, tr)
+    tr, s, smask, flat = _local(dev, effects, config, tr, diff)
     feat = Features(
         obj=primary.obj,
         shadow_mask=smask,
@@ -355,6 +361,8 @@ def shade(
         refract_obj=jnp.full((n,), -1, jnp.int32),
         textured=s.textured,
         normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
+        st=s.st,
+        tex=s.tex,
     )
     if effects.depth > 0:
         tr, kinds = _children(dev, effects, config, tr, s, flat)

@@ -16,6 +16,7 @@ from jaxtyping import Array, Float, Int
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
 from jaxss.render._textures import texture as _texture
+from jaxss.render._textures import texture_filtered
 from jaxss.scene import MaterialKind, TextureKind
 from jaxss.trace import EPS_LIGHT, Hit, offset_magnitude, offset_origin
 
@@ -45,9 +46,13 @@ class _Surface(NamedTuple):
     textured: Array
     magnitude: Array  # [N, 3] per coordinate: max(|vertex coordinate|, triangle extent); scales the offset
     tri: Array  # the hit triangle, -1 for none
+    st: Array  # [N, 2] texture coordinates (uv times the texture's scale), 0 where untextured
+    tex: Array  # the material of a textured hit, -1 where untextured
 
 
-def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
+def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit, diff=None) -> _Surface:
+    """The surface record at the hits `hit` of rays (o, d); `diff`: the directions (dx, dy) [N, 3] of the rays
+    one pixel away in x and in y from the same origins, to filter textures over the pixel's footprint."""
     found = hit.tri >= 0
     tri = jnp.maximum(hit.tri, 0)
     b0 = (1.0 - hit.b1 - hit.b2)[..., None]
@@ -68,16 +73,60 @@ def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit) -> _Surface:
     if effects.textures:
         uvs = dev.uv[tri]
         uv = uvs[..., 0, :] * b0 + uvs[..., 1, :] * hit.b1[..., None] + uvs[..., 2, :] * hit.b2[..., None]
-        texel = _texture(dev, effects, mat, uv)
+        if diff is None:
+            texel = _texture(dev, effects, mat, uv)
+        else:
+            texel = texture_filtered(dev, effects, mat, uv, _uv_steps(tv, uvs, p, ng, o, diff))
         textured = found & (dev.tex_kind[mat] != int(TextureKind.NONE))
+        st = jnp.where(textured[..., None], uv * dev.tex_scale[mat][..., None], 0.0)
     else:
         texel = 1.0
         textured = jnp.zeros_like(found)
+        st = jnp.zeros(found.shape + (2,), d.dtype)
+    tex = jnp.where(textured, mat, -1)
     diffuse = dev.mat_color[mat] * texel
     # The offset must clear the interpolation error (ulps of each coordinate) and the intersection test's own
     # error for an origin near the plane (ulps of the triangle's extent seen from there).
     mag = offset_magnitude(tv)
-    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag, hit.tri)
+    return _Surface(found, p, ng * sgn, ns * sgn, entering, mat, kind, diffuse, textured, mag, hit.tri, st, tex)
+
+
+# A footprint that cannot be found (the neighbouring ray runs parallel to the plane or away from it: the pixel
+# reaches the horizon) is this wide in uv: the filter then returns the texture's mean.
+_FAR = 1e30
+
+
+def _uv_steps(tv, uvs, p, n, o, diff):
+    """The uv steps [N, 2, 2] of one pixel step in x and in y at hit points `p` (ray differentials).
+
+    Each neighbouring ray (origin `o`, direction ``diff[a]``) meets the plane of the hit triangle (vertices
+    `tv` [N, 3, 3], normal `n`); the step of its point from `p`, in the triangle's barycentrics, maps through
+    the corners' uvs `uvs` [N, 3, 2]. Degenerate triangles give zero steps (the point lookup), a neighbour
+    that misses the plane `_FAR`.
+    """
+    e1 = tv[..., 1, :] - tv[..., 0, :]
+    e2 = tv[..., 2, :] - tv[..., 0, :]
+    d11, d12, d22 = _dot(e1, e1), _dot(e1, e2), _dot(e2, e2)
+    det = d11 * d22 - d12 * d12
+    ok_tri = det > 0
+    inv = jnp.where(ok_tri, 1.0 / jnp.where(ok_tri, det, 1.0), 0.0)
+    du1 = uvs[..., 1, :] - uvs[..., 0, :]
+    du2 = uvs[..., 2, :] - uvs[..., 0, :]
+    dist = _dot(p - o, n)
+    steps = []
+    for dd in diff:
+        den = _dot(dd, n)
+        t = dist / jnp.where(den != 0, den, 1.0)
+        ok = (den != 0) & (t > 0) & jnp.isfinite(t)
+        q = o + dd * jnp.where(ok, t, 0.0)[..., None]
+        dp = q - p
+        a1, a2 = _dot(dp, e1), _dot(dp, e2)
+        b1 = (d22 * a1 - d12 * a2) * inv
+        b2 = (d11 * a2 - d12 * a1) * inv
+        duv = b1[..., None] * du1 + b2[..., None] * du2
+        ok = ok & jnp.all(jnp.isfinite(duv) & (jnp.abs(duv) < _FAR), axis=-1)  # no inf, no inf * 0
+        steps.append(jnp.where(ok[..., None], duv, _FAR))
+    return jnp.stack(steps, axis=-2)
 
 
 def _light_at(dev: DeviceScene, s: _Surface, i: int):

@@ -22,9 +22,17 @@ from jaxss.sampling._reference import (
     scene_key,
 )
 from jaxss.sampling._registry import METHODS, Method, get_method, method_frames, render_method
-from jaxss.sampling._uniform import GRID_PARAMS, JITTERED_PARAMS, render_grid, render_jittered
+from jaxss.sampling._uniform import (
+    FILTERED_PARAMS,
+    GRID_PARAMS,
+    JITTERED_PARAMS,
+    render_filtered,
+    render_grid,
+    render_jittered,
+)
 
 __all__ = [
+    "FILTERED_PARAMS",
     "GRID_PARAMS",
     "JITTERED_PARAMS",
     "METHODS",
@@ -44,6 +52,7 @@ __all__ = [
     "method_frames",
     "parse_params",
     "reference",
+    "render_filtered",
     "render_grid",
     "render_jittered",
     "render_method",

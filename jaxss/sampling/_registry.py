@@ -14,10 +14,13 @@ from dataclasses import dataclass
 from jaxss.render import Prepared, RenderResult
 from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling._uniform import (
+    FILTERED_PARAMS,
     GRID_PARAMS,
     JITTERED_PARAMS,
+    filtered_frames,
     grid_frames,
     jittered_frames,
+    render_filtered,
     render_grid,
     render_jittered,
 )
@@ -74,6 +77,13 @@ METHODS: dict[str, Method] = {
             JITTERED_PARAMS,
             "one keyed uniform sample per stratum, box filter",
             jittered_frames,
+        ),
+        Method(
+            "filtered",
+            render_filtered,
+            FILTERED_PARAMS,
+            "the grid with each sample's texture lookup filtered over its footprint (mip maps, box-filtered checkers)",
+            filtered_frames,
         ),
         Method("sas", render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)", sas_frames),
     )

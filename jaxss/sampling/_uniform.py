@@ -1,4 +1,5 @@
-"""The uniform samplers: the n x n grid and the jittered (stratified) pattern, box-filtered.
+"""The uniform samplers: the n x n grid and the jittered (stratified) pattern, box-filtered; and the grid with
+filtered textures (each sample's texture lookup averaged over its footprint: the "filter the texture" baseline).
 
 Each is a method of the registry (`jaxss.sampling.METHODS`) with its parameter schema here, and returns the one
 result type, `jaxss.render.RenderResult`.
@@ -10,12 +11,23 @@ import dataclasses
 
 import jax
 
-from jaxss.render import Prepared, RenderResult, render_samples, sample_frames
+from jaxss.render import Prepared, RenderResult, ShadeConfig, render_samples, sample_frames
 from jaxss.sampling._params import Param
 from jaxss.sampling._patterns import check_grid_spp, check_jittered_spp, grid_offsets, jittered_offsets
 
 GRID_PARAMS = (
     Param("spp", int, 1, "samples per pixel, n x n at the stratum centres", low=1, high=64, check=check_grid_spp),
+)
+FILTERED_PARAMS = (
+    Param(
+        "spp",
+        int,
+        1,
+        "samples per pixel, n x n at the stratum centres, each filtering textures over its 1/n-pixel footprint",
+        low=1,
+        high=64,
+        check=check_grid_spp,
+    ),
 )
 JITTERED_PARAMS = (
     Param(
@@ -48,6 +60,35 @@ def render_grid(prep: Prepared, spp: int = 1, repeats: int = 5, **render_kw) -> 
     """
     r = render_samples(prep, grid_offsets(spp), repeats=repeats, **render_kw)
     return dataclasses.replace(r, method={"name": "grid", "spp": spp})
+
+
+def _filtered_config(prep: Prepared, spp: int) -> ShadeConfig:
+    """Each sample's footprint is its stratum, 1/n pixel; a scene without textures renders as the grid does
+    (the same image, so the same compiled programs)."""
+    if not prep.effects.textures:
+        return ShadeConfig()
+    return ShadeConfig(texture_footprint=1.0 / round(spp**0.5))
+
+
+def render_filtered(prep: Prepared, spp: int = 1, repeats: int = 5) -> RenderResult:
+    """The n x n grid with textures filtered over each sample's footprint (1 spp: the pixel's).
+
+    Each camera ray's texture lookup averages the texture over the footprint of its stratum (1/n pixel wide),
+    found by ray differentials: checkers box-filtered exactly, image textures trilinearly from their mip
+    pyramid. Geometry, shadows and secondary rays are sampled as by the grid; only textures are filtered.
+
+    Args:
+        prep: the prepared scene.
+        spp: samples per pixel, a perfect square from 1 to 64.
+        repeats: timed frames after the warm-up (median reported).
+
+    Returns:
+        `RenderResult` with ``method={"name": "filtered", "spp": spp}``; ``extra["textures_filtered"]`` says
+        whether the scene has textures to filter (without, the image is the grid's).
+    """
+    r = render_samples(prep, grid_offsets(spp), repeats=repeats, config=_filtered_config(prep, spp))
+    extra = {**r.extra, "textures_filtered": bool(prep.effects.textures)}
+    return dataclasses.replace(r, method={"name": "filtered", "spp": spp}, extra=extra)
 
 
 def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int = 5, progress=None) -> RenderResult:
@@ -99,3 +140,13 @@ def jittered_frames(prep: Prepared, spp: int = 16, seed: int = 0):
     """
     fn = jittered_offsets(prep.width, prep.height, spp, seed)
     return _warm(sample_frames(prep, fn, n_samples=spp, samples_per_call=4))
+
+
+def filtered_frames(prep: Prepared, spp: int = 1):
+    """A warm function that renders one frame of the filtered-texture grid (binning included) and waits for it.
+
+    Args:
+        prep: the prepared scene.
+        spp: samples per pixel, a perfect square from 1 to 64.
+    """
+    return _warm(sample_frames(prep, grid_offsets(spp), config=_filtered_config(prep, spp)))

@@ -14,6 +14,7 @@ from jaxss.study._cluster import TIMER, ClusterError, RayOptions
 from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
 from jaxss.study._curves import CURVE_SPP, measured_curves
 from jaxss.study._equal import (
+    BASELINES,
     TARGET_SPP,
     UNIFORM,
     Curve,
@@ -32,13 +33,14 @@ from jaxss.study._jsonl import FAILED, read_failures
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import update_readme
-from jaxss.study._report import default_setting, headline_pairs, write_report
+from jaxss.study._report import headline_pairs, write_report
 from jaxss.study._retime import time_settings
 from jaxss.study._rows import (
     MATCH_RATIO,
     VARIANT_ORDER,
     ReportError,
     cheapest_matches,
+    default_setting,
     label,
     pareto,
     row_status,
@@ -59,6 +61,7 @@ __all__ = [
     "measured_curves",
     "FRAMES",
     "MATCH_RATIO",
+    "BASELINES",
     "TARGET_SPP",
     "UNIFORM",
     "Curve",

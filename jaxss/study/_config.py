@@ -22,7 +22,7 @@ from jaxss.scene import BUILTIN_SCENES
 
 _TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
 _FIXED_KEYS = {"width", "height", "repeats", "ref_spp", "seeds", "measure"}
-_SMOKE_KEYS = _FIXED_KEYS | {"scenes", "tau", "spp"}
+_SMOKE_KEYS = _FIXED_KEYS | {"scenes", "tau", "spp", "footprint"}
 # Seeds come from `fixed.seeds` (crossed with every method that has a seed), not from a method's own table.
 _NOT_SWEPT = {"seed"}
 
@@ -139,7 +139,7 @@ def _validate(cfg: dict, path: Path):
         seeds = cfg.get(table, {}).get("seeds")
         if seeds is not None:
             _check_list(err, f"{table}.seeds", seeds, METHODS["sas"].param("seed"))
-    for key in ("tau", "spp"):
+    for key in ("tau", "spp", "footprint"):
         values = cfg.get("smoke", {}).get(key)
         if values is None:
             continue
@@ -180,8 +180,9 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
             axes = {k: v for k, v in m.items() if k != "name"}
             if smoke and "tau" in axes and "tau" in over:
                 axes["tau"] = over["tau"]
-            if smoke and "spp" in axes and "spp" in over:
-                axes["spp"] = over["spp"]
+            for k in ("spp", "footprint"):
+                if smoke and k in axes and k in over:
+                    axes[k] = over[k]
             keys = sorted(axes)
             for seed in fixed.get("seeds", [0]):
                 for values in itertools.product(*(axes[k] for k in keys)):
@@ -197,6 +198,8 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                         if "tau" in run and not uses_tau(run):
                             run["tau"] = None  # the threshold does nothing here: one run, not one per tau
                             run.pop("measure")
+                        if "footprint" in run and not _uses(run, "footprint"):
+                            run.pop("footprint")  # likewise the footprint threshold without the footprint test
                     if "seed" in METHODS[m["name"]].param_names:
                         run["seed"] = seed
                     run.update({k: fixed[k] for k in ("width", "height", "repeats", "ref_spp") if k in fixed})
@@ -214,8 +217,12 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
 
 def uses_tau(run: dict) -> bool:
     """Whether an SAS run's colour threshold plays a part: its tests (or its variant's) include the colour test."""
+    return _uses(run, "color")
+
+
+def _uses(run: dict, test: str) -> bool:
     tests = run.get("tests") or VARIANTS.get(run.get("variant", "both"), ("color",))
-    return "color" in tests
+    return test in tests
 
 
 def run_hash(run: dict) -> str:

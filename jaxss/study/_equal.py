@@ -20,7 +20,9 @@ from jaxss.study._jsonl import row_status_names
 # A setting matches a target (a grid) when its error 1 - SSIM is at most this many times the target's.
 MATCH_RATIO = 1.1
 UNIFORM = ("grid", "jittered")  # the uniform samplers a curve is drawn for
-TARGET_SPP = (9, 16)  # the grids whose quality the headline ratios are taken at
+TARGET_SPP = (9, 16, 64)  # the grids whose quality the headline ratios are taken at (64: SAS with two levels)
+# The baselines a headline setting is set against: the uniform samplers, and the grid that filters its textures
+BASELINES = UNIFORM + ("filtered",)
 
 
 def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:
@@ -208,9 +210,10 @@ def annotate(rows: list[dict]) -> None:
 
 
 def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
-    """At the quality of the `spp` grid: the cheapest matching SAS setting and the cheapest matching uniform one.
+    """At the quality of the `spp` grid: the cheapest matching SAS setting and the cheapest matching baseline.
 
-    A setting matches when its 1 - SSIM is at most `ratio` times the grid's; cheapest is least sweep time. Rows
+    A setting matches when its 1 - SSIM is at most `ratio` times the grid's; cheapest is least sweep time. The
+    baselines (`BASELINES`) are the uniform samplers and the grid with filtered textures. Rows
     whose status has a bit set (`row_status_names`) are no candidates, nor the target.
 
     Args:
@@ -219,7 +222,8 @@ def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
         spp: the grid whose quality is the target.
 
     Returns:
-        ``{"target": grid row, "error": the largest matching error, "sas": row or None, "uniform": row}``, or
+        ``{"target": grid row, "error": the largest matching error, "sas": row or None, "uniform": the cheapest
+        matching baseline row}``, or
         None without that grid row.
     """
     rows = [r for r in rows if not row_status_names(r)]  # a run with a status bit set is no candidate
@@ -231,5 +235,5 @@ def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
         "target": grid[0],
         "error": 1.0 - match_threshold(target, ratio),
         "sas": cheapest_match([r for r in rows if r["run"]["method"] == "sas"], target, ratio),
-        "uniform": cheapest_match([r for r in rows if r["run"]["method"] in UNIFORM], target, ratio),
+        "uniform": cheapest_match([r for r in rows if r["run"]["method"] in BASELINES], target, ratio),
     }

@@ -19,6 +19,7 @@ from jaxss.scene import get_scene
 from jaxss.study._config import run_hash
 from jaxss.study._maps import write_maps
 from jaxss.study._retime import run_params
+from jaxss.study._rows import scene_stem
 from jaxss.study._timing import timing
 from jaxss.trace import status_names
 
@@ -47,7 +48,7 @@ def scene_state(run: dict, out_dir: Path, cache: dict, ref=None) -> None:
     cache.clear()
     prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
     ref = reference(prep, spp=run["ref_spp"]) if ref is None else ref
-    ref_png = Path(out_dir) / "references" / f"{run['scene']}_{run['width']}x{run['height']}.png"
+    ref_png = Path(out_dir) / "references" / f"{scene_stem(run['scene'])}_{run['width']}x{run['height']}.png"
     if not ref_png.exists():
         atomic.write_png(ref_png, to_uint8(ref.image))
     cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
@@ -63,7 +64,8 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
 
     Times always come from the real run (its median frame after a warm-up); ``timed_on`` names the host, process
     and device that timed it. For SAS, the quality numbers come
-    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene), and the
+    from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene; at two
+    adaptive levels also the 64 of the 8 x 8 grid), and the
     row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
     """
     scene_state(run, out_dir, cache)
@@ -75,11 +77,11 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
     if run["method"] == "sas":
         p = method.parse(params)
         seed = p["seed"] if p["jitter"] else 0  # without jitter the seed moves no sample: one cache serves all
-        key = ("samples", p["jitter"], seed)
+        key = ("samples", p["jitter"], seed, p["levels"])
         if key not in cache:
-            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed))
+            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed, levels=p["levels"]))
         samples = cache[key]
-        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"])
+        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"], p["footprint"])
         image = cached.image
         same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
         if not same:  # the quality numbers would not be the real run's: never a silent mismatch

@@ -15,21 +15,30 @@ from jaxss.study._rows import _variant_key, label, pareto, series_name
 def _series(rows):
     """Plot series: (name, rows sorted by rays per pixel, style)."""
     out = []
-    for m, style in (
-        ("grid", dict(color="k", marker="s", ls="-")),
-        ("jittered", dict(color="0.5", marker="D", ls="--")),
+    for m, what, style in (
+        ("grid", "uniform", dict(color="k", marker="s", ls="-")),
+        ("jittered", "uniform", dict(color="0.5", marker="D", ls="--")),
+        ("filtered", "textures filtered", dict(color="tab:purple", marker="*", ls=":", ms=9)),
     ):
         rs = sorted((r for r in rows if r["run"]["method"] == m), key=lambda r: r["run"]["spp"])
         if rs:
-            out.append((f"{m} (uniform)", rs, style))
+            out.append((f"{m} ({what})", rs, style))
     sas = [r for r in rows if r["run"]["method"] == "sas"]
-    colours = {"geometry": "tab:blue", "color": "tab:orange", "both": "tab:green", "features": "tab:red"}
+    colours = {
+        "geometry": "tab:blue",
+        "color": "tab:orange",
+        "both": "tab:green",
+        "features": "tab:red",
+        "footprint": "tab:brown",
+    }
     groups = sorted(
         {(r["run"]["variant"], series_name(r["run"])) for r in sas}, key=lambda g: (_variant_key(g[0]), g[1])
     )
     for v, name in groups:
         rs = sorted((r for r in sas if series_name(r["run"]) == name), key=lambda r: r["rays_per_pixel"])
-        out.append((name, rs, dict(color=colours.get(v), marker="o", ls="-", ms=4)))
+        two = rs[0]["run"].get("levels", 1) == 2  # the second adaptive level: triangles, dashed
+        style = dict(color=colours.get(v), marker="^" if two else "o", ls="--" if two else "-", ms=4)
+        out.append((name, rs, style))
     return out
 
 

@@ -23,12 +23,13 @@ from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
 from jaxss.study._rows import (
     MATCH_RATIO,
+    default_rows,
     _rows,
     cheapest_matches,
     label,
     pareto,
     row_status,
-    setting_extras,
+    scene_stem,
     split_status,
 )
 
@@ -123,22 +124,6 @@ def read_timings(base: Path) -> tuple[dict, list[str]]:
         return {}, [f"{path}: unreadable ({exc}); headline times are the sweep's"]
 
 
-def default_setting(rows: list[dict]) -> dict | None:
-    """The SAS row among `rows` of the paper's default setting: both tests at the default tau, all else default."""
-    tau = COLOR_MEASURES["max_channel"].default_tau
-    for r in rows:
-        run = r["run"]
-        if (
-            run["method"] == "sas"
-            and run["variant"] == "both"
-            and run.get("measure", "max_channel") == "max_channel"
-            and run.get("tau") in (None, tau)  # None: the measure's default
-            and not setting_extras(run)
-        ):
-            return r
-    return None
-
-
 def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
     """Per target grid (`TARGET_SPP`): the cheapest matching SAS and uniform settings and their ratios.
 
@@ -186,30 +171,31 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
         "## Summary",
         "",
         f"SAS at its default setting (both tests, tau = {tau:g}): the uniform spp of equal 1 - SSIM, "
-        "interpolated in log spp along each uniform curve.",
+        "interpolated in log spp along each uniform curve. Beside it, where the rows have them, the settings beyond "
+        "the paper at their defaults: the footprint test (variant `footprint`), two adaptive levels, and the grid "
+        "that filters its textures at 1 spp.",
         "",
-        "| scene | size | SAS both default: 1 - SSIM | camera rays/px | grid-equivalent spp "
-        "| jittered-equivalent spp |",
-        "|---|---|---|---|---|---|",
+        "| scene | size | setting | 1 - SSIM | camera rays/px | grid-equivalent spp | jittered-equivalent spp |",
+        "|---|---|---|---|---|---|---|",
     ]
     for (scene, w, h), rs in by_scene.items():
-        d = default_setting(rs)
-        if d is None:
-            lines.append(f"| {scene} | {w}x{h} | no default-setting run | | | |")
-            continue
-        eq = d["equal_quality"]["equivalent_spp"]
-        lines.append(
-            f"| {scene} | {w}x{h} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
-            f"{eq.get('grid', [None, '-'])[1]} | {eq.get('jittered', [None, '-'])[1]} |"
-        )
+        for name, d in default_rows(rs):
+            if d is None:
+                lines.append(f"| {scene} | {w}x{h} | {name}: no default-setting run | | | | |")
+                continue
+            eq = d["equal_quality"]["equivalent_spp"]
+            lines.append(
+                f"| {scene} | {w}x{h} | {name} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
+                f"{eq.get('grid', [None, '-'])[1]} | {eq.get('jittered', [None, '-'])[1]} |"
+            )
     lines += [
         "",
-        f"At the quality of the 9- and 16-spp grids (1 - SSIM at most {ratio}x the grid's): the cheapest SAS "
-        "setting against the cheapest uniform setting (grid or jittered, any spp) of that quality. Ratios are the "
-        "uniform setting's cost over SAS's (above 1: SAS is cheaper); the time ratio is of medians, with the range "
-        "from the quartiles (uniform q25 / SAS q75 to uniform q75 / SAS q25).",
+        f"At the quality of the 9-, 16- and 64-spp grids (1 - SSIM at most {ratio}x the grid's): the cheapest SAS "
+        "setting against the cheapest baseline (grid, jittered or filtered textures, any spp) of that quality. "
+        "Ratios are the baseline's cost over SAS's (above 1: SAS is cheaper); the time ratio is of medians, with the "
+        "range from the quartiles (baseline q25 / SAS q75 to baseline q75 / SAS q25).",
         "",
-        "| scene | size | quality of | SAS setting | uniform setting | SAS s/frame | uniform s/frame | time ratio "
+        "| scene | size | quality of | SAS setting | baseline setting | SAS s/frame | baseline s/frame | time ratio "
         "| camera-ray ratio | all-ray ratio | timed |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
@@ -305,7 +291,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     summary = summary_lines(by_scene, ratio, timings)
     body = []
     for (scene, w, h), rs in by_scene.items():
-        stem = f"{scene}_{w}x{h}"
+        stem = f"{scene_stem(scene)}_{w}x{h}"
         title = f"{scene} {w}x{h}"
         plot_tradeoff(rs, title, out / f"{stem}_tradeoff.png")
         plot_error_time(rs, title, out / f"{stem}_fronts.png")

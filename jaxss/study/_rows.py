@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.sampling import METHODS
+from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import MATCH_RATIO, cheapest_match
 from jaxss.study._jsonl import read_rows, row_status_names
 
@@ -55,6 +56,11 @@ def split_status(rows: list[dict]) -> tuple[list[dict], list[dict]]:
 
 # Parameters the labels name anyway (or that do not change a setting's curve: seeds are crossed, not plotted).
 _NAMED = ("spp", "variant", "tau", "measure", "seed")
+
+
+def scene_stem(scene: str) -> str:
+    """A scene's name for file names: a built-in's name, or a scene file's stem (``scenes/a.toml`` -> ``a``)."""
+    return Path(scene).stem if str(scene).endswith(".toml") else str(scene)
 
 
 def setting_extras(run: dict) -> str:
@@ -172,3 +178,54 @@ def _variant_name(run: dict) -> str:
 def _variant_key(v):
     base = v.split(" [")[0]
     return (VARIANT_ORDER.index(base) if base in VARIANT_ORDER else len(VARIANT_ORDER), v)
+
+
+def default_setting(rows: list[dict], variant: str = "both", levels: int = 1) -> dict | None:
+    """The SAS row among `rows` of a variant at its default setting: the default tau, all else default.
+
+    Args:
+        rows: result rows of one scene and size.
+        variant: the SAS variant (``both``: the paper's default setting).
+        levels: the adaptive levels (2: the only parameter off its default).
+
+    Returns:
+        The first such row, or None.
+    """
+    tau = COLOR_MEASURES["max_channel"].default_tau
+    extras = "" if levels == 1 else f" [levels {levels}]"
+    for r in rows:
+        run = r["run"]
+        if (
+            run["method"] == "sas"
+            and run["variant"] == variant
+            and run.get("measure", "max_channel") == "max_channel"
+            and run.get("tau") in (None, tau)  # None: the measure's default
+            and setting_extras(run) == extras
+        ):
+            return r
+    return None
+
+
+# Beside the paper's default setting, the summary lists the settings beyond the paper where the rows hold them.
+_BEYOND = (("footprint", 1), ("both", 2), ("footprint", 2))
+
+
+def default_rows(rows: list[dict]) -> list[tuple[str, dict | None]]:
+    """(label, row) of the paper's default setting (row None when absent) and of each default beyond it.
+
+    Args:
+        rows: result rows of one scene and size.
+
+    Returns:
+        The paper's default SAS setting, then where present the footprint variant and two levels at their
+        defaults and the 1-spp filtered-texture grid.
+    """
+    out = [("SAS both (the paper)", default_setting(rows))]
+    for variant, levels in _BEYOND:
+        r = default_setting(rows, variant, levels)
+        if r is not None:
+            out.append((f"SAS {variant}" + (", 2 levels" if levels == 2 else ""), r))
+    filtered = [r for r in rows if r["run"]["method"] == "filtered" and r["run"].get("spp") == 1]
+    if filtered:
+        out.append(("filtered textures, 1 spp", filtered[0]))
+    return out

@@ -19,7 +19,7 @@ def fence16():
 
 
 def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_schema():
-    assert set(METHODS) == {"grid", "jittered", "sas"}
+    assert set(METHODS) == {"grid", "jittered", "filtered", "sas"}
     for name, m in METHODS.items():
         assert m.name == name and m.doc and m.params
         assert len(set(m.param_names)) == len(m.param_names)
@@ -49,7 +49,14 @@ def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_sc
         ("grid", {"spp": True}, "spp: expected an integer"),
         ("grid", {"seed": 1}, "seed: unknown parameter of method 'grid'"),
         ("jittered", {"spp": 300}, "spp: must be <= 256"),
-        ("sas", {"variant": "nope"}, "variant: unknown value 'nope' (known: geometry, color, both, features)"),
+        (
+            "sas",
+            {"variant": "nope"},
+            "variant: unknown value 'nope' (known: geometry, color, both, features, footprint)",
+        ),
+        ("sas", {"levels": 3}, "levels: unknown value 3 (known: 1, 2)"),
+        ("sas", {"footprint": -1.0}, "footprint: must be >= 0"),
+        ("filtered", {"spp": 5}, "spp: the grid needs a perfect square"),
         ("sas", {"tau": -0.1}, "tau: must be >= 0"),
         ("sas", {"tau": float("nan")}, "tau: must be finite"),
         ("sas", {"measure": "hsv"}, "measure: unknown value 'hsv'"),
@@ -58,7 +65,7 @@ def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_sc
         ("sas", {"tests": "geometry"}, "tests: expected a list of strings"),
         ("sas", {"jitter": 1}, "jitter: expected true or false"),
         ("sas", {"taus": 0.1}, "taus: unknown parameter of method 'sas'"),
-        ("nope", {}, "method: unknown method 'nope' (known: grid, jittered, sas)"),
+        ("nope", {}, "method: unknown method 'nope' (known: grid, jittered, filtered, sas)"),
     ],
 )
 def test_bad_parameters_are_errors_that_name_them(fence16, name, params, needle):

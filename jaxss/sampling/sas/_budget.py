@@ -10,7 +10,13 @@ import numpy as np
 from jaxss.render import Prepared
 from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, QUADS_PER_BLOCK, SASConfig, enabled_mask
+from jaxss.sampling.sas._config import (
+    DEFAULT_FOOTPRINT,
+    DEFAULT_NORMAL_ANGLE_DEG,
+    QUADS_PER_BLOCK,
+    SASConfig,
+    enabled_mask,
+)
 from jaxss.sampling.sas._frame import SAS_PARAMS, render_sas
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
@@ -64,15 +70,18 @@ class TimeBudget(NamedTuple):
     status: int = 0
 
 
-def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float, levels: int):
+def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float, levels: int, footprint: float):
     """Pass 1 once (and at level 2 the level-1 rays of every quadrant, once, with their records).
 
     Returns (tau -> (flagged quadrants, flagged sub-cells, refinement blocks of 16 items), the status bits of
     the rays traced for it): the quadrant and sub-cell tests only, no candidate threshold traces a ray.
     """
     parse_params(
-        "sas", SAS_PARAMS, dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg, levels=levels)
+        "sas",
+        SAS_PARAMS,
+        dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg, levels=levels, footprint=footprint),
     )
+    fp = jnp.float32(footprint)
     enabled = jnp.asarray(enabled_mask(variant))
     ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
     config = SASConfig(measure=measure, levels=levels)
@@ -86,13 +95,14 @@ def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float
         q = quads.reshape(-1)
 
     def count(tau):
-        flags = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, measure=measure)[0]
+        flags = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, fp, measure=measure)[0]
         comp = compact(prep, flags)
         n1, blocks = int(comp.n_flagged), int(comp.n_blocks)
         if levels == 1:
             return n1, 0, blocks
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
-        f2 = subcell_flags(rgb4, feat, jnp.float32(tau), ncos, enabled, measure=measure)[0] & chosen[:, None]
+        f2 = subcell_flags(rgb4, feat, p1.textures, jnp.float32(tau), ncos, enabled, fp, measure=measure)[0]
+        f2 = f2 & chosen[:, None]
         n2 = int(jnp.sum(f2))
         return n1, n2, blocks + -(-n2 // QUADS_PER_BLOCK)
 
@@ -108,6 +118,7 @@ def budget_threshold(
     tau_max: float | None = None,
     iterations: int = 40,
     levels: int = 1,
+    footprint: float = DEFAULT_FOOTPRINT,
 ) -> RayBudget:
     """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
 
@@ -123,6 +134,7 @@ def budget_threshold(
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         iterations: bisection steps.
         levels: the adaptive levels (1 or 2).
+        footprint: the footprint test's threshold (where the variant has that test).
 
     Returns:
         `RayBudget`.
@@ -132,7 +144,7 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
@@ -167,6 +179,7 @@ def budget_threshold_time(
     tau_max: float | None = None,
     timer=None,
     levels: int = 1,
+    footprint: float = DEFAULT_FOOTPRINT,
 ) -> TimeBudget:
     """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
 
@@ -186,6 +199,7 @@ def budget_threshold_time(
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         timer: `timer(tau) -> seconds` replaces the real run (for tests).
         levels: the adaptive levels (1 or 2).
+        footprint: the footprint test's threshold (where the variant has that test).
 
     Returns:
         `TimeBudget`; its `seconds` are measured, never predicted.
@@ -199,7 +213,7 @@ def budget_threshold_time(
         raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint)
 
     def blocks(tau):
         return count(tau)[2]
@@ -214,6 +228,7 @@ def budget_threshold_time(
                 measure=measure,
                 normal_angle_deg=normal_angle_deg,
                 levels=levels,
+                footprint=footprint,
                 repeats=repeats,
             ).run_seconds
 

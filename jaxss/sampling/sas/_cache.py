@@ -27,7 +27,7 @@ from jaxss.render import Prepared, RenderResult
 from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._blend import blend_quadrants
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
+from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT, DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
 from jaxss.sampling.sas._frame import SAS_PARAMS, method_record
 from jaxss.sampling.sas._levels import subcell_counts
 from jaxss.sampling.sas._measures import COLOR_MEASURES
@@ -90,11 +90,13 @@ class SampleCache:
         measure: str | None = None,
         normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
         tests: tuple[str, ...] | None = None,
+        footprint: float = DEFAULT_FOOTPRINT,
     ):
         """The flagged quadrants [H, W, 4] of one setting (the same jitted test as the real run).
 
         Args:
-            variant, tau, measure, normal_angle_deg, tests: as for `render_sas` (`measure` None: the cache's).
+            variant, tau, measure, normal_angle_deg, tests, footprint: as for `render_sas` (`measure` None: the
+                cache's).
 
         Returns:
             bool [H, W, 4] (device array).
@@ -102,7 +104,7 @@ class SampleCache:
         Raises:
             ParamError: a bad parameter.
         """
-        return self._flags(self._params(variant, tau, measure, normal_angle_deg, tests))
+        return self._flags(self._params(variant, tau, measure, normal_angle_deg, tests, footprint))
 
     def _flags(self, p: dict):
         flags, _ = flag_quadrants(
@@ -110,13 +112,14 @@ class SampleCache:
             jnp.float32(p["tau"]),
             jnp.float32(np.cos(np.radians(p["normal_angle_deg"]))),
             jnp.asarray(p["enabled"]),
+            jnp.float32(p["footprint"]),
             measure=p["measure"],
         )
         return flags
 
-    def _params(self, variant, tau, measure, normal_angle_deg, tests) -> dict:
+    def _params(self, variant, tau, measure, normal_angle_deg, tests, footprint) -> dict:
         given = dict(variant=variant, tau=tau, measure=measure or self.config.measure)
-        given.update(normal_angle_deg=normal_angle_deg, tests=tests)
+        given.update(normal_angle_deg=normal_angle_deg, tests=tests, footprint=footprint)
         p = parse_params("sas", SAS_PARAMS, given)
         if p["tau"] is None:
             p["tau"] = COLOR_MEASURES[p["measure"]].default_tau
@@ -130,34 +133,43 @@ class SampleCache:
         measure: str | None = None,
         normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
         tests: tuple[str, ...] | None = None,
+        footprint: float = DEFAULT_FOOTPRINT,
     ) -> RenderResult:
         """The image a real SAS run of this setting gives, blended from the cache (no time: not a real run).
 
         Args:
-            variant, tau, measure, normal_angle_deg, tests: as for `render_sas`.
+            variant, tau, measure, normal_angle_deg, tests, footprint: as for `render_sas`.
 
         Returns:
             `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``.
         """
-        p = self._params(variant, tau, measure, normal_angle_deg, tests)
+        p = self._params(variant, tau, measure, normal_angle_deg, tests, footprint)
         res = self.blend(self._flags(p), self._thresholds(p))
         cfg = self.config
         res.method = method_record(
-            p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["enabled"], cfg.jitter, cfg.seed, cfg.levels
+            p["variant"],
+            p["tau"],
+            p["measure"],
+            p["normal_angle_deg"],
+            p["enabled"],
+            cfg.jitter,
+            cfg.seed,
+            cfg.levels,
+            p["footprint"],
         )
         return res
 
     @staticmethod
     def _thresholds(p: dict):
         ncos = np.cos(np.radians(p["normal_angle_deg"]))
-        return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"])
+        return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"]), jnp.float32(p["footprint"])
 
     def subcells(self, flags, thresholds):
         """Level 2: the flagged sub-cells of each quadrant [H, W, 4] (0..4) for quadrant flags and thresholds.
 
         Args:
             flags: bool [H, W, 4] the level-1 flags.
-            thresholds: (tau, normal_cos, enabled [7]) of the sub-cell tests.
+            thresholds: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests.
 
         Returns:
             int32 [H, W, 4] (device array).
@@ -170,14 +182,15 @@ class SampleCache:
         q = self.quads.reshape(-1)
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
         rgb4, feat = self.samples
-        return subcell_flags(rgb4, feat, *thresholds, measure=self.config.measure)[0] & chosen[:, None]
+        f2 = subcell_flags(rgb4, feat, self.p1.textures, *thresholds, measure=self.config.measure)[0]
+        return f2 & chosen[:, None]
 
     def blend(self, flags, thresholds=None) -> RenderResult:
         """Blend pass 1 with the cached samples of the quadrants in `flags` (and, at level 2, their sub-cells).
 
         Args:
             flags: bool [H, W, 4].
-            thresholds: level 2: (tau, normal_cos, enabled [7]) of the sub-cell tests (required there).
+            thresholds: level 2: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests (required there).
 
         Returns:
             `RenderResult` of the blend (``method`` names the cache's jitter and seed; no times).

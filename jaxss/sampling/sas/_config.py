@@ -10,13 +10,18 @@ from jaxss.render import ShadeConfig
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.trace import RAYS_PER_BLOCK, TILE
 
-TESTS = ("geometry", "color", "shadow", "reflection", "refraction", "texture", "normal")
+# The paper's seven tests, then the footprint test (beyond the paper: a texture step larger than the texture
+# can be sampled at, where the texture varies at that scale).
+TESTS = ("geometry", "color", "shadow", "reflection", "refraction", "texture", "normal", "footprint")
+PAPER_TESTS = TESTS[:7]
 VARIANTS = {
     "geometry": ("geometry",),
     "color": ("color",),
     "both": ("geometry", "color"),
-    "features": TESTS,
+    "features": PAPER_TESTS,
+    "footprint": ("geometry", "color", "footprint"),
 }
+DEFAULT_FOOTPRINT = 1.0  # footprint test: texture steps (checker squares or texels) between neighbours
 QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4
 QUADS_PER_TILE = TILE * TILE * 4
 DEFAULT_NORMAL_ANGLE_DEG = 30.0
@@ -46,14 +51,14 @@ class SASConfig:
 
 
 def enabled_mask(variant: str, tests: tuple[str, ...] | None = None) -> np.ndarray:
-    """The enabled tests as a bool [7] array over `TESTS` (the traced input of `flag_quadrants`).
+    """The enabled tests as a bool [8] array over `TESTS` (the traced input of `flag_quadrants`).
 
     Args:
         variant: a name from `VARIANTS`.
         tests: names from `TESTS` that replace the variant's tests (None: the variant's).
 
     Returns:
-        bool [7].
+        bool [8].
 
     Raises:
         ValueError: an unknown variant or test (the message starts with ``variant`` or ``tests``).

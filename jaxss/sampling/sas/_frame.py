@@ -34,7 +34,15 @@ from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
-from jaxss.sampling.sas._config import DEFAULT_NORMAL_ANGLE_DEG, LEVELS, TESTS, VARIANTS, SASConfig, enabled_mask
+from jaxss.sampling.sas._config import (
+    DEFAULT_FOOTPRINT,
+    DEFAULT_NORMAL_ANGLE_DEG,
+    LEVELS,
+    TESTS,
+    VARIANTS,
+    SASConfig,
+    enabled_mask,
+)
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
@@ -60,6 +68,13 @@ SAS_PARAMS = (
         choices=TESTS,
         nullable=True,
     ),
+    Param(
+        "footprint",
+        float,
+        DEFAULT_FOOTPRINT,
+        "footprint test: flag a texture step between neighbours of more than this many checker squares or texels",
+        low=0.0,
+    ),
     Param("jitter", bool, False, "jitter the four extra rays inside their 1/4-pixel cells"),
     Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys)"),
     Param(
@@ -78,7 +93,7 @@ class SASFrame(NamedTuple):
 
     p1: Pass1
     flags: jax.Array  # [H, W, 4] bool
-    tests: jax.Array  # [7, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
+    tests: jax.Array  # [8, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
     comp: Compacted
     rays2: jax.Array  # [5] refinement rays: primary, shadow, reflection, refraction; and secondary rays dropped
     linear: jax.Array  # [H, W, 3]
@@ -93,7 +108,14 @@ class SASFrame(NamedTuple):
 
 
 def sas_frame(
-    prep: Prepared, tau, normal_cos, enabled, config: SASConfig, flags_override=None, sub_override=None
+    prep: Prepared,
+    tau,
+    normal_cos,
+    enabled,
+    config: SASConfig,
+    flags_override=None,
+    sub_override=None,
+    footprint=DEFAULT_FOOTPRINT,
 ) -> SASFrame:
     """One SAS frame, stage by stage, with per-stage wall times (each stage waits for its result).
 
@@ -104,10 +126,11 @@ def sas_frame(
         prep: the prepared scene.
         tau: the colour threshold.
         normal_cos: the cosine of the normal-angle threshold.
-        enabled: bool [7] over `TESTS`.
+        enabled: bool [8] over `TESTS`.
         config: static SAS settings.
         flags_override: [H, W, 4] flags to refine instead of the tests' (tests and timing of stages).
         sub_override: level 2: True / False refines every / no sub-cell of the flagged quadrants (see `refine`).
+        footprint: the footprint test's threshold.
 
     Returns:
         The `SASFrame`.
@@ -122,7 +145,14 @@ def sas_frame(
     t = time.perf_counter()
     if flags_override is None:
         flags, tests = jax.block_until_ready(
-            flag_quadrants(p1, jnp.float32(tau), jnp.float32(normal_cos), jnp.asarray(enabled), measure=config.measure)
+            flag_quadrants(
+                p1,
+                jnp.float32(tau),
+                jnp.float32(normal_cos),
+                jnp.asarray(enabled),
+                jnp.float32(footprint),
+                measure=config.measure,
+            )
         )
     else:
         flags = jnp.asarray(flags_override)
@@ -132,7 +162,7 @@ def sas_frame(
     comp = jax.block_until_ready(compact(prep, flags))
     times["compaction"] = time.perf_counter() - t
     t = time.perf_counter()
-    refined = refine(prep, comp, config, (tau, normal_cos, enabled), sub_override)
+    refined = refine(prep, comp, config, (tau, normal_cos, enabled, footprint), sub_override)
     jax.block_until_ready(refined.blocks)
     times["refinement"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -162,16 +192,19 @@ def sas_frame(
     )
 
 
-def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed, levels=1) -> dict:
+def method_record(
+    variant, tau, measure, normal_angle_deg, enabled, jitter, seed, levels=1, footprint=DEFAULT_FOOTPRINT
+) -> dict:
     """The `RenderResult.method` of an SAS setting: its parameters, `tau` resolved, the enabled tests by name.
 
     Args:
-        variant, measure, normal_angle_deg, jitter, seed, levels: the setting's parameters.
+        variant, measure, normal_angle_deg, jitter, seed, levels, footprint: the setting's parameters.
         tau: the threshold used (the measure's default already filled in).
-        enabled: bool [7] over `TESTS`.
+        enabled: bool [8] over `TESTS`.
 
     Returns:
-        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed", "levels"}``.
+        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed", "levels"}``,
+        and ``footprint`` where the footprint test is enabled.
     """
     return {
         "name": "sas",
@@ -183,6 +216,7 @@ def method_record(variant, tau, measure, normal_angle_deg, enabled, jitter, seed
         "jitter": jitter,
         "seed": seed,
         "levels": levels,
+        **({"footprint": float(footprint)} if enabled[TESTS.index("footprint")] else {}),
     }
 
 
@@ -193,6 +227,7 @@ def render_sas(
     measure: str = "max_channel",
     normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
     tests: tuple[str, ...] | None = None,
+    footprint: float = DEFAULT_FOOTPRINT,
     jitter: bool = False,
     seed: int = 0,
     levels: int = 1,
@@ -205,7 +240,7 @@ def render_sas(
 
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels: the method's parameters
+        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels: the method's parameters
             (`SAS_PARAMS`).
         repeats: timed frames after the warm-up (medians reported; 0: none, times are then NaN).
         config: static settings (capacities, shading) whose `measure`, `jitter`, `seed` and `levels` are used; giving
@@ -220,12 +255,15 @@ def render_sas(
         ParamError: a parameter of the wrong type or out of range, or one that contradicts `config`.
     """
     p, cfg, tau, enabled, normal_cos = _setting(
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, config
+        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, config
     )
     t0 = time.perf_counter()
-    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override)
+    fp = p["footprint"]
+    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override, fp)
     first = time.perf_counter() - t0
-    runs = [sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override).times for _ in range(repeats)]
+    runs = [
+        sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override, fp).times for _ in range(repeats)
+    ]
     if runs:
         stage = {k: float(np.median([r[k] for r in runs])) for k in out.times}
         compile_s = max(0.0, first - stage["frame"])
@@ -250,7 +288,15 @@ def render_sas(
     density = per_level.sum(axis=0).astype(np.int32)
     return RenderResult(
         method=method_record(
-            p["variant"], tau, cfg.measure, p["normal_angle_deg"], enabled, cfg.jitter, cfg.seed, cfg.levels
+            p["variant"],
+            tau,
+            cfg.measure,
+            p["normal_angle_deg"],
+            enabled,
+            cfg.jitter,
+            cfg.seed,
+            cfg.levels,
+            p["footprint"],
         ),
         linear=np.asarray(out.linear),
         image=np.asarray(out.display),
@@ -288,10 +334,10 @@ def render_sas(
     )
 
 
-def _setting(variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, config):
-    """The parsed parameters of an SAS setting: (params, config, tau, enabled [7], cosine of the normal angle)."""
+def _setting(variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, config):
+    """The parsed parameters of an SAS setting: (params, config, tau, enabled [8], cosine of the normal angle)."""
     given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
-    given.update(jitter=jitter, seed=seed, levels=levels)
+    given.update(footprint=footprint, jitter=jitter, seed=seed, levels=levels)
     p = parse_params("sas", SAS_PARAMS, given)
     if config is not None:
         defaults = {q.name: q.default for q in SAS_PARAMS}
@@ -312,6 +358,7 @@ def sas_frames(
     measure: str = "max_channel",
     normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
     tests: tuple[str, ...] | None = None,
+    footprint: float = DEFAULT_FOOTPRINT,
     jitter: bool = False,
     seed: int = 0,
     levels: int = 1,
@@ -320,7 +367,7 @@ def sas_frames(
 
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels: the method's parameters
+        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels: the method's parameters
             (`SAS_PARAMS`).
 
     Returns:
@@ -330,11 +377,11 @@ def sas_frames(
         ParamError: a bad parameter.
     """
     p, cfg, tau, enabled, normal_cos = _setting(
-        variant, tau, measure, normal_angle_deg, tests, jitter, seed, levels, None
+        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, None
     )
 
     def frame():
-        return sas_frame(prep, tau, normal_cos, enabled, cfg)
+        return sas_frame(prep, tau, normal_cos, enabled, cfg, footprint=p["footprint"])
 
     frame()
     return frame

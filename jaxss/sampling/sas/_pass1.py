@@ -14,11 +14,14 @@ from jaxtyping import Array, Bool, Float, Int
 from jaxss.render import (
     UNIT_BLOCKS,
     Prepared,
+    TextureTables,
     camera_units,
     computed_blocks,
     display,
+    first,
     over_units,
     shade_camera_blocks,
+    texture_tables,
 )
 from jaxss.sampling.sas._config import SASConfig
 from jaxss.trace import RAYS_PER_BLOCK, image_blocks, real_dtype, status_or
@@ -35,10 +38,13 @@ class Pass1(NamedTuple):
     refract_obj: Int[Array, "H W"]  # ObjectID seen through the surface, -1 when none
     textured: Bool[Array, "H W"]
     normal: Float[Array, "H W 3"]  # shading normal facing the camera, 0 on background
+    st: Float[Array, "H W 2"]  # texture coordinates of a textured hit (uv times the texture scale), else 0
+    tex: Int[Array, "H W"]  # the material of a textured hit (which texture), -1 where untextured
     rays: Int[Array, " 5"]  # rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
     dropped_weight: Float[Array, ""] | float = 0.0  # throughput of the ray tree's dropped branches, summed
     work: Float[Array, " 2"] | None = None  # shadow-bundle ray-triangle tests, BVH query slots (float32 sums)
+    textures: TextureTables | None = None  # the scene's texture tables, for the footprint test
 
 
 @partial(jax.jit, static_argnames=("effects", "config"))
@@ -75,6 +81,8 @@ def _record(res, pixel, width, height) -> Pass1:
         img(f.refract_obj, -1),
         img(f.textured, False),
         img(f.normal, 0.0),
+        img(f.st, 0.0),
+        img(f.tex, -1),
         rays,
         status_or(jnp.where(pix >= 0, res.status, 0)),
         c.dropped_weight,
@@ -96,7 +104,8 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
     kw = dict(effects=prep.effects, config=config.shade)
     # work units of the same shape on one device or many (over a mesh, equal shares); images on the first
     res = over_units(_centre_shade, prep.mesh, (prep.dev, prep.tiles, prep.frame), work, **kw)
-    return _images(res, pix, width=prep.width, height=prep.height)
+    p1 = _images(res, pix, width=prep.width, height=prep.height)
+    return p1._replace(textures=first(texture_tables(prep.dev), prep.mesh))
 
 
 @functools.lru_cache(maxsize=16)

@@ -13,13 +13,14 @@ import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Bool
 
-from jaxss.render import display
+from jaxss.render import FOOTPRINT_CONTRAST, TextureTables, display, texture_step
+from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1
 
 # quadrant q = 2 * (sy > 0) + (sx > 0), signs (sx, sy)
 _QUAD_SIGNS = ((-1, -1), (1, -1), (-1, 1), (1, 1))
-_FIELDS = ("obj", "display", "shadow_mask", "reflect_obj", "refract_obj", "textured", "normal")
+_FIELDS = ("obj", "display", "shadow_mask", "reflect_obj", "refract_obj", "textured", "normal", "st", "tex")
 
 
 def _neighbours(a, sx, sy):
@@ -38,21 +39,35 @@ def _neighbours(a, sx, sy):
     return out
 
 
-def differ(a: dict, b: dict, tau, normal_cos, measure: str) -> list:
+def differ(a: dict, b: dict, tau, normal_cos, footprint, textures: TextureTables, measure: str) -> list:
     """By which tests two samples differ, in `TESTS` order (one bool array per test, broadcast shapes).
+
+    The footprint test fails where both samples lie on one textured object, the step between their texture
+    coordinates is more than `footprint` of the texture's units (checker squares, or texels: more than the
+    texture can be sampled at) and the texture varies at that scale around either sample by more than
+    `jaxss.render.FOOTPRINT_CONTRAST` (`jaxss.render.texture_step`).
 
     Args:
         a, b: the samples' records: ``obj``, ``display`` [..., 3], ``shadow_mask``, ``reflect_obj``,
-            ``refract_obj``, ``textured``, ``normal`` [..., 3].
+            ``refract_obj``, ``textured``, ``normal`` [..., 3], ``st`` [..., 2], ``tex``.
         tau: the colour threshold of `measure`.
         normal_cos: the cosine of the normal-angle threshold.
+        footprint: the footprint test's threshold, in texture units.
+        textures: the scene's `jaxss.render.TextureTables` (None: the footprint test never fails).
         measure: the colour measure's name.
 
     Returns:
-        [geometry, colour, shadow, reflection, refraction, texture, normal] bool arrays.
+        [geometry, colour, shadow, reflection, refraction, texture, normal, footprint] bool arrays.
     """
     cos = jnp.sum(a["normal"] * b["normal"], axis=-1)
     both_hit = (a["obj"] >= 0) & (b["obj"] >= 0)
+    if textures is None:  # a record without the scene's texture tables: no texture to alias
+        aliased = jnp.zeros(jnp.broadcast_shapes(a["tex"].shape, b["tex"].shape), bool)
+    else:
+        same = (a["tex"] >= 0) & (a["tex"] == b["tex"]) & (a["obj"] == b["obj"])
+        step, con_a = texture_step(textures, a["tex"], a["st"], b["st"])
+        _, con_b = texture_step(textures, b["tex"], b["st"], a["st"])
+        aliased = same & (step > footprint) & (jnp.maximum(con_a, con_b) > FOOTPRINT_CONTRAST)
     return [
         a["obj"] != b["obj"],
         COLOR_MEASURES[measure].fn(a["display"], b["display"]) > tau,
@@ -61,13 +76,14 @@ def differ(a: dict, b: dict, tau, normal_cos, measure: str) -> list:
         a["refract_obj"] != b["refract_obj"],
         a["textured"] != b["textured"],
         both_hit & (cos < normal_cos),
+        aliased,
     ]
 
 
 @partial(jax.jit, static_argnames=("measure",))
 def flag_quadrants(
-    p1: Pass1, tau, normal_cos, enabled: Bool[Array, " 7"], *, measure: str = "max_channel"
-) -> tuple[Bool[Array, "H W 4"], Bool[Array, "7 H W 4"]]:
+    p1: Pass1, tau, normal_cos, enabled: Bool[Array, " 8"], footprint=DEFAULT_FOOTPRINT, *, measure: str = "max_channel"
+) -> tuple[Bool[Array, "H W 4"], Bool[Array, "8 H W 4"]]:
     """SAS stage 2: compare each pixel quadrant with its three neighbours by every enabled test.
 
     Quadrant q = 2 * (sy > 0) + (sx > 0) of a pixel faces the neighbours (x + sx, y), (x, y + sy) and
@@ -78,11 +94,12 @@ def flag_quadrants(
         p1: the pass-1 record.
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [7] over `TESTS` (traced).
+        enabled: bool [8] over `TESTS` (traced).
+        footprint: the footprint test's threshold (traced scalar; see `differ`).
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [H, W, 4]: any enabled test failed, per-test flags [7, H, W, 4] in `TESTS` order, masked by
+        (flags [H, W, 4]: any enabled test failed, per-test flags [8, H, W, 4] in `TESTS` order, masked by
         `enabled`).
     """
     here = {k: getattr(p1, k) for k in _FIELDS}
@@ -93,10 +110,10 @@ def flag_quadrants(
         for j in range(3):
             inside = shifted["obj"][j][1]
             there = {k: v[j][0] for k, v in shifted.items()}
-            d = jnp.stack(differ(here, there, tau, normal_cos, measure)) & inside
+            d = jnp.stack(differ(here, there, tau, normal_cos, footprint, p1.textures, measure)) & inside
             acc = d if acc is None else acc | d
         per_test.append(acc)
-    tests = jnp.stack(per_test, axis=-1)  # [7, H, W, 4]
+    tests = jnp.stack(per_test, axis=-1)  # [8, H, W, 4]
     tests = tests & enabled[:, None, None, None]
     return jnp.any(tests, axis=0), tests
 
@@ -118,8 +135,16 @@ def sample_record(linear, features) -> dict:
 
 @partial(jax.jit, static_argnames=("measure",))
 def subcell_flags(
-    linear, features, tau, normal_cos, enabled: Bool[Array, " 7"], *, measure: str = "max_channel"
-) -> tuple[Bool[Array, "N 4"], Bool[Array, "7 N 4"]]:
+    linear,
+    features,
+    textures: TextureTables,
+    tau,
+    normal_cos,
+    enabled: Bool[Array, " 8"],
+    footprint,
+    *,
+    measure: str = "max_channel",
+) -> tuple[Bool[Array, "N 4"], Bool[Array, "8 N 4"]]:
     """SAS level 2: the four samples of each refined quadrant against each other, by every enabled test.
 
     Sample k of a quadrant is its 1/4-pixel cell k (the 2 x 2 grid inside the quadrant, k = 2 j + i); within a
@@ -128,20 +153,22 @@ def subcell_flags(
 
     Args:
         linear: [N, 4, 3] the samples' linear colours.
-        features: their `Features` (leaves [N, 4] or [N, 4, 3]).
+        features: their `Features` (leaves [N, 4, ...]).
+        textures: the scene's `jaxss.render.TextureTables` (for the footprint test).
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [7] over `TESTS` (traced).
+        enabled: bool [8] over `TESTS` (traced).
+        footprint: the footprint test's threshold (traced scalar).
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [N, 4], per-test flags [7, N, 4] masked by `enabled`).
+        (flags [N, 4], per-test flags [8, N, 4] masked by `enabled`).
     """
     rec = sample_record(linear, features)
     acc = None
     for shift in (1, 2, 3):
         other = {k: jnp.roll(v, -shift, axis=1) for k, v in rec.items()}
-        d = jnp.stack(differ(rec, other, tau, normal_cos, measure))
+        d = jnp.stack(differ(rec, other, tau, normal_cos, footprint, textures, measure))
         acc = d if acc is None else acc | d
     tests = acc & enabled[:, None, None]
     return jnp.any(tests, axis=0), tests

@@ -8,7 +8,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks
+from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks, texture_tables
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
@@ -189,7 +189,7 @@ def _zeros(n: int, dt, records: bool):
     if not records:
         return jnp.zeros((n, 3), dt)
     i = jnp.zeros((n, 4), jnp.int32)
-    feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt))
+    feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4, 2), dt), i)
     return jnp.zeros((n, 4, 3), dt), feat
 
 
@@ -214,7 +214,7 @@ def refine(
         prep: the prepared scene.
         comp: the compacted flags.
         config: static SAS settings (levels, jitter, seed, blocks per iteration, shading).
-        thresholds: (tau, normal_cos, enabled [7]) of the level-2 tests; needed when ``config.levels == 2``.
+        thresholds: (tau, normal_cos, enabled [8], footprint) of the level-2 tests; needed when ``config.levels == 2``.
         sub_override: level 2: True refines every sub-cell of the flagged quadrants, False none (tests and
             benchmarks); None: the tests decide.
 
@@ -225,14 +225,16 @@ def refine(
         ValueError: level 2 without `thresholds`.
     """
     if config.levels == 2 and thresholds is None:
-        raise ValueError("thresholds: level 2 compares the level-1 samples and needs (tau, normal_cos, enabled)")
+        raise ValueError(
+            "thresholds: level 2 compares the level-1 samples and needs (tau, normal_cos, enabled, footprint)"
+        )
     kc = refine_chunk(prep, config)
     seed = jnp.uint32(config.seed & 0xFFFFFFFF)
     kw = dict(effects=prep.effects, chunk_blocks=kc, config=config.shade, width=prep.width, jitter=config.jitter)
     mesh = active(prep.mesh)
     if config.levels == 2:
-        tau, ncos, enabled = thresholds
-        tests = (jnp.float32(tau), jnp.float32(ncos), jnp.asarray(enabled))
+        tau, ncos, enabled, footprint = thresholds
+        tests = (jnp.float32(tau), jnp.float32(ncos), jnp.asarray(enabled), jnp.float32(footprint))
     else:
         tests = None
 
@@ -273,7 +275,7 @@ def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None
     both levels, and the sub-cell flags [Nq, 4].
     """
     quads, (rgb4, feat), rays, status, n1, wd, work = _refine(dev, tiles, frame, comp, seed, records=True, **kw)
-    flags2, _ = subcell_flags(rgb4, feat, *tests, measure=measure)
+    flags2, _ = subcell_flags(rgb4, feat, texture_tables(dev), *tests, measure=measure)
     if override is not None:
         flags2 = jnp.full(flags2.shape, bool(override))
     comp2 = compact_subcells(flags2, comp)
