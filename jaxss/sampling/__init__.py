@@ -7,6 +7,7 @@ package knows nothing of metrics.
 
 from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling._patterns import (
+    check_jittered_spp,
     grid_offsets,
     hash_uniform,
     hash_uniform_device,
@@ -45,6 +46,7 @@ __all__ = [
     "cache_dir",
     "centre_object_ids",
     "get_method",
+    "check_jittered_spp",
     "grid_offsets",
     "hash_uniform",
     "hash_uniform_device",

@@ -17,7 +17,7 @@ from jaxss.sampling._params import ParamError, perfect_square
 
 # The sample counts each pattern supports (checked by the method schemas and by the patterns themselves).
 check_grid_spp = perfect_square(1, 64, "the grid")
-check_jittered_spp = perfect_square(1, 256, "jittered sampling")
+check_jittered_spp = perfect_square(1, 1024, "jittered sampling")
 
 
 def _mix32(x: np.ndarray) -> np.ndarray:
@@ -107,7 +107,7 @@ def jittered_offsets(width: int, height: int, spp: int, seed: int) -> Callable[[
 
     Args:
         width, height: the image size in pixels.
-        spp: samples per pixel, a perfect square from 1 to 256.
+        spp: samples per pixel, a perfect square from 1 to 1024.
         seed: the jitter seed.
 
     Returns:
@@ -115,7 +115,7 @@ def jittered_offsets(width: int, height: int, spp: int, seed: int) -> Callable[[
         form `jaxss.render.render_samples` takes.
 
     Raises:
-        ParamError: `spp` is not a perfect square from 1 to 256.
+        ParamError: `spp` is not a perfect square from 1 to 1024.
     """
     problem = check_jittered_spp(spp)
     if problem:

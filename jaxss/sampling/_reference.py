@@ -100,7 +100,7 @@ def reference(
 
     Args:
         prep: the prepared scene.
-        spp: samples per pixel (a perfect square up to 256).
+        spp: samples per pixel (a perfect square up to 1024).
         seed: the jitter seed.
         use_cache: read and write the cache under `cache_dir()` (False: always render, write nothing).
         progress: ``progress(samples_done, spp)`` while a reference is rendered (not called for a cached one).

@@ -36,7 +36,7 @@ JITTERED_PARAMS = (
         16,
         "samples per pixel, one per stratum of the n x n grid",
         low=1,
-        high=256,
+        high=1024,
         check=check_jittered_spp,
     ),
     Param("seed", int, 0, "jitter seed: positions are keyed by (seed, pixel, sample index)"),
@@ -96,7 +96,7 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
 
     Args:
         prep: the prepared scene.
-        spp: samples per pixel, a perfect square from 1 to 256.
+        spp: samples per pixel, a perfect square from 1 to 1024.
         seed: the jitter seed.
         repeats: timed frames after the warm-up (median reported).
         progress: ``progress(samples_done, spp)`` during the warm-up pass (see `render_samples`).
@@ -135,7 +135,7 @@ def jittered_frames(prep: Prepared, spp: int = 16, seed: int = 0):
 
     Args:
         prep: the prepared scene.
-        spp: samples per pixel, a perfect square from 1 to 256.
+        spp: samples per pixel, a perfect square from 1 to 1024.
         seed: the jitter seed.
     """
     fn = jittered_offsets(prep.width, prep.height, spp, seed)

@@ -16,7 +16,7 @@ import tomllib
 from pathlib import Path
 
 from jaxss.io import provenance
-from jaxss.sampling import METHODS, ParamError
+from jaxss.sampling import METHODS, ParamError, check_jittered_spp
 from jaxss.sampling.sas import VARIANTS
 from jaxss.scene import BUILTIN_SCENES
 
@@ -100,6 +100,8 @@ def _validate(cfg: dict, path: Path):
         for k in ("width", "height", "repeats", "ref_spp"):
             if k in t and (not isinstance(t[k], int) or isinstance(t[k], bool) or t[k] < (0 if k == "repeats" else 1)):
                 raise err(f"{table}.{k}", f"expected a positive integer, got {t[k]!r}")
+        if isinstance(t.get("ref_spp"), int) and check_jittered_spp(t["ref_spp"]):  # the references' sampler
+            raise err(f"{table}.ref_spp", check_jittered_spp(t["ref_spp"]))
         for k in ("width", "height"):
             if k in t and t[k] < 16:
                 raise err(f"{table}.{k}", f"must be at least 16 (SSIM uses an 11 x 11 window), got {t[k]!r}")

@@ -23,9 +23,9 @@ from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
 from jaxss.study._rows import (
     MATCH_RATIO,
-    default_rows,
     _rows,
     cheapest_matches,
+    default_rows,
     label,
     pareto,
     row_status,
@@ -181,11 +181,11 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
     for (scene, w, h), rs in by_scene.items():
         for name, d in default_rows(rs):
             if d is None:
-                lines.append(f"| {scene} | {w}x{h} | {name}: no default-setting run | | | | |")
+                lines.append(f"| {scene_stem(scene)} | {w}x{h} | {name}: no default-setting run | | | | |")
                 continue
             eq = d["equal_quality"]["equivalent_spp"]
             lines.append(
-                f"| {scene} | {w}x{h} | {name} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
+                f"| {scene_stem(scene)} | {w}x{h} | {name} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
                 f"{eq.get('grid', [None, '-'])[1]} | {eq.get('jittered', [None, '-'])[1]} |"
             )
     lines += [
@@ -204,12 +204,13 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
             what = f"grid {item['spp']} spp"
             if item["sas"] is None:
                 uni = label(item["uniform"]["run"]) if item["uniform"] else "-"
-                lines.append(f"| {scene} | {w}x{h} | {what} | none matches | {uni} | | | | | | |")
+                lines.append(f"| {scene_stem(scene)} | {w}x{h} | {what} | none matches | {uni} | | | | | | |")
                 continue
             ar = item["all_ray_ratio"]
             lo, hi = item["time_range"]
             lines.append(
-                f"| {scene} | {w}x{h} | {what} | {label(item['sas']['run'])} | {label(item['uniform']['run'])} "
+                f"| {scene_stem(scene)} | {w}x{h} | {what} | {label(item['sas']['run'])} "
+                f"| {label(item['uniform']['run'])} "
                 f"| {item['sas_time']['median']:.4f} | {item['uniform_time']['median']:.4f} "
                 f"| {item['time_ratio']:.2f}x ({lo:.2f}-{hi:.2f}) | {item['ray_ratio']:.2f}x "
                 f"| {'-' if ar is None else f'{ar:.2f}x'} | {item['timed']} |"
@@ -292,7 +293,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     body = []
     for (scene, w, h), rs in by_scene.items():
         stem = f"{scene_stem(scene)}_{w}x{h}"
-        title = f"{scene} {w}x{h}"
+        title = f"{scene_stem(scene)} {w}x{h}"
         plot_tradeoff(rs, title, out / f"{stem}_tradeoff.png")
         plot_error_time(rs, title, out / f"{stem}_fronts.png")
         h16 = headline(rs, ratio, 16)
@@ -301,7 +302,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         what = "cheapest SAS setting matching the 16-spp grid" if chosen["best"] else "best SAS setting"
         maps = plot_maps(base, rs, chosen, f"{title}: {what}, its maps and error maps", out / f"{stem}_maps.png")
         body += [
-            f"## {scene} ({w}x{h})",
+            f"## {scene_stem(scene)} ({w}x{h})",
             "",
             f"![error against time: SAS front and uniform front]({stem}_fronts.png)",
             "",

@@ -48,7 +48,7 @@ def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_sc
         ("grid", {"spp": 4.0}, "spp: expected an integer"),
         ("grid", {"spp": True}, "spp: expected an integer"),
         ("grid", {"seed": 1}, "seed: unknown parameter of method 'grid'"),
-        ("jittered", {"spp": 300}, "spp: must be <= 256"),
+        ("jittered", {"spp": 2000}, "spp: must be <= 1024"),
         (
             "sas",
             {"variant": "nope"},
