@@ -151,6 +151,8 @@ def cmd_render(args) -> int:
             params["normal_angle_deg"],
             levels=params["levels"],
             footprint=params["footprint"],
+            jitter=params["jitter"],
+            seed=params["seed"],
         )
         if not rb.reachable:
             raise ValueError(
@@ -171,6 +173,8 @@ def cmd_render(args) -> int:
             repeats=max(args.repeats, 1),
             levels=params["levels"],
             footprint=params["footprint"],
+            jitter=params["jitter"],
+            seed=params["seed"],
         )
         if not tb.reachable:
             raise ValueError(

@@ -21,7 +21,7 @@ from jaxss.cli._commands import (
 )
 from jaxss.render import UNIT_BLOCKS
 from jaxss.sampling import METHODS
-from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_NORMAL_ANGLE_DEG, VARIANTS
+from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_FOOTPRINT, DEFAULT_NORMAL_ANGLE_DEG, LEVELS, VARIANTS
 from jaxss.scene import DEFAULT_SCENE, SceneError
 
 
@@ -51,13 +51,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument(
         "--footprint",
         type=float,
-        default=1.0,
+        default=DEFAULT_FOOTPRINT,
         help="sas footprint test: flag texture steps of more than this many checker squares or texels",
     )
     r.add_argument(
         "--levels",
         type=int,
         default=1,
+        choices=LEVELS,
         help="sas: adaptive levels: 1 (the paper) or 2 (failing 1/4-pixel cells get four more rays, up to 64 spp)",
     )
     r.add_argument(

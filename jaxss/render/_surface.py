@@ -52,7 +52,7 @@ class _Surface(NamedTuple):
 
 def _surface(dev: DeviceScene, effects: Effects, o, d, hit: Hit, diff=None) -> _Surface:
     """The surface record at the hits `hit` of rays (o, d); `diff`: the directions (dx, dy) [N, 3] of the rays
-    one pixel away in x and in y from the same origins, to filter textures over the pixel's footprint."""
+    one footprint step away in x and in y from the same origins, to filter textures over that footprint."""
     found = hit.tri >= 0
     tri = jnp.maximum(hit.tri, 0)
     b0 = (1.0 - hit.b1 - hit.b2)[..., None]
@@ -97,7 +97,7 @@ _FAR = 1e30
 
 
 def _uv_steps(tv, uvs, p, n, o, diff):
-    """The uv steps [N, 2, 2] of one pixel step in x and in y at hit points `p` (ray differentials).
+    """The uv steps [N, 2, 2] of one footprint step in x and in y at hit points `p` (ray differentials).
 
     Each neighbouring ray (origin `o`, direction ``diff[a]``) meets the plane of the hit triangle (vertices
     `tv` [N, 3, 3], normal `n`); the step of its point from `p`, in the triangle's barycentrics, maps through

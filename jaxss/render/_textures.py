@@ -55,17 +55,17 @@ def texture(dev: DeviceScene, effects: Effects, mat, uv):
 def texture_filtered(dev: DeviceScene, effects: Effects, mat, uv, duv):
     """Texel colour (linear RGB) at `uv` [..., 2] averaged over a footprint; 1 where no texture.
 
-    The footprint is a parallelogram with sides `duv` [..., 2, 2] (the uv steps of one pixel step in x and
-    in y). Checkers are box-filtered exactly over the axis-aligned box that holds it; image textures are
-    looked up trilinearly in their mip pyramid (`jaxss.render._mip`) at a width of its longest axis step in
-    texels (isotropic: blurrier than the footprint along its short side). A zero footprint is `texture`.
+    The footprint is a parallelogram with sides `duv` [..., 2, 2] (the uv steps of one footprint step in x
+    and in y). Checkers are box-filtered exactly over the axis-aligned box that holds it; image textures are
+    looked up trilinearly in their mip pyramid (`jaxss.render._mip`) at a width of its longer side in texels
+    (isotropic: blurrier than the footprint along its short side). A zero footprint is `texture`.
 
     Args:
         dev: the scene's device arrays.
         effects: the static effects (whether textures and image textures are compiled in).
         mat: [...] material indices.
         uv: [..., 2] texture coordinates.
-        duv: [..., 2, 2] the uv steps of one pixel in x (``duv[..., 0, :]``) and in y.
+        duv: [..., 2, 2] the uv steps of one footprint step in x (``duv[..., 0, :]``) and in y.
 
     Returns:
         [..., 3] linear RGB.
@@ -76,15 +76,17 @@ def texture_filtered(dev: DeviceScene, effects: Effects, mat, uv, duv):
     scale = dev.tex_scale[mat][..., None]
     st = uv * scale
     dst = jnp.abs(duv * scale[..., None])  # [..., 2 (x, y), 2 (s, t)]
-    ws = jnp.maximum(dst[..., 0, 0], dst[..., 1, 0])
-    wt = jnp.maximum(dst[..., 0, 1], dst[..., 1, 1])
-    w_b = checker_box(st, jnp.stack([ws, wt], axis=-1))[..., None]
+    # the axis-aligned box that holds the parallelogram: the sum of the two sides' extents along each axis
+    w_b = checker_box(st, dst[..., 0, :] + dst[..., 1, :])[..., None]
     checker = dev.tex_a[mat] * (1.0 - w_b) + dev.tex_b[mat] * w_b
     out = jnp.where((kind == _CHECKER)[..., None], checker, 1.0)
     if effects.image_textures:
         k = dev.tex_index[mat]
         size = dev.image_size[k].astype(uv.dtype)  # (w, h)
-        width = jnp.maximum(ws * size[..., 0], wt * size[..., 1])
+        tx = dst * size[..., None, :]  # the two sides in texels
+        # the longer side's length (the miss sentinel's may overflow to inf: the top level, the mean)
+        length = jnp.sqrt(tx[..., 0] * tx[..., 0] + tx[..., 1] * tx[..., 1])
+        width = jnp.maximum(length[..., 0], length[..., 1])
         out = jnp.where((kind == _IMAGE)[..., None], mip_lookup(dev.mips, k, st, width), out)
     return out
 

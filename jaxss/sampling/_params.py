@@ -145,4 +145,9 @@ def perfect_square(low: int, high: int, what: str) -> Callable[[int], str | None
             return f"{what} needs a perfect square from {low} to {high} (1, 4, 9, 16, ...), got {spp}"
         return None
 
+    check.__doc__ = f"""Whether `spp` suits {what}: None, or the problem (a perfect square from {low} to {high}).
+
+    Args:
+        spp: samples per pixel.
+    """
     return check

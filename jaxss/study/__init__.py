@@ -34,7 +34,7 @@ from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import update_readme
 from jaxss.study._report import headline_pairs, write_report
-from jaxss.study._retime import time_settings
+from jaxss.study._retime import run_params, time_settings
 from jaxss.study._rows import (
     MATCH_RATIO,
     VARIANT_ORDER,
@@ -93,6 +93,7 @@ __all__ = [
     "plot_maps",
     "plot_tradeoff",
     "read_rows",
+    "run_params",
     "row_status",
     "uniform_curve",
     "update_readme",

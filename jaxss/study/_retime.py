@@ -24,7 +24,14 @@ TIMINGS = "timings.json"
 
 
 def run_params(run: dict) -> dict:
-    """The method parameters of a run record (those set), as the registry takes them."""
+    """The method parameters of a run record (those set), as the registry takes them.
+
+    Args:
+        run: a row's ``run`` record.
+
+    Returns:
+        {parameter: value} for `jaxss.sampling.render_method` and `method_frames`.
+    """
     return {k: run[k] for k in get_method(run["method"]).param_names if run.get(k) is not None}
 
 

@@ -12,7 +12,7 @@ import pytest
 from oracle import closest_hit_f64
 
 from jaxss import metrics
-from jaxss.render import ShadeConfig, prepare, texture_tables
+from jaxss.render import ShadeConfig, prepare
 from jaxss.render._surface import _uv_steps
 from jaxss.render._textures import texture, texture_filtered
 from jaxss.sampling import render_filtered, render_grid
@@ -70,7 +70,7 @@ def test_texture_coordinates_and_ray_differential_steps_are_the_planes(checker):
     # both in float32: differences of coordinates near 300 (ulp 3e-5), and the step from the plane's equation
     np.testing.assert_allclose(dst[:, :-1, 0][both_x], fd_x, atol=1e-3, rtol=1e-3)
     np.testing.assert_allclose(dst[:-1, :, 1][both_y], fd_y, atol=1e-3, rtol=1e-3)
-    assert np.all(np.isfinite(dst))
+    assert np.all(np.isfinite(dst)) and np.all(np.abs(dst[on]) < 1e6)  # no miss sentinel where the plane is hit
 
 
 def expected_footprint_flags(st, tex, obj, threshold):
@@ -102,7 +102,7 @@ def test_footprint_flags_follow_the_numpy_rule_and_the_threshold_is_traced(check
         assert np.array_equal(np.asarray(tests[TESTS.index("footprint")]), np.asarray(flags))
         counts.append(int(np.asarray(flags).sum()))
     assert counts[0] > counts[1] > counts[2] > 0
-    assert flag_quadrants._cache_size() == size + 1  # one program for every threshold
+    assert flag_quadrants._cache_size() <= size + 1  # one program for every threshold (none if compiled before)
     # the paper's variants do not hold the footprint test; the footprint variant adds it to both
     assert not enabled_mask("features")[TESTS.index("footprint")]
     r = render_sas(checker, "footprint", repeats=0)
@@ -141,7 +141,6 @@ def test_filtered_lookups_and_the_filtered_baseline(checker):
         a = texture(prep.dev, prep.effects, mat, uv)
         b = texture_filtered(prep.dev, prep.effects, mat, uv, jnp.zeros((500, 2, 2), jnp.float32))
         np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-6)
-    assert texture_tables(checker.dev).kind.shape == checker.dev.tex_kind.shape
     # filtering the texture at 1 spp beats point-sampling it at 1 spp, against a 64-spp grid
     ref = render_grid(checker, 64, repeats=0).image
     f1 = render_filtered(checker, 1, repeats=0)

@@ -12,7 +12,8 @@ from test_sas import two_objects
 from jaxss.render import prepare
 from jaxss.sampling import jittered_offsets, render_grid
 from jaxss.sampling.sas import SampleCache, SASConfig, budget_threshold, render_sas
-from jaxss.sampling.sas._refine import _refine, subcell_ray_positions
+from jaxss.sampling.sas._levels import subcell_ray_positions
+from jaxss.sampling.sas._refine import _refine
 from jaxss.scene import get_scene
 from jaxss.trace import ray_directions
 

@@ -1,7 +1,8 @@
 """Selective and adaptive supersampling (Jin et al., HPG 2009) as fixed-shape stages, one module per stage.
 
-pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`) -> compaction
-(`compact`) -> refinement (`refine`) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the
+pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`; beyond the paper the
+footprint test) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
+and a second refinement) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the
 registry's method. Beside them: the budget modes (`budget_threshold`, `budget_threshold_time`) and the sample
 cache for cheap threshold sweeps (`SampleCache`). Knows scenes only through `jaxss.render.Prepared`.
 """
@@ -11,7 +12,10 @@ from jaxss.sampling.sas._budget import RayBudget, TimeBudget, TimeRun, budget_th
 from jaxss.sampling.sas._cache import SampleCache
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import (
+    DEFAULT_FOOTPRINT,
     DEFAULT_NORMAL_ANGLE_DEG,
+    LEVELS,
+    PAPER_TESTS,
     QUADS_PER_BLOCK,
     QUADS_PER_TILE,
     REFINE_BLOCKS,
@@ -33,13 +37,16 @@ from jaxss.sampling.sas._measures import (
     max_channel,
 )
 from jaxss.sampling.sas._pass1 import Pass1, pass1
-from jaxss.sampling.sas._quadrants import flag_quadrants
+from jaxss.sampling.sas._quadrants import differ, flag_quadrants, subcell_flags
 from jaxss.sampling.sas._refine import Refined, quadrant_ray_positions, refine, refine_chunk
 
 __all__ = [
     "REFINE_BLOCKS",
     "COLOR_MEASURES",
+    "DEFAULT_FOOTPRINT",
     "DEFAULT_NORMAL_ANGLE_DEG",
+    "LEVELS",
+    "PAPER_TESTS",
     "LUMINANCE_FLOOR",
     "QUADS_PER_BLOCK",
     "QUADS_PER_TILE",
@@ -64,7 +71,9 @@ __all__ = [
     "delta_e2000",
     "delta_e2000_lab",
     "enabled_mask",
+    "differ",
     "flag_quadrants",
+    "subcell_flags",
     "lab",
     "luminance",
     "luminance_contrast",

@@ -1,4 +1,5 @@
-"""SAS stage 5, blend: a flagged quadrant is the mean of its four rays, an unflagged one the centre colour."""
+"""SAS stage 5, blend: a flagged quadrant is the mean of its four rays (or cells, at level 2), an unflagged one the
+centre colour."""
 
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ def blend_quadrants(
     Args:
         centre_linear: [H, W, 3] the pass-1 colours (linear RGB).
         quads: [K, 16] quadrant ids pixel * 4 + q; -1 entries are skipped.
-        rgb: [K, 16, 3] the colour of each quadrant in `quads` (the mean of its four rays).
+        rgb: [K, 16, 3] the colour of each quadrant in `quads` (the mean of its four rays, or at level 2 of its
+            four cells).
 
     Returns:
         (linear [H, W, 3], display [H, W, 3]); a pixel is the mean of its four quadrants.

@@ -32,7 +32,7 @@ class RayBudget(NamedTuple):
         rays_per_pixel: the camera rays per pixel a real run at `tau` traces.
         reachable: whether any threshold fits the budget.
         floor: rays per pixel at the largest useful threshold (what the tau-independent tests flag).
-        status: `jaxss.trace.Status` bits of the pass-1 rays the flags were counted from.
+        status: `jaxss.trace.Status` bits of the rays the flags were counted from (pass 1; at level 2 also level 1).
     """
 
     tau: float
@@ -59,7 +59,7 @@ class TimeBudget(NamedTuple):
         predicted_seconds: what the fitted line predicted for it.
         reachable: whether any threshold fits the budget.
         runs: every real run the search made, in order.
-        status: `jaxss.trace.Status` bits of the pass-1 rays the flags were counted from.
+        status: `jaxss.trace.Status` bits of the rays the flags were counted from (pass 1; at level 2 also level 1).
     """
 
     tau: float
@@ -70,7 +70,7 @@ class TimeBudget(NamedTuple):
     status: int = 0
 
 
-def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float, levels: int, footprint: float):
+def _counter(prep, variant: str, measure: str, normal_angle_deg: float, levels: int, footprint: float, jitter, seed):
     """Pass 1 once (and at level 2 the level-1 rays of every quadrant, once, with their records).
 
     Returns (tau -> (flagged quadrants, flagged sub-cells, refinement blocks of 16 items), the status bits of
@@ -84,7 +84,7 @@ def _counter(prep: Prepared, variant: str, measure: str, normal_angle_deg: float
     fp = jnp.float32(footprint)
     enabled = jnp.asarray(enabled_mask(variant))
     ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
-    config = SASConfig(measure=measure, levels=levels)
+    config = SASConfig(measure=measure, levels=levels, jitter=jitter, seed=seed)  # level 2: they move the samples
     p1 = pass1(prep, config)
     status = int(p1.status)
     if levels == 2:
@@ -119,6 +119,8 @@ def budget_threshold(
     iterations: int = 40,
     levels: int = 1,
     footprint: float = DEFAULT_FOOTPRINT,
+    jitter: bool = False,
+    seed: int = 0,
 ) -> RayBudget:
     """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
 
@@ -135,6 +137,7 @@ def budget_threshold(
         iterations: bisection steps.
         levels: the adaptive levels (1 or 2).
         footprint: the footprint test's threshold (where the variant has that test).
+        jitter, seed: the refinement's jitter (at level 2 the level-1 samples the cell tests compare).
 
     Returns:
         `RayBudget`.
@@ -144,7 +147,7 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint, jitter, seed)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
@@ -180,6 +183,8 @@ def budget_threshold_time(
     timer=None,
     levels: int = 1,
     footprint: float = DEFAULT_FOOTPRINT,
+    jitter: bool = False,
+    seed: int = 0,
 ) -> TimeBudget:
     """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
 
@@ -200,6 +205,7 @@ def budget_threshold_time(
         timer: `timer(tau) -> seconds` replaces the real run (for tests).
         levels: the adaptive levels (1 or 2).
         footprint: the footprint test's threshold (where the variant has that test).
+        jitter, seed: the refinement's jitter.
 
     Returns:
         `TimeBudget`; its `seconds` are measured, never predicted.
@@ -213,7 +219,7 @@ def budget_threshold_time(
         raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint)
+    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint, jitter, seed)
 
     def blocks(tau):
         return count(tau)[2]
@@ -229,6 +235,8 @@ def budget_threshold_time(
                 normal_angle_deg=normal_angle_deg,
                 levels=levels,
                 footprint=footprint,
+                jitter=jitter,
+                seed=seed,
                 repeats=repeats,
             ).run_seconds
 

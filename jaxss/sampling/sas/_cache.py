@@ -47,10 +47,10 @@ class SampleCache:
 
     Attributes:
         prep: the prepared scene.
-        config: static SAS settings (jitter and seed fix the samples; the measure is the default one).
+        config: static SAS settings (jitter, seed and levels fix the samples; its measure is the default one).
         p1: the pass-1 record.
         levels: the adaptive levels of its images (``config.levels``).
-        quads, rgb: every quadrant's id [K, 16] and mean colour [K, 16, 3] (level 1).
+        quads, rgb: every quadrant's id [K, 16] and (level 1 only) mean colour [K, 16, 3].
         samples, sub_rgb: level 2: every level-1 ray's colour and `Features` ([Nq, 4, ...], by slot of
             `quads`) and the mean of each sub-cell's four level-2 rays [Nq, 4, 3]: the 64-spp grid's rays.
         status: `jaxss.trace.Status` bits over every ray traced.
@@ -144,7 +144,7 @@ class SampleCache:
             `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``.
         """
         p = self._params(variant, tau, measure, normal_angle_deg, tests, footprint)
-        res = self.blend(self._flags(p), self._thresholds(p))
+        res = self.blend(self._flags(p), self._thresholds(p), p["measure"])
         cfg = self.config
         res.method = method_record(
             p["variant"],
@@ -164,33 +164,36 @@ class SampleCache:
         ncos = np.cos(np.radians(p["normal_angle_deg"]))
         return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"]), jnp.float32(p["footprint"])
 
-    def subcells(self, flags, thresholds):
+    def subcells(self, flags, thresholds, measure: str | None = None):
         """Level 2: the flagged sub-cells of each quadrant [H, W, 4] (0..4) for quadrant flags and thresholds.
 
         Args:
             flags: bool [H, W, 4] the level-1 flags.
             thresholds: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests.
+            measure: the colour measure of tau (None: the cache's).
 
         Returns:
             int32 [H, W, 4] (device array).
         """
         h, w = self.prep.height, self.prep.width
-        f2 = self._sub_flags(jnp.asarray(flags, bool), thresholds)
+        f2 = self._sub_flags(jnp.asarray(flags, bool), thresholds, measure)
         return subcell_counts(self.quads.reshape(-1), f2, n=4 * h * w).reshape(h, w, 4)
 
-    def _sub_flags(self, flags, thresholds):
+    def _sub_flags(self, flags, thresholds, measure):
         q = self.quads.reshape(-1)
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
         rgb4, feat = self.samples
-        f2 = subcell_flags(rgb4, feat, self.p1.textures, *thresholds, measure=self.config.measure)[0]
+        m = measure or self.config.measure
+        f2 = subcell_flags(rgb4, feat, self.p1.textures, *thresholds, measure=m)[0]
         return f2 & chosen[:, None]
 
-    def blend(self, flags, thresholds=None) -> RenderResult:
+    def blend(self, flags, thresholds=None, measure: str | None = None) -> RenderResult:
         """Blend pass 1 with the cached samples of the quadrants in `flags` (and, at level 2, their sub-cells).
 
         Args:
             flags: bool [H, W, 4].
             thresholds: level 2: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests (required there).
+            measure: level 2: the colour measure of tau (None: the cache's).
 
         Returns:
             `RenderResult` of the blend (``method`` names the cache's jitter and seed; no times).
@@ -208,7 +211,7 @@ class SampleCache:
         else:
             if thresholds is None:
                 raise ValueError("thresholds: a level-2 cache blends sub-cells by the tests' thresholds")
-            f2 = self._sub_flags(flags, thresholds)
+            f2 = self._sub_flags(flags, thresholds, measure)
             rgb = _cells(f2, self.sub_rgb, self.samples[0])
             sub = np.asarray(subcell_counts(q.reshape(-1), f2, n=4 * h * w)).reshape(h, w, 4)
         lin, disp = blend_quadrants(self.p1.linear, jnp.where(chosen, q, -1), rgb)

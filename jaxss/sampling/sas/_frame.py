@@ -4,16 +4,19 @@ Stages, each one jitted program with fixed shapes:
   1. `pass1`: one camera ray per pixel centre: shaded colour, ObjectID and the feature record.
   2. `flag_quadrants`: each pixel quadrant against its three neighbours: the geometry test (ObjectIDs), the
      colour test (a measure of `COLOR_MEASURES` against tau) and the feature tests (shadow masks,
-     reflection/refraction ObjectIDs, texture flags, normal angle). Thresholds and the enabled tests are
-     traced inputs: changing them does not recompile.
+     reflection/refraction ObjectIDs, texture flags, normal angle) and, beyond the paper, the footprint test.
+     Thresholds and the enabled tests are traced inputs: changing them does not recompile.
   3. `compact`: flagged quadrants, in tile order, packed densely into blocks of 16 quadrants (64 rays); a block
      that straddles tiles pairs with the items of each, so the refinement rays use the camera tile fast path
      and only the frame's last block is part-filled.
   4. `refine`: four rays per flagged quadrant at the quadrant centre +- 1/8 (the 4 x 4 grid), shaded, in one
      program that loops over chunks of blocks (the trip count is traced): none is dropped, only the last chunk
-     is padded, and one compiled program serves every flag count.
-  5. `blend`: a flagged quadrant takes the mean of its four rays, an unflagged one the centre colour; the
-     pixel is the mean of its quadrants (in linear RGB). No flag gives the 1-spp grid, all flags the 16-spp grid.
+     is padded, and one compiled program serves every flag count. At two levels (`SASConfig.levels`) the four
+     samples of each refined quadrant are tested against each other in that loop, and the failing 1/4-pixel
+     cells get four rays each on the 8 x 8 grid in a second loop (`jaxss.sampling.sas._levels`).
+  5. `blend`: a flagged quadrant takes the mean of its four rays (at two levels, of its four cells), an
+     unflagged one the centre colour; the pixel is the mean of its quadrants (in linear RGB). No flag gives the
+     1-spp grid, all flags the 16-spp grid (all flags at both levels the 64-spp grid).
 
 Only the refinement traces extra rays, and its cost follows the number of blocks, i.e. of flagged quadrants.
 Each stage has its own module in this package; this one runs them as one frame (`sas_frame`) and as the
@@ -75,8 +78,8 @@ SAS_PARAMS = (
         "footprint test: flag a texture step between neighbours of more than this many checker squares or texels",
         low=0.0,
     ),
-    Param("jitter", bool, False, "jitter the four extra rays inside their 1/4-pixel cells"),
-    Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys)"),
+    Param("jitter", bool, False, "jitter the extra rays inside their cells (1/4 pixel; 1/8 at level 2)"),
+    Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys; at level 2 the 64-spp one's)"),
     Param(
         "levels",
         int,

@@ -18,6 +18,7 @@ from functools import partial
 import jax
 import jax.numpy as jnp
 
+from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK
 
@@ -44,21 +45,17 @@ def compact_subcells(flags2, comp: Compacted) -> Compacted:
 
 
 @jax.jit
-def combine(rgb4, comp2: Compacted, rgb2):
-    """Quadrant colours after level 2: each cell its level-1 sample, or the mean of its four level-2 rays.
+def quadrant_means(cells):
+    """Quadrant colours after level 2: the mean of each quadrant's four cells.
 
     Args:
-        rgb4: [Nq, 4, 3] the level-1 samples, by slot.
-        comp2: the level-2 items (``slot * 4 + k``; -1: none).
-        rgb2: [4 Nq / 16, 16, 3] the mean colour of each item of `comp2`.
+        cells: [4 P, 3] each cell's colour by item id ``slot * 4 + k``: its level-1 sample, or where it was
+            refined the mean of its four level-2 rays.
 
     Returns:
-        [Nq / 16, 16, 3] the mean of each quadrant's four cells.
+        [P / 16, 16, 3] the blocks `blend` takes.
     """
-    nq = rgb4.shape[0]
-    items = comp2.quads
-    cells = rgb4.reshape(nq * 4, 3).at[jnp.where(items >= 0, items, nq * 4)].set(rgb2.reshape(-1, 3), mode="drop")
-    return cells.reshape(nq, 4, 3).mean(axis=1).reshape(-1, QUADS_PER_BLOCK, 3)
+    return cells.reshape(-1, 4, 3).mean(axis=1).reshape(-1, QUADS_PER_BLOCK, 3)
 
 
 @partial(jax.jit, static_argnames=("n",))
@@ -75,3 +72,62 @@ def subcell_counts(quads, flags2, *, n: int):
     """
     c = jnp.sum(flags2 & (quads >= 0)[:, None], axis=1, dtype=jnp.int32)
     return jnp.zeros((n,), jnp.int32).at[jnp.where(quads >= 0, quads, n)].add(c, mode="drop")
+
+
+def subcell_ray_positions(qid, k, width: int, jitter: bool, seed):
+    """The image-plane positions of the four level-2 rays of sub-cells: on the pixel's 8 x 8 grid.
+
+    Sub-cell k (= 2 j + i) of quadrant (sx, sy) is cell (ci, cj) = (2 (sx > 0) + i, 2 (sy > 0) + j) of the
+    pixel's 4 x 4 grid; its ray m sits in cell (2 ci + m % 2, 2 cj + m // 2) of the 8 x 8 grid, at the cell
+    centre or jittered there with the key (seed, pixel, 8 row + column), the 64-spp jittered sampler's key.
+
+    Args:
+        qid: [...] global quadrant ids pixel * 4 + q (>= 0).
+        k: [...] the sub-cell in the quadrant, 0..3.
+        width: the image width (static).
+        jitter: jitter inside the cells (static).
+        seed: the jitter seed (an int, or a traced uint32 scalar).
+
+    Returns:
+        [..., 4, 2] positions in pixels, float32.
+    """
+    pixel = qid // 4
+    q = qid % 4
+    px = (pixel % width).astype(jnp.float32)
+    py = (pixel // width).astype(jnp.float32)
+    m = jnp.arange(4)
+    ci = 2 * (2 * (q % 2) + k % 2)[..., None] + m % 2
+    cj = 2 * (2 * (q // 2) + k // 2)[..., None] + m // 2
+    if jitter:
+        idx = 8 * cj + ci
+        u = hash_uniform_device(seed, pixel[..., None], idx, 0)
+        v = hash_uniform_device(seed, pixel[..., None], idx, 1)
+    else:
+        u = v = jnp.float32(0.5)
+    ox = (ci.astype(jnp.float32) + u) / 8.0
+    oy = (cj.astype(jnp.float32) + v) / 8.0
+    return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
+
+
+def append_cells(acc, out, q, t, start: int):
+    """One chunk of level 1 at two levels: its samples and cell flags stored by slot, its flagged cells appended.
+
+    Args:
+        acc: (samples [P, 4, 3], cell flags [P, 4], level-2 item ids [4 P], their tiles [4 P], items so far).
+        out: the chunk's (samples [n, 4, 3], cell flags [n, 4]).
+        q: [n] the chunk's quadrant ids (-1: none); t: [n] their tiles.
+        start: the chunk's first slot.
+
+    Returns:
+        `acc` updated: the flagged cells ``slot * 4 + k`` follow the items so far in slot order (tile order).
+    """
+    rgb_all, flags_all, items, item_tile, n2 = acc
+    rgb4, flags2 = out
+    rgb_all = jax.lax.dynamic_update_slice_in_dim(rgb_all, rgb4.astype(rgb_all.dtype), start, axis=0)
+    flags_all = jax.lax.dynamic_update_slice_in_dim(flags_all, flags2, start, axis=0)
+    flat = flags2.reshape(-1)
+    dest = jnp.where(flat, n2 + jnp.cumsum(flat, dtype=jnp.int32) - 1, items.shape[0])
+    ids = (start + jnp.arange(q.shape[0], dtype=jnp.int32))[:, None] * 4 + jnp.arange(4, dtype=jnp.int32)
+    items = items.at[dest].set(ids.reshape(-1), mode="drop")
+    item_tile = item_tile.at[dest].set(jnp.repeat(t, 4), mode="drop")
+    return rgb_all, flags_all, items, item_tile, n2 + jnp.sum(flat, dtype=jnp.int32)

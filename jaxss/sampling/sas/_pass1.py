@@ -44,7 +44,7 @@ class Pass1(NamedTuple):
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
     dropped_weight: Float[Array, ""] | float = 0.0  # throughput of the ray tree's dropped branches, summed
     work: Float[Array, " 2"] | None = None  # shadow-bundle ray-triangle tests, BVH query slots (float32 sums)
-    textures: TextureTables | None = None  # the scene's texture tables, for the footprint test
+    textures: TextureTables | None = None  # the scene's texture tables, for the footprint test (None: no textures)
 
 
 @partial(jax.jit, static_argnames=("effects", "config"))
@@ -105,6 +105,8 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
     # work units of the same shape on one device or many (over a mesh, equal shares); images on the first
     res = over_units(_centre_shade, prep.mesh, (prep.dev, prep.tiles, prep.frame), work, **kw)
     p1 = _images(res, pix, width=prep.width, height=prep.height)
+    if not prep.effects.textures:  # no texture to alias: the footprint test has nothing to read
+        return p1
     return p1._replace(textures=first(texture_tables(prep.dev), prep.mesh))
 
 

@@ -12,7 +12,13 @@ from jaxss.render import Features, Prepared, active, first, local, shade_camera_
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
-from jaxss.sampling.sas._levels import combine, compact_subcells, subcell_counts
+from jaxss.sampling.sas._levels import (
+    append_cells,
+    compact_subcells,
+    quadrant_means,
+    subcell_counts,
+    subcell_ray_positions,
+)
 from jaxss.sampling.sas._quadrants import subcell_flags
 from jaxss.trace import RAYS_PER_BLOCK, status_or
 
@@ -64,47 +70,18 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
     return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
 
 
-def subcell_ray_positions(qid, k, width: int, jitter: bool, seed):
-    """The image-plane positions of the four level-2 rays of sub-cells: on the pixel's 8 x 8 grid.
-
-    Sub-cell k (= 2 j + i) of quadrant (sx, sy) is cell (ci, cj) = (2 (sx > 0) + i, 2 (sy > 0) + j) of the
-    pixel's 4 x 4 grid; its ray m sits in cell (2 ci + m % 2, 2 cj + m // 2) of the 8 x 8 grid, at the cell
-    centre or jittered there with the key (seed, pixel, 8 row + column), the 64-spp jittered sampler's key.
-
-    Args:
-        qid: [...] global quadrant ids pixel * 4 + q (>= 0).
-        k: [...] the sub-cell in the quadrant, 0..3.
-        width: the image width (static).
-        jitter: jitter inside the cells (static).
-        seed: the jitter seed (an int, or a traced uint32 scalar).
-
-    Returns:
-        [..., 4, 2] positions in pixels, float32.
-    """
-    pixel = qid // 4
-    q = qid % 4
-    px = (pixel % width).astype(jnp.float32)
-    py = (pixel // width).astype(jnp.float32)
-    m = jnp.arange(4)
-    ci = 2 * (2 * (q % 2) + k % 2)[..., None] + m % 2
-    cj = 2 * (2 * (q // 2) + k // 2)[..., None] + m // 2
-    if jitter:
-        idx = 8 * cj + ci
-        u = hash_uniform_device(seed, pixel[..., None], idx, 0)
-        v = hash_uniform_device(seed, pixel[..., None], idx, 1)
-    else:
-        u = v = jnp.float32(0.5)
-    ox = (ci.astype(jnp.float32) + u) / 8.0
-    oy = (cj.astype(jnp.float32) + v) / 8.0
-    return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
-
-
 # The seed is traced: one program per jitter setting serves every seed; the number of flagged items is traced
 # too (the loop's trip count), so one program serves every threshold and flag pattern. An item is a quadrant
 # (level 1: ids pixel * 4 + q) or a sub-cell (level 2: ids slot * 4 + k, slot indexing `parent`, the level-1
-# list of quadrant ids). `records`: keep each ray's colour and features (for the level-2 tests) instead of
-# the items' mean colours.
-@partial(jax.jit, static_argnames=("effects", "chunk_blocks", "config", "width", "jitter", "level", "records"))
+# list of quadrant ids). `output` says what the loop keeps per item: "mean" its rays' mean colour; "records"
+# each ray's colour and features (the sample cache's level-2 tests); "subflags" (level 1 of two) each ray's
+# colour, the level-2 tests' flag of its cell (`tests`: tau, normal_cos, enabled, footprint) and the flagged
+# cells appended to a level-2 list, chunk by chunk; "cells" (level 2) each item's mean written over its cell
+# in `base` (the level-1 samples [P, 4, 3]). So the cost of both levels follows the flagged items, not the
+# image. Outputs keep the padded length P (a whole number of chunks).
+@partial(
+    jax.jit, static_argnames=("effects", "chunk_blocks", "config", "width", "jitter", "level", "output", "measure")
+)
 def _refine(
     dev,
     tiles,
@@ -112,6 +89,8 @@ def _refine(
     comp: Compacted,
     seed,
     parent=None,
+    tests=None,
+    base=None,
     *,
     effects,
     chunk_blocks,
@@ -119,14 +98,17 @@ def _refine(
     width,
     jitter,
     level=1,
-    records=False,
+    output="mean",
+    measure="max_channel",
 ):
     kc = chunk_blocks
     per = kc * QUADS_PER_BLOCK  # items per iteration
     nq = comp.quads.shape[0]
     pad = (-nq) % per
-    quads_all = jnp.concatenate([comp.quads, jnp.full((pad,), -1, jnp.int32)])
-    tile_all = jnp.concatenate([comp.quad_tile, jnp.full((pad,), -1, jnp.int32)])
+    quads_all, tile_all = comp.quads, comp.quad_tile
+    if pad:
+        quads_all = jnp.concatenate([quads_all, jnp.full((pad,), -1, jnp.int32)])
+        tile_all = jnp.concatenate([tile_all, jnp.full((pad,), -1, jnp.int32)])
     n_iter = (comp.n_flagged + per - 1) // per
 
     def positions(q):
@@ -155,10 +137,14 @@ def _refine(
         rays = (4 * jnp.sum(ok, dtype=jnp.int32), c.shadow, c.reflection, c.refraction, c.dropped)
         work = (c.shadow_tests, c.bvh_slots)
         status = jnp.where(jnp.repeat(ok, 4), res.status, 0)
-        if records:
-            out = jax.tree.map(lambda x: x.reshape((n, 4) + x.shape[1:]), (res.rgb, res.features))
-        else:
+        if output in ("mean", "cells"):
             out = res.rgb.reshape(n, 4, 3).mean(axis=1)
+        else:
+            out = jax.tree.map(lambda x: x.reshape((n, 4) + x.shape[1:]), (res.rgb, res.features))
+            if output == "subflags":
+                textures = texture_tables(dev) if effects.textures else None
+                flags2 = subcell_flags(*out, textures, *tests, measure=measure)[0] & ok[:, None]
+                out = (out[0], flags2)
         return out, rays, status, c.dropped_weight, work
 
     def body(i, carry):
@@ -166,28 +152,38 @@ def _refine(
         q = jax.lax.dynamic_slice_in_dim(quads_all, i * per, per)
         t = jax.lax.dynamic_slice_in_dim(tile_all, i * per, per)
         out, r, st, wd, wk = blocks(dev, tiles, frame, q, t)
-        out_all = jax.tree.map(
-            lambda a, b: jax.lax.dynamic_update_slice_in_dim(a, b.astype(a.dtype), i * per, axis=0), out_all, out
-        )
+        if output == "cells":  # each item's mean over its cell of the level-1 samples
+            out_all = out_all.at[jnp.where(q >= 0, q, out_all.shape[0])].set(out.astype(out_all.dtype), mode="drop")
+        elif output == "subflags":
+            out_all = append_cells(out_all, out, q, t, i * per)
+        else:
+            out_all = jax.tree.map(
+                lambda a, b: jax.lax.dynamic_update_slice_in_dim(a, b.astype(a.dtype), i * per, axis=0), out_all, out
+            )
         rays = rays + jnp.stack(r)
         return out_all, rays, status | status_or(st), w_drop + wd, work + jnp.stack(wk)
 
     zw = jnp.zeros((), dev.ambient.dtype)
     zwork = jnp.zeros((2,), jnp.float32)
-    out0 = _zeros(nq + pad, dev.ambient.dtype, records)
+    out0 = base.reshape(-1, 3) if output == "cells" else _zeros(nq + pad, dev.ambient.dtype, output)
     init = (out0, jnp.zeros((5,), jnp.int32), jnp.int32(0), zw, zwork)
     out_all, rays, status, w_drop, work = jax.lax.fori_loop(0, n_iter, body, init)
-    quads = comp.quads.reshape(-1, QUADS_PER_BLOCK)
-    out_all = jax.tree.map(lambda a: a[:nq], out_all)
-    if not records:
+    quads = quads_all.reshape(-1, QUADS_PER_BLOCK)
+    if output == "mean":
         out_all = out_all.reshape(quads.shape + (3,))
+    elif output == "subflags":
+        rgb4, flags2, items, item_tile, n2 = out_all
+        out_all = (rgb4, flags2, Compacted(items, item_tile, (n2 + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK, n2))
     return quads, out_all, rays, status, n_iter, w_drop, work
 
 
-def _zeros(n: int, dt, records: bool):
-    """The loop's output buffers for `n` items: mean colours [n, 3], or per-ray colours and `Features`."""
-    if not records:
+def _zeros(n: int, dt, output: str):
+    """The loop's output buffers for `n` items: mean colours [n, 3], or per-ray colours and `Features` or flags."""
+    if output == "mean":
         return jnp.zeros((n, 3), dt)
+    if output == "subflags":  # samples, cell flags by slot; the level-2 list (item ids, tiles, count)
+        none = jnp.full((4 * n,), -1, jnp.int32)
+        return jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4), bool), none, none, jnp.int32(0)
     i = jnp.zeros((n, 4), jnp.int32)
     feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4, 2), dt), i)
     return jnp.zeros((n, 4, 3), dt), feat
@@ -274,14 +270,17 @@ def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None
     Returns `_refine`'s tuple (quads, quadrant colours, rays, status, iterations, dropped weight, work) over
     both levels, and the sub-cell flags [Nq, 4].
     """
-    quads, (rgb4, feat), rays, status, n1, wd, work = _refine(dev, tiles, frame, comp, seed, records=True, **kw)
-    flags2, _ = subcell_flags(rgb4, feat, texture_tables(dev), *tests, measure=measure)
-    if override is not None:
-        flags2 = jnp.full(flags2.shape, bool(override))
-    comp2 = compact_subcells(flags2, comp)
-    _, rgb2, rays2, status2, n2, wd2, work2 = _refine(dev, tiles, frame, comp2, seed, comp.quads, level=2, **kw)
-    rgb = combine(rgb4, comp2, rgb2)
-    flags2 = flags2 & (comp.quads >= 0)[:, None]
+    quads, (rgb4, flags2, comp2), rays, status, n1, wd, work = _refine(
+        dev, tiles, frame, comp, seed, None, tests, output="subflags", measure=measure, **kw
+    )
+    slots = quads.reshape(-1)  # the level-1 list, padded to whole chunks
+    if override is not None:  # every or no cell of the refined quadrants, listed as the loop would have
+        flags2 = jnp.full(flags2.shape, bool(override)) & (slots >= 0)[:, None]
+        comp2 = compact_subcells(flags2, _padded(comp, slots))
+    _, cells, rays2, status2, n2, wd2, work2 = _refine(
+        dev, tiles, frame, comp2, seed, slots, None, rgb4, level=2, output="cells", **kw
+    )
+    rgb = quadrant_means(cells)
     return quads, rgb, rays + rays2, status | status2, n1 + n2, wd + wd2, work + work2, flags2
 
 
@@ -303,7 +302,7 @@ def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
 def _level1(prep: Prepared, comp: Compacted, config: SASConfig):
     """The level-1 rays of `comp`'s quadrants with each ray's record, on one device (see `level1_samples`)."""
     args, kw = _first_device(prep, comp, config)
-    quads, (rgb4, feat), _, status, *_ = _refine(*args, records=True, **kw)
+    quads, (rgb4, feat), _, status, *_ = _refine(*args, output="records", **kw)
     return quads, (rgb4, feat), status, args, kw
 
 
@@ -331,18 +330,26 @@ def all_samples(prep: Prepared, comp: Compacted, config: SASConfig):
         config: static SAS settings.
 
     Returns:
-        (quads [K, 16], (level-1 colours [Nq, 4, 3], their `Features` [Nq, 4]), the mean colour of each
-        sub-cell's four level-2 rays [Nq, 4, 3], the OR of the rays' status bits), by slot of `comp`.
+        (quads [K, 16] (padded with -1 to whole chunks), (level-1 colours [P, 4, 3], their `Features`
+        [P, 4]), the mean colour of each sub-cell's four level-2 rays [P, 4, 3], the OR of the rays' status
+        bits), by slot of `quads`.
     """
     quads, (rgb4, feat), status, args, kw = _level1(prep, comp, config)
-    comp2 = compact_subcells(jnp.ones(rgb4.shape[:2], bool), args[3])
-    _, rgb2, _, status2, *_ = _refine(*args[:3], comp2, args[4], args[3].quads, level=2, **kw)
+    slots = quads.reshape(-1)
+    comp2 = compact_subcells((slots >= 0)[:, None] & jnp.ones((1, 4), bool), _padded(args[3], slots))
+    _, cells, _, status2, *_ = _refine(*args[:3], comp2, args[4], slots, None, rgb4, level=2, output="cells", **kw)
     return (
         first(quads, prep.mesh),
         first((rgb4, feat), prep.mesh),
-        first(rgb2.reshape(rgb4.shape), prep.mesh),
+        first(cells.reshape(rgb4.shape), prep.mesh),
         int(status | status2),
     )
+
+
+def _padded(comp: Compacted, slots) -> Compacted:
+    """`comp`'s quadrants and tiles padded with -1 to the length of `slots` (the loop's padded list)."""
+    pad = jnp.full((slots.shape[0] - comp.quads.shape[0],), -1, jnp.int32)
+    return Compacted(slots, jnp.concatenate([comp.quad_tile, pad]), comp.n_blocks, comp.n_flagged)
 
 
 @partial(jax.jit, static_argnames=("n",))

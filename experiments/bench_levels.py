@@ -1,0 +1,91 @@
+"""SAS with two adaptive levels against the 64-spp grid: quality from a study's rows, time interleaved here.
+
+Usage:  python experiments/bench_levels.py [--results experiments/results/beyond_levels] [--frames 5] [--out FILE]
+
+Per scene and size of the study (`experiments/configs/beyond_levels.toml`): the 64-spp grid's row, and the
+two-level SAS setting that matches it (1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`) with the
+fewest camera rays. It is chosen by rays, which are exact, so no noisy time picks it. Both are rendered again
+here, compiled and warmed first, then timed interleaved in one process (A B A B ..., `frames` frames each;
+`jaxss.study.interleaved`). Printed: each one's 1 - SSIM and its ratio to the grid's, camera rays per pixel and
+their share of the grid's, grid- and jittered-equivalent spp (from the rows, against the study's curves), the
+frame times' medians and quartiles, and the SAS median's share of the grid's. The rays of the run made here
+are checked equal to the row's (the same code and setting). Performance claims are ratios from one run on one
+machine; the header names device, JAX version and commit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare
+from jaxss.sampling import method_frames, render_method
+from jaxss.scene import get_scene
+from jaxss.study import MATCH_RATIO, annotate, interleaved, label, match_threshold, read_rows, run_params
+
+
+def pick(rows: list[dict]):
+    """(64-spp grid row, the fewest-rays two-level SAS row that matches it, or None) of one scene and size."""
+    g64 = [r for r in rows if r["run"]["method"] == "grid" and r["run"]["spp"] == 64]
+    if not g64:
+        return None, None
+    bound = 1.0 - match_threshold(g64[0]["ssim"], MATCH_RATIO)
+    two = [r for r in rows if r["run"]["method"] == "sas" and r["run"].get("levels") == 2 and 1 - r["ssim"] <= bound]
+    return g64[0], (min(two, key=lambda r: r["rays_per_pixel"]) if two else None)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="experiments/results/beyond_levels")
+    ap.add_argument("--frames", type=int, default=5)
+    ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
+    args = ap.parse_args(argv)
+    rows, problems = read_rows(args.results)
+    if problems:
+        raise SystemExit(f"{args.results}: {'; '.join(problems)}")
+    annotate(rows)
+    lines = [
+        f"# SAS with two levels against the 64-spp grid: rows of {args.results}, times interleaved x{args.frames}",
+        f"# {provenance.banner()} (rows: commit {sorted({r['commit'] for r in rows})[0]})",
+    ]
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
+    for (scene, w, h), rs in groups.items():
+        grid, sas = pick(rs)
+        if grid is None:
+            continue
+        lines.append(f"## {scene} {w}x{h}: grid 64 spp 1 - SSIM {1 - grid['ssim']:.6f}")
+        if sas is None:
+            lines.append("no two-level SAS setting matches it")
+            continue
+        prep = prepare(get_scene(scene), w, h)
+        check = render_method(prep, "sas", repeats=0, **run_params(sas["run"]))
+        if check.rays_per_pixel != sas["rays_per_pixel"]:
+            raise SystemExit(
+                f"{scene}: {label(sas['run'])} traces {check.rays_per_pixel} rays/px, the row {sas['rays_per_pixel']}"
+            )
+        frames = {
+            label(sas["run"]): method_frames(prep, "sas", **run_params(sas["run"])),
+            "grid 64 spp": method_frames(prep, "grid", spp=64),
+        }
+        t = interleaved(frames, n=args.frames)
+        ts, tg = t[label(sas["run"])], t["grid 64 spp"]
+        eq = sas["equal_quality"]["equivalent_spp"]
+        lines += [
+            f"{label(sas['run'])}: 1 - SSIM {1 - sas['ssim']:.6f} ({(1 - sas['ssim']) / (1 - grid['ssim']):.3f}x the "
+            f"grid's), {sas['rays_per_pixel']:.2f} camera rays/px ({sas['rays_per_pixel'] / 64:.1%} of 64), "
+            f"equivalent spp: grid {eq['grid'][1]}, jittered {eq['jittered'][1]}",
+            f"  s/frame: SAS {ts.median:.4f} ({ts.q25:.4f}-{ts.q75:.4f}), grid 64 spp {tg.median:.4f} "
+            f"({tg.q25:.4f}-{tg.q75:.4f}); SAS takes {ts.median / tg.median:.1%} of the grid's time "
+            f"({ts.q25 / tg.q75:.1%}-{ts.q75 / tg.q25:.1%} from the quartiles)",
+        ]
+        print("\n".join(lines[-3:]), flush=True)
+    if args.out:
+        atomic.write_text(args.out, "\n".join(lines) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
