@@ -47,8 +47,10 @@ bench: setup
 	$(BIN)/python experiments/bench_refine.py --json experiments/results/bench_refine.json
 
 # The README's result tables and benchmark blocks, regenerated from the committed files in experiments/results/
-# (the paper study's rows and timings, the benchmarks' output); a test fails when the README differs from them.
+# (the studies' rows and timings, the benchmarks' output); a test fails when the README differs from them.
 readme: setup
+	$(BIN)/jaxss report experiments/results/beyond_textures
+	$(BIN)/jaxss report experiments/results/beyond_levels
 	$(BIN)/jaxss report experiments/results/paper --readme README.md
 
 clean:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare
@@ -41,7 +42,8 @@ def main(argv=None):
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
-    rows, problems = read_rows(args.results)
+    results = Path(args.results)
+    rows, problems = read_rows(results / "results.jsonl" if results.is_dir() else results)
     if problems:
         raise SystemExit(f"{args.results}: {'; '.join(problems)}")
     annotate(rows)
