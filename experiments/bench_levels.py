@@ -4,7 +4,8 @@ Usage:  python experiments/bench_levels.py [--results experiments/results/beyond
 
 Per scene and size of the study (`experiments/configs/beyond_levels.toml`): the 64-spp grid's row, and the
 two-level SAS setting that matches it (1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`) with the
-fewest camera rays. It is chosen by rays, which are exact, so no noisy time picks it. Both are rendered again
+fewest camera rays, or where none matches the two-level setting of least error (the line says which). It is
+chosen by rays or error, which are exact, so no noisy time picks it. Both are rendered again
 here, compiled and warmed first, then timed interleaved in one process (A B A B ..., `frames` frames each;
 `jaxss.study.interleaved`). Printed: each one's 1 - SSIM and its ratio to the grid's, camera rays per pixel and
 their share of the grid's, grid- and jittered-equivalent spp (from the rows, against the study's curves), the
@@ -27,13 +28,20 @@ from jaxss.study import MATCH_RATIO, annotate, interleaved, label, match_thresho
 
 
 def pick(rows: list[dict]):
-    """(64-spp grid row, the fewest-rays two-level SAS row that matches it, or None) of one scene and size."""
+    """(64-spp grid row, two-level SAS row, whether it matches the grid) of one scene and size.
+
+    The SAS row is the fewest-rays two-level setting that matches the grid, or where none does the two-level
+    setting of least error; (None, None, False) without a 64-spp grid row or a two-level one.
+    """
     g64 = [r for r in rows if r["run"]["method"] == "grid" and r["run"]["spp"] == 64]
-    if not g64:
-        return None, None
+    two = [r for r in rows if r["run"]["method"] == "sas" and r["run"].get("levels") == 2]
+    if not g64 or not two:
+        return None, None, False
     bound = 1.0 - match_threshold(g64[0]["ssim"], MATCH_RATIO)
-    two = [r for r in rows if r["run"]["method"] == "sas" and r["run"].get("levels") == 2 and 1 - r["ssim"] <= bound]
-    return g64[0], (min(two, key=lambda r: r["rays_per_pixel"]) if two else None)
+    ok = [r for r in two if 1 - r["ssim"] <= bound]
+    if ok:
+        return g64[0], min(ok, key=lambda r: r["rays_per_pixel"]), True
+    return g64[0], max(two, key=lambda r: r["ssim"]), False
 
 
 def main(argv=None):
@@ -49,19 +57,17 @@ def main(argv=None):
     annotate(rows)
     lines = [
         f"# SAS with two levels against the 64-spp grid: rows of {args.results}, times interleaved x{args.frames}",
-        f"# {provenance.banner()} (rows: commit {sorted({r['commit'] for r in rows})[0]})",
+        f"# {provenance.banner()} (rows: commit {', '.join(sorted({r['commit'] for r in rows}))})",
     ]
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
     for (scene, w, h), rs in groups.items():
-        grid, sas = pick(rs)
+        grid, sas, matches = pick(rs)
         if grid is None:
             continue
-        lines.append(f"## {scene} {w}x{h}: grid 64 spp 1 - SSIM {1 - grid['ssim']:.6f}")
-        if sas is None:
-            lines.append("no two-level SAS setting matches it")
-            continue
+        why = "the fewest-rays one that matches it" if matches else "none matches it: the one of least error"
+        lines.append(f"## {scene} {w}x{h}: grid 64 spp 1 - SSIM {1 - grid['ssim']:.6f}; two-level SAS: {why}")
         prep = prepare(get_scene(scene), w, h)
         check = render_method(prep, "sas", repeats=0, **run_params(sas["run"]))
         if check.rays_per_pixel != sas["rays_per_pixel"]:
@@ -76,7 +82,7 @@ def main(argv=None):
         ts, tg = t[label(sas["run"])], t["grid 64 spp"]
         eq = sas["equal_quality"]["equivalent_spp"]
         lines += [
-            f"{label(sas['run'])}: 1 - SSIM {1 - sas['ssim']:.6f} ({(1 - sas['ssim']) / (1 - grid['ssim']):.3f}x the "
+            f"{label(sas['run'])}: 1 - SSIM {1 - sas['ssim']:.6f} ({(1 - sas['ssim']) / (1 - grid['ssim']):.2f}x the "
             f"grid's), {sas['rays_per_pixel']:.2f} camera rays/px ({sas['rays_per_pixel'] / 64:.1%} of 64), "
             f"equivalent spp: grid {eq['grid'][1]}, jittered {eq['jittered'][1]}",
             f"  s/frame: SAS {ts.median:.4f} ({ts.q25:.4f}-{ts.q75:.4f}), grid 64 spp {tg.median:.4f} "
