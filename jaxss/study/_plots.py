@@ -171,11 +171,17 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     if sas is not None and sas.get("image") and (base / sas["image"]).exists():
         img = _read_png(base / sas["image"])
         panels.append((label(sas["run"]), img))
+        top = 81 if sas["run"].get("levels", 1) == 2 else 17
+        names = {
+            "_flags.png": "flagged quadrants",
+            "_density.png": f"rays per pixel (1-{top})",
+            "_density_level1.png": "level-1 rays per pixel (0-16)",
+            "_density_level2.png": "level-2 rays per pixel (0-64)",
+        }
         for m in sas.get("maps", []):
-            if (base / m).exists():
-                panels.append(
-                    ("flagged quadrants" if m.endswith("_flags.png") else "rays per pixel (1-17)", _read_png(base / m))
-                )
+            name = next((v for k, v in names.items() if m.endswith(k)), None)
+            if name is not None and (base / m).exists():
+                panels.append((name, _read_png(base / m)))
         if ref is not None:
             panels.append((f"error x4: {label(sas['run'])}", error_map(img, ref)))
     for spp in (1, 16):
