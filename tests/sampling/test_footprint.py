@@ -133,14 +133,13 @@ def test_flat_image_regions_never_trigger_the_footprint_test():
 
 
 def test_filtered_lookups_and_the_filtered_baseline(checker):
-    texture_prep = prepare(get_scene("texture"), 8, 8)
     rng = np.random.default_rng(3)
     uv = jnp.asarray(rng.uniform(-2, 2, (500, 2)), jnp.float32)
-    for prep in (checker, texture_prep):  # no footprint: the unfiltered lookup
-        mat = jnp.zeros((500,), jnp.int32)
-        a = texture(prep.dev, prep.effects, mat, uv)
-        b = texture_filtered(prep.dev, prep.effects, mat, uv, jnp.zeros((500, 2, 2), jnp.float32))
-        np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-6)
+    # no footprint: the unfiltered lookup (for image textures, test_mip checks the mip lookup against `texture`)
+    mat = jnp.zeros((500,), jnp.int32)
+    a = texture(checker.dev, checker.effects, mat, uv)
+    b = texture_filtered(checker.dev, checker.effects, mat, uv, jnp.zeros((500, 2, 2), jnp.float32))
+    np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-6)
     # filtering the texture at 1 spp beats point-sampling it at 1 spp, against a 64-spp grid
     ref = render_grid(checker, 64, repeats=0).image
     f1 = render_filtered(checker, 1, repeats=0)
