@@ -158,6 +158,15 @@ def _bilinear(mips: MipTables, k, lvl, s, t):
     return (c00 * (1 - ax) + c10 * ax) * (1 - ay) + (c01 * (1 - ax) + c11 * ax) * ay
 
 
+def _broadcast(k, st, width):
+    """(k, s, t, their common shape): image indices and texture coordinates broadcast against `width`."""
+    st = _float(st)
+    s, t = st[..., 0], st[..., 1]
+    k = jnp.asarray(k, jnp.int32)
+    shape = jnp.broadcast_shapes(k.shape, s.shape, jnp.shape(width))
+    return jnp.broadcast_to(k, shape), jnp.broadcast_to(s, shape), jnp.broadcast_to(t, shape), shape
+
+
 def mip_lookup(
     mips: MipTables, k: Int[Array, "*batch"], st: Float[Array, "*batch 2"], width: Float[Array, "*batch"]
 ) -> Float[Array, "*batch 3"]:
@@ -176,11 +185,7 @@ def mip_lookup(
     Returns:
         [..., 3] linear RGB, broadcast over the leading axes of `k`, `st` and `width`.
     """
-    st = _float(st)
-    s, t = st[..., 0], st[..., 1]
-    k = jnp.asarray(k, jnp.int32)
-    shape = jnp.broadcast_shapes(k.shape, s.shape, jnp.shape(width))
-    k, s, t = jnp.broadcast_to(k, shape), jnp.broadcast_to(s, shape), jnp.broadcast_to(t, shape)
+    k, s, t, shape = _broadcast(k, st, width)
     e, r = _octave(jnp.broadcast_to(width, shape), s.dtype)
     top = mips.levels[k] - 1
     inside = e < top
@@ -209,11 +214,7 @@ def mip_contrast(
     Returns:
         [...] the largest per-channel (max - min) of the level-0 texels under that texel.
     """
-    st = _float(st)
-    s, t = st[..., 0], st[..., 1]
-    k = jnp.asarray(k, jnp.int32)
-    shape = jnp.broadcast_shapes(k.shape, s.shape, jnp.shape(width))
-    k, s, t = jnp.broadcast_to(k, shape), jnp.broadcast_to(s, shape), jnp.broadcast_to(t, shape)
+    k, s, t, shape = _broadcast(k, st, width)
     e, r = _octave(jnp.broadcast_to(width, shape), s.dtype)
     lvl = jnp.where(r > 1, e + 1, e)
     top = mips.levels[k] - 1

@@ -91,22 +91,33 @@ def subcell_ray_positions(qid, k, width: int, jitter: bool, seed):
     Returns:
         [..., 4, 2] positions in pixels, float32.
     """
-    pixel = qid // 4
     q = qid % 4
-    px = (pixel % width).astype(jnp.float32)
-    py = (pixel // width).astype(jnp.float32)
     m = jnp.arange(4)
     ci = 2 * (2 * (q % 2) + k % 2)[..., None] + m % 2
     cj = 2 * (2 * (q // 2) + k // 2)[..., None] + m // 2
+    return cell_positions((qid // 4)[..., None], ci, cj, 8, width, jitter, seed)
+
+
+def cell_positions(pixel, ci, cj, n: int, width: int, jitter: bool, seed):
+    """Positions in pixels [..., 2] of cells (ci, cj) of each pixel's n x n grid: the cell centres, or jittered
+    in the cells with the key (seed, pixel, n cj + ci) of the n^2-spp jittered sampler.
+
+    Args:
+        pixel: [..., 1] pixel numbers y W + x; ci, cj: [..., R] cell columns and rows.
+        n: the grid's side (static); width: the image width (static); jitter: jitter (static).
+        seed: the jitter seed (an int, or a traced uint32 scalar).
+    """
+    px = (pixel % width).astype(jnp.float32)
+    py = (pixel // width).astype(jnp.float32)
     if jitter:
-        idx = 8 * cj + ci
-        u = hash_uniform_device(seed, pixel[..., None], idx, 0)
-        v = hash_uniform_device(seed, pixel[..., None], idx, 1)
+        idx = n * cj + ci
+        u = hash_uniform_device(seed, pixel, idx, 0)
+        v = hash_uniform_device(seed, pixel, idx, 1)
     else:
         u = v = jnp.float32(0.5)
-    ox = (ci.astype(jnp.float32) + u) / 8.0
-    oy = (cj.astype(jnp.float32) + v) / 8.0
-    return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
+    ox = (ci.astype(jnp.float32) + u) / n
+    oy = (cj.astype(jnp.float32) + v) / n
+    return jnp.stack([px + ox, py + oy], axis=-1)
 
 
 def append_cells(acc, out, q, t, start: int):

@@ -9,11 +9,11 @@ import jax
 import jax.numpy as jnp
 
 from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks, texture_tables
-from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
 from jaxss.sampling.sas._levels import (
     append_cells,
+    cell_positions,
     compact_subcells,
     quadrant_means,
     subcell_counts,
@@ -52,22 +52,11 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
     Returns:
         [..., 4, 2] positions in pixels, float32.
     """
-    pixel = qid // 4
     q = qid % 4
-    px = (pixel % width).astype(jnp.float32)
-    py = (pixel // width).astype(jnp.float32)
     k = jnp.arange(4)
     ci = 2 * (q % 2)[..., None] + k % 2
     cj = 2 * (q // 2)[..., None] + k // 2
-    if jitter:
-        idx = 4 * cj + ci
-        u = hash_uniform_device(seed, pixel[..., None], idx, 0)
-        v = hash_uniform_device(seed, pixel[..., None], idx, 1)
-    else:
-        u = v = jnp.float32(0.5)
-    ox = (ci.astype(jnp.float32) + u) / 4.0
-    oy = (cj.astype(jnp.float32) + v) / 4.0
-    return jnp.stack([px[..., None] + ox, py[..., None] + oy], axis=-1)
+    return cell_positions((qid // 4)[..., None], ci, cj, 4, width, jitter, seed)
 
 
 # The seed is traced: one program per jitter setting serves every seed; the number of flagged items is traced
