@@ -44,11 +44,19 @@ for scene, size in json.loads(sys.argv[1]):
     one = prepare(sc, size, size, unit_blocks=4)
     two = prepare(sc, size, size, mesh=block_mesh(), unit_blocks=4)
     shards = sorted({str(s.device) for s in two.dev.geom.tri_verts.addressable_shards})
-    runs = [("grid", {"spp": 4}), ("jittered", {"spp": 4, "seed": 3}), ("sas", {"variant": "both", "tau": 0.05})]
-    for name, kw in runs:
+    runs = [
+        ("grid", "grid", {"spp": 4}),
+        ("jittered", "jittered", {"spp": 4, "seed": 3}),
+        ("sas", "sas", {"variant": "both", "tau": 0.05}),
+        ("sas 2 levels", "sas", {"variant": "both", "tau": 0.05, "levels": 2}),
+    ]
+    for what, name, kw in runs:
         a, b = render_method(one, name, repeats=0, **kw), render_method(two, name, repeats=0, **kw)
-        flags = bool(np.array_equal(a.maps["flags"], b.maps["flags"])) if name == "sas" else None
-        out[f"{sc.name} {name}"] = {**compare(a, b, [a.status, b.status], flags), "replicated_on": shards}
+        flags = None
+        if name == "sas":
+            same = [np.array_equal(a.maps[k], b.maps[k]) for k in ("flags", "level_density")]
+            flags = bool(all(same))
+        out[f"{sc.name} {what}"] = {**compare(a, b, [a.status, b.status], flags), "replicated_on": shards}
     ca, cb = SampleCache(one, SASConfig()), SampleCache(two, SASConfig())
     ra = ca.render("both", 0.05, "max_channel", 30.0, None)
     rb = cb.render("both", 0.05, "max_channel", 30.0, None)
@@ -60,7 +68,8 @@ print("RESULT " + json.dumps(out))
 
 @pytest.mark.slow
 def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit():
-    # fence: every stage of the uniform samplers, SAS and its sample cache, several units per device. Scenes with
+    # fence: every stage of the uniform samplers, SAS at one and two levels and its sample cache, several units
+    # per device. Scenes with
     # secondary rays take minutes to compile twice here; `experiments/bench_devices.py` checks whitted's bits.
     scenes = [["fence", 40]]
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
@@ -70,13 +79,15 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit():
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
     got = json.loads(line[len("RESULT ") :])
-    assert len(got) == 4
+    assert len(got) == 5
     for what, r in got.items():
         assert r["linear"] and r["image"] and r["max_diff"] == 0.0, what
         assert r["rays"][0] == r["rays"][1] and r["status"][0] == r["status"][1], what
         assert r["flags"] in (None, True), what
         assert len(r["replicated_on"]) == 2, what  # the scene data lies on both devices
     assert got["fence sas"]["rays"][0]["primary"] > 40 * 40  # the refinement traced rays
+    # the second level, each device on its share of both levels, traced rays of its own
+    assert got["fence sas 2 levels"]["rays"][0]["primary"] > got["fence sas"]["rays"][0]["primary"]
 
 
 def test_work_units_cover_every_block_once_in_equal_shares():
