@@ -12,7 +12,7 @@ import pytest
 from oracle import closest_hit_f64
 
 from jaxss import metrics
-from jaxss.render import ShadeConfig, prepare
+from jaxss.render import prepare
 from jaxss.render._surface import _uv_steps
 from jaxss.render._textures import texture, texture_filtered
 from jaxss.sampling import render_filtered, render_grid
@@ -147,4 +147,4 @@ def test_filtered_lookups_and_the_filtered_baseline(checker):
     assert f1.method == {"name": "filtered", "spp": 1} and f1.rays_per_pixel == 1.0
     assert np.all(np.isfinite(f1.linear))
     assert metrics.ssim(f1.image, ref) > metrics.ssim(g1.image, ref) + 0.05
-    assert ShadeConfig().texture_footprint == 0.0
+    assert not np.array_equal(f1.image, g1.image)  # the footprint reached the lookups: not the grid's image

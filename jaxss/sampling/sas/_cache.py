@@ -164,21 +164,6 @@ class SampleCache:
         ncos = np.cos(np.radians(p["normal_angle_deg"]))
         return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"]), jnp.float32(p["footprint"])
 
-    def subcells(self, flags, thresholds, measure: str | None = None):
-        """Level 2: the flagged sub-cells of each quadrant [H, W, 4] (0..4) for quadrant flags and thresholds.
-
-        Args:
-            flags: bool [H, W, 4] the level-1 flags.
-            thresholds: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests.
-            measure: the colour measure of tau (None: the cache's).
-
-        Returns:
-            int32 [H, W, 4] (device array).
-        """
-        h, w = self.prep.height, self.prep.width
-        f2 = self._sub_flags(jnp.asarray(flags, bool), thresholds, measure)
-        return subcell_counts(self.quads.reshape(-1), f2, n=4 * h * w).reshape(h, w, 4)
-
     def _sub_flags(self, flags, thresholds, measure):
         q = self.quads.reshape(-1)
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
