@@ -30,6 +30,8 @@ test: setup
 test-fast: setup
 	$(PYTEST) -m "not slow"
 
+# The whole suite with NaN checks on, in the child processes and Ray workers it starts too (importing jaxss with
+# JAXSS_DEBUG_NANS=1 turns them on).
 test-nans: setup
 	JAXSS_DEBUG_NANS=1 $(PYTEST)
 
@@ -39,12 +41,14 @@ lint: setup
 
 # Tracer throughput by ray kind and whole frames, beside embreex and Mitsuba 3 (its LLVM variant where Debian's
 # libllvm19 is installed, else its scalar variant; exits non-zero when any hit agreement is below 99.9%), and the
-# refinement's cost per ray against the 16-spp grid's.
+# refinement's cost per ray against the 16-spp grid's. Each writes its JSON and its printed output (the .txt the
+# README includes) to experiments/results/.
+RESULTS := experiments/results
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
-	$(BIN)/python experiments/bench_tracer.py --json experiments/results/bench_tracer.json
-	$(BIN)/python experiments/bench_frame.py --json experiments/results/bench_frame.json
-	$(BIN)/python experiments/bench_refine.py --json experiments/results/bench_refine.json
+	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
+	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
+	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt
 
 # The README's result tables and benchmark blocks, regenerated from the committed files in experiments/results/
 # (the studies' rows and timings, the benchmarks' output); a test fails when the README differs from them.

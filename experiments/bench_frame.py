@@ -1,6 +1,7 @@
 """Whole frames beside peers: the bunny at 512x512, 1 and 16 spp, point-light shadows, timed interleaved.
 
 Usage:  python experiments/bench_frame.py [--size 512] [--repeats 5] [--spp 1 16] [--json out/bench_frame.json]
+                                          [--out out/bench_frame.txt]
 
 Each round times one frame of every renderer in turn (A B C A B C ...), so the machine's noise falls on all of
 them alike; medians and the min-max spread over the rounds are printed, with ratios from the same run, and the
@@ -27,6 +28,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _printed import printed_to
 
 from jaxss.io import provenance
 from jaxss.render import ShadeConfig, prepare, trace_blocks
@@ -167,7 +169,13 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 16])
     ap.add_argument("--json", default=None)
+    ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
+    with printed_to(args.out):
+        return bench(args)
+
+
+def bench(args) -> int:
     w = h = args.size
     print(f"# frame benchmark: {args.scene} at {w}x{h}, spp {args.spp}, {args.repeats} interleaved rounds")
     print(f"# {provenance.banner()}")

@@ -1,6 +1,7 @@
 """Refinement cost per ray against the 16-spp grid's cost per ray, timed interleaved in one process.
 
 Usage:  python experiments/bench_refine.py [--scenes bunny,fence] [--size 512] [--rounds 5] [--json out.json]
+                                           [--out out.txt]
 
 Per scene: SAS (`both`, default threshold), SAS with every quadrant flagged (its refinement traces exactly the
 16-spp grid's rays) and the 16-spp grid, alternated for `rounds` rounds (warm-up apart, one timed frame each per
@@ -19,6 +20,7 @@ import argparse
 import sys
 
 import numpy as np
+from _printed import printed_to
 
 from jaxss.io import provenance
 from jaxss.render import prepare
@@ -37,7 +39,13 @@ def main(argv=None):
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--json", default=None)
+    ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
+    with printed_to(args.out):
+        return bench(args)
+
+
+def bench(args) -> int:
     w = h = args.size
     print(f"# refinement cost per ray against the 16-spp grid, {w}x{h}, {args.rounds} interleaved rounds")
     print(f"# {provenance.banner()}")

@@ -1,6 +1,7 @@
 """Tracer throughput on the bunny scene: camera, shadow and incoherent rays, beside embreex when installed.
 
 Usage:  python experiments/bench_tracer.py [--size 512] [--repeats 5] [--rays N] [--json out/bench_tracer.json]
+                                           [--out out/bench_tracer.txt]
 
 Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) for:
   camera     closest hit of one ray per pixel centre: the tile fast path end to end (device binning and
@@ -24,6 +25,7 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _printed import printed_to
 
 from jaxss.io import provenance
 from jaxss.render import compile_scene, shadow_rays, time_runs
@@ -76,7 +78,13 @@ def main(argv=None):
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--rays", type=int, default=None, help="incoherent rays (default size * size)")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
+    with printed_to(args.out):
+        return bench(args)
+
+
+def bench(args) -> int:
     w = h = args.size
     print(f"# tracer benchmark: {args.scene} at {w}x{h}, median of {args.repeats}")
     print(f"# {provenance.banner()}")

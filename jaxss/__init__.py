@@ -12,10 +12,16 @@ The pipeline runs one way, one subpackage per stage:
     jaxss.io        atomic writes and provenance (used by every stage)
 
 The most used names are re-exported here, grouped by stage.
+
+With the environment variable ``JAXSS_DEBUG_NANS=1``, importing jaxss turns on `jax_debug_nans` (a NaN made by
+a jitted program raises): `make test-nans` sets it, and every process that imports jaxss honours it, child
+processes and the workers of a local Ray instance included (they inherit the environment).
 """
 
 # Imports in stage order (not alphabetical), so the listing reads as the pipeline.
 # ruff: noqa: I001
+
+import os as _os
 
 # scene
 from jaxss.scene import (
@@ -64,6 +70,11 @@ from jaxss.sampling.sas import (
 
 # metrics
 from jaxss.metrics import psnr, score, ssim
+
+if _os.environ.get("JAXSS_DEBUG_NANS") == "1":
+    import jax as _jax
+
+    _jax.config.update("jax_debug_nans", True)
 
 __version__ = "0.1.0"
 

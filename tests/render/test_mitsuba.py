@@ -9,19 +9,19 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import require
 
 from jaxss.metrics import ssim
 from jaxss.render import display, prepare
 from jaxss.sampling import render_jittered
 from jaxss.scene import cross_check_scene, export_mitsuba, get_scene, mitsuba_dict
 
-mi = pytest.importorskip("mitsuba", reason="Mitsuba 3 is a test dependency: pip install -e '.[test]'")
-
 SIZE, SPP = 48, 256
 
 
 @pytest.fixture(scope="module")
 def scalar():
+    mi = require("mitsuba")
     mi.set_variant("scalar_rgb")  # needs nothing beyond the wheel
     return mi
 

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import require
 
 from jaxss.cli import main
 from jaxss.study import TIMER, read_rows
@@ -28,7 +29,7 @@ def test_ray_missing_is_one_line_saying_how_to_install_it(monkeypatch, capsys, t
 
 
 def test_a_cluster_without_the_timer_resource_is_refused_before_any_run(tmp_path, monkeypatch, capsys):
-    ray = pytest.importorskip("ray", reason="Ray is the cluster extra, which `make test` installs")
+    ray = require("ray")
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)  # no jaxss_timer: no node may time
     try:
