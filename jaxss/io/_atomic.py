@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from jaxss.io._faults import checkpoint
 
 
 def write_bytes(path, data: bytes) -> Path:
@@ -31,6 +34,7 @@ def write_bytes(path, data: bytes) -> Path:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        checkpoint("write")
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -45,8 +49,48 @@ def write_text(path, text: str) -> Path:
 
 
 def write_json(path, obj) -> Path:
-    """`write_text` of `obj` as indented JSON to `path` (NumPy scalars and arrays become numbers and lists)."""
-    return write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_default) + "\n")
+    """`write_text` of `obj` as indented standard JSON to `path` (NumPy scalars and arrays become numbers and lists).
+
+    Non-finite floats are written as ``null`` (`finite_json`): standard JSON has no NaN or Infinity token.
+
+    Args:
+        path: the file to write.
+        obj: dicts, lists, strings, numbers, None, NumPy values.
+
+    Returns:
+        `path` as a `Path`.
+    """
+    return write_text(path, dumps(obj, indent=2) + "\n")
+
+
+def dumps(obj, **kwargs) -> str:
+    """`json.dumps` of `finite_json(obj)` as standard JSON (no NaN or Infinity token; NumPy values converted).
+
+    Args:
+        obj: what `write_json` takes.
+        **kwargs: further options of `json.dumps` (``indent``, ``sort_keys``).
+    """
+    return json.dumps(finite_json(obj), allow_nan=False, default=_default, **kwargs)
+
+
+def finite_json(obj):
+    """`obj` with NumPy values made plain and every non-finite float (NaN, +-Inf) replaced by None.
+
+    Numbers that must be finite (scores) are checked before they are recorded; what is left non-finite is an
+    absent number (a time not measured), written as ``null``.
+
+    Args:
+        obj: dicts, lists, tuples, numbers, NumPy values and anything else (kept as it is).
+    """
+    if isinstance(obj, (np.generic, np.ndarray)):
+        obj = obj.tolist()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [finite_json(v) for v in obj]
+    return obj
 
 
 def write_png(path, image_uint8: np.ndarray) -> Path:

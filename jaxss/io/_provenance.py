@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.metadata
 import os
 import platform
 import socket
@@ -44,21 +45,58 @@ def commit() -> str:
 IMAGE_PACKAGES = ("scene", "trace", "render", "sampling")
 
 
-@functools.cache
-def source_digest(packages: tuple[str, ...] = IMAGE_PACKAGES) -> str:
+def source_digest(packages: tuple[str, ...] = IMAGE_PACKAGES, root: Path | None = None) -> str:
     """16 hex digits of the SHA-256 of the Python sources of `packages` (paths and contents, in path order).
 
     Cache keys of references and the run hashes of sweeps include it, so a changed tracer or shader never reuses
-    images made by the old one (whether or not the tree is a git checkout).
+    images made by the old one (whether or not the tree is a git checkout). This jaxss's digests are computed
+    once per process.
 
     Args:
-        packages: subpackages of jaxss, or its modules by file name (``"metrics.py"``).
+        packages: subpackages of jaxss, or its modules by path (``"metrics.py"``, ``"study/_execute.py"``).
+        root: the package folder (default: this jaxss's).
     """
-    root = Path(__file__).resolve().parents[1]
+    if root is None:
+        return _own_digest(tuple(packages))
+    return _digest(tuple(packages), Path(root))
+
+
+@functools.cache
+def _own_digest(packages: tuple[str, ...]) -> str:
+    return _digest(packages, Path(__file__).resolve().parents[1])
+
+
+def _digest(packages: tuple[str, ...], root: Path) -> str:
     h = hashlib.sha256()
     for pkg in packages:
         for p in [root / pkg] if pkg.endswith(".py") else sorted((root / pkg).rglob("*.py")):
             h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
+# Everything in jaxss that decides a study row: the image-making packages, the metrics, and the code that runs and
+# scores a run. A row's hash holds their digest, so editing any of them redoes the rows.
+RUN_SOURCES = IMAGE_PACKAGES + ("metrics.py", "study/_execute.py")
+# The packages that decode a scene's inputs (meshes, images): another version may read the same file differently.
+DECODERS = ("trimesh", "pillow")
+
+
+def decoder_versions() -> dict[str, str]:
+    """``{package: version}`` of `DECODERS` (``"missing"`` for one that is not installed)."""
+    out = {}
+    for name in DECODERS:
+        try:
+            out[name] = importlib.metadata.version(name)
+        except importlib.metadata.PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
+@functools.cache
+def run_digest() -> str:
+    """16 hex digits over the sources of `RUN_SOURCES` and the `decoder_versions`: the code that makes a row."""
+    h = hashlib.sha256(source_digest(RUN_SOURCES).encode())
+    h.update(repr(sorted(decoder_versions().items())).encode())
     return h.hexdigest()[:16]
 
 

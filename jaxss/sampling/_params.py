@@ -11,8 +11,10 @@ import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from jaxss.io import InputError
 
-class ParamError(ValueError):
+
+class ParamError(InputError):
     """A method parameter is unknown or has a bad value. `param` names it; the message starts with it."""
 
     def __init__(self, param: str, problem: str):

@@ -4,7 +4,15 @@ Host only: nothing here imports JAX. Downstream, `jaxss.render.compile_scene` tu
 arrays. Geometry is in world space once loaded; an object's index in `Scene.objects` is its ObjectID.
 """
 
-from jaxss.scene._builtins import BUILTIN_SCENES, DEFAULT_SCENE, SCENES_DIR, builtin_path, get_scene, list_builtins
+from jaxss.scene._builtins import (
+    BUILTIN_SCENES,
+    DEFAULT_SCENE,
+    SCENES_DIR,
+    builtin_path,
+    get_scene,
+    list_builtins,
+    scene_digest,
+)
 from jaxss.scene._files import read_image, read_mesh
 from jaxss.scene._load import load_scene
 from jaxss.scene._mitsuba import INTEGRANDS, cross_check_scene, export_mitsuba, mitsuba_dict
@@ -58,6 +66,7 @@ __all__ = [
     "list_builtins",
     "load_scene",
     "plane",
+    "scene_digest",
     "read_image",
     "read_mesh",
     "sphere",

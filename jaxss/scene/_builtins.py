@@ -5,6 +5,8 @@ All are framed for square images. ``get_scene`` takes a built-in name or a path 
 
 from __future__ import annotations
 
+import hashlib
+import tomllib
 from pathlib import Path
 
 from jaxss.scene._load import load_scene
@@ -70,3 +72,77 @@ def get_scene(name_or_path) -> Scene:
     if isinstance(name_or_path, Path) or path.suffix == ".toml" or path.exists():
         return load_scene(name_or_path)
     raise _unknown(str(name_or_path))
+
+
+def _files_named(data, base: Path):
+    """The files a parsed scene file refers to: every ``mesh`` and ``path`` string, relative to `base`."""
+    if isinstance(data, dict):
+        for k, v in data.items():
+            if k in ("mesh", "path") and isinstance(v, str):
+                yield base / v
+                if v.lower().endswith(".obj"):  # trimesh also reads the material libraries an OBJ names
+                    yield from _obj_libraries(base / v)
+            else:
+                yield from _files_named(v, base)
+    elif isinstance(data, list):
+        for v in data:
+            yield from _files_named(v, base)
+
+
+def _obj_libraries(obj: Path):
+    try:
+        with obj.open(errors="replace") as f:
+            for line in f:
+                if line.startswith("mtllib "):
+                    yield obj.parent / line.split(None, 1)[1].strip()
+    except OSError:
+        return
+
+
+def scene_digest(name_or_path) -> str:
+    """16 hex digits of the SHA-256 of a scene's file and of every mesh and image file it names.
+
+    Editing the scene file or any of its assets changes the digest (study rows are keyed by it, so such an
+    edit redoes them). A file that cannot be read is hashed as its path and the error, so loading the scene
+    reports it as usual.
+
+    Args:
+        name_or_path: what `get_scene` takes.
+
+    Raises:
+        SceneError: an unknown name.
+    """
+    if isinstance(name_or_path, str) and name_or_path in BUILTIN_SCENES:
+        path = builtin_path(name_or_path)
+    else:
+        path = Path(name_or_path)
+        if not (isinstance(name_or_path, Path) or path.suffix == ".toml" or path.exists()):
+            raise _unknown(str(name_or_path))
+    h = hashlib.sha256()
+    try:
+        text = path.read_bytes()
+        files = sorted(set(_files_named(tomllib.loads(text.decode("utf-8")), path.parent)))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        text, files = f"{path}: {type(exc).__name__}".encode(), []
+    h.update(text + b"\0")
+    for f in files:
+        h.update(str(f.relative_to(path.parent)).encode() + b"\0" + _file_digest(f) + b"\0")
+    return h.hexdigest()[:16]
+
+
+_DIGESTS: dict[tuple, bytes] = {}
+
+
+def _file_digest(f: Path) -> bytes:
+    """SHA-256 of a file's bytes, cached by (path, mtime, size) (a study hashes each run's scene assets)."""
+    try:
+        st = f.stat()
+    except OSError as exc:
+        return f"{f}: {type(exc).__name__}".encode()
+    key = (str(f.resolve()), st.st_mtime_ns, st.st_size)
+    if key not in _DIGESTS:
+        try:
+            _DIGESTS[key] = hashlib.sha256(f.read_bytes()).digest()
+        except OSError as exc:
+            return f"{f}: {type(exc).__name__}".encode()
+    return _DIGESTS[key]

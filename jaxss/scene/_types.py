@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
-
-class SceneError(ValueError):
-    """A scene (file or Python object) is invalid. The message names the file, the key and the value."""
+from jaxss.scene._checks import SceneError, _color, _number, _set, _vec3
 
 
 class _Kind(enum.IntEnum):
@@ -73,18 +72,6 @@ LIGHT_KINDS = tuple(k.label for k in LightKind)
 TEXTURE_KINDS = tuple(k.label for k in TextureKind if k is not TextureKind.NONE)
 
 
-def _vec3(value, where: str) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise SceneError(f"{where}: expected 3 numbers, got {value!r}") from exc
-    if arr.shape != (3,):
-        raise SceneError(f"{where}: expected 3 numbers, got {value!r}")
-    if not np.all(np.isfinite(arr)):
-        raise SceneError(f"{where}: values must be finite, got {value!r}")
-    return (float(arr[0]), float(arr[1]), float(arr[2]))
-
-
 @dataclass(frozen=True)
 class Camera:
     """Pinhole camera. `fov_deg` is the vertical field of view in degrees, in (0, 180)."""
@@ -95,6 +82,13 @@ class Camera:
     fov_deg: float = 45.0
 
     def __post_init__(self):
+        _set(
+            self,
+            position=_vec3(self.position, "camera.position"),
+            look_at=_vec3(self.look_at, "camera.look_at"),
+            up=_vec3(self.up, "camera.up"),
+            fov_deg=_number(self.fov_deg, "camera.fov_deg"),
+        )
         pos = np.asarray(self.position, np.float64)
         fwd = np.asarray(self.look_at, np.float64) - pos
         up = np.asarray(self.up, np.float64)
@@ -136,6 +130,11 @@ class Light:
     def __post_init__(self):
         if self.kind not in LIGHT_KINDS:
             raise SceneError(f"light.kind: unknown light {self.kind!r} (expected one of {LIGHT_KINDS})")
+        _set(self, color=_color(self.color, "light.color"))
+        if self.position is not None:
+            _set(self, position=_vec3(self.position, "light.position"))
+        if self.direction is not None:
+            _set(self, direction=_vec3(self.direction, "light.direction"))
         if self.code is LightKind.POINT and self.position is None:
             raise SceneError("light.position: a point light needs a position")
         if self.code is LightKind.DIRECTIONAL:
@@ -168,10 +167,14 @@ class Texture:
     def __post_init__(self):
         if self.kind not in TEXTURE_KINDS:
             raise SceneError(f"texture.kind: unknown texture {self.kind!r} (expected one of {TEXTURE_KINDS})")
+        _set(self, color_a=_color(self.color_a, "texture.color_a"), color_b=_color(self.color_b, "texture.color_b"))
         if self.code is TextureKind.IMAGE:
             if self.image is None or self.image.ndim != 3 or self.image.shape[2] != 3:
                 raise SceneError(f"texture.image: expected an [h, w, 3] image ({self.source})")
-        if not (np.isfinite(self.scale) and self.scale > 0):
+            bad = ~np.isfinite(np.asarray(self.image, np.float64)) | (np.asarray(self.image) < 0)
+            if bad.any():
+                raise SceneError(f"texture.image: {int(bad.sum())} texel values are NaN, Inf or < 0 ({self.source})")
+        if not (np.isfinite(_number(self.scale, "texture.scale")) and self.scale > 0):
             raise SceneError(f"texture.scale: must be a positive number, got {self.scale!r}")
 
     @property
@@ -204,6 +207,14 @@ class Material:
     def __post_init__(self):
         if self.kind not in MATERIAL_KINDS:
             raise SceneError(f"material.kind: unknown material {self.kind!r} (expected one of {MATERIAL_KINDS})")
+        _set(
+            self,
+            color=_color(self.color, "material.color"),
+            specular=_color(self.specular, "material.specular"),
+            shininess=_number(self.shininess, "material.shininess"),
+            reflectance=_number(self.reflectance, "material.reflectance"),
+            ior=_number(self.ior, "material.ior"),
+        )
         if not (self.shininess >= 0):
             raise SceneError(f"material.shininess: must be >= 0, got {self.shininess!r}")
         if not (0.0 <= self.reflectance <= 1.0):
@@ -296,6 +307,11 @@ class Scene:
     def __post_init__(self):
         object.__setattr__(self, "objects", tuple(self.objects))
         object.__setattr__(self, "lights", tuple(self.lights))
+        where = self.source or self.name
+        try:
+            _set(self, ambient=_color(self.ambient, "ambient"), background=_color(self.background, "background"))
+        except SceneError as exc:
+            raise SceneError(f"{where}: {exc}") from None
         if not isinstance(self.max_depth, int) or self.max_depth < 0:
             raise SceneError(f"{self.source or self.name}: max_depth: must be an integer >= 0, got {self.max_depth!r}")
 
@@ -322,8 +338,19 @@ class Scene:
     ) -> Scene:
         """Build a scene from trimesh meshes, one object (ObjectID) per mesh, in the given order.
 
-        `materials` is one `Material` for all meshes, a sequence with one per mesh, or None (grey Phong).
-        UVs are taken from `mesh.visual.uv` when the mesh has them.
+        Args:
+            meshes: `trimesh.Trimesh` objects (world space). Each object's name is the mesh's ``metadata["name"]``,
+                else the stem of its ``metadata["file_name"]``, else ``mesh<i>`` (also for a repeated name).
+            camera: the `Camera`.
+            materials: one `Material` for all meshes, a sequence with one per mesh, or None (grey Phong).
+            lights: the `Light` sources.
+            name: the scene's name.
+            **kwargs: further `Scene` fields (``ambient``, ``background``, ``max_depth``).
+
+        UVs are taken from `mesh.visual.uv` when the mesh has one per vertex.
+
+        Raises:
+            SceneError: a material count that does not match, or an invalid mesh, material, light or field.
         """
         meshes = list(meshes)
         if materials is None or isinstance(materials, Material):
@@ -333,11 +360,18 @@ class Scene:
             if len(mats) != len(meshes):
                 raise SceneError(f"materials: got {len(mats)} materials for {len(meshes)} meshes")
         objects = []
+        names: set[str] = set()
         for i, (m, mat) in enumerate(zip(meshes, mats, strict=True)):
             uv = getattr(getattr(m, "visual", None), "uv", None)
+            meta = getattr(m, "metadata", None) or {}
+            # trimesh names a mesh after the file's geometry ("name", e.g. an OBJ group) or the file ("file_name");
+            # a mesh without either, or whose name an earlier mesh took, is "mesh<i>"
+            name = str(meta.get("name") or Path(str(meta.get("file_name") or "")).stem or f"mesh{i}")
+            name = name if name not in names else f"mesh{i}"
+            names.add(name)
             objects.append(
                 Object(
-                    name=getattr(m, "metadata", {}).get("name", f"mesh{i}") if hasattr(m, "metadata") else f"mesh{i}",
+                    name=name,
                     vertices=np.asarray(m.vertices, np.float64),
                     faces=np.asarray(m.faces),
                     uvs=None if uv is None or len(uv) != len(m.vertices) else np.asarray(uv, np.float64),
