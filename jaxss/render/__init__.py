@@ -46,6 +46,7 @@ from jaxss.render._shading import (
     RayCounts,
     ShadeConfig,
     ShadeResult,
+    exact_config,
     reflect,
     shade,
 )
@@ -87,6 +88,7 @@ __all__ = [
     "RenderResult",
     "SampleFrames",
     "ShadeConfig",
+    "exact_config",
     "ShadeResult",
     "ShadowRays",
     "bin_camera",

@@ -10,14 +10,16 @@ The ray tree runs level by level with fixed shapes: the first levels unrolled wh
 the rest (all with the same number of streams) as one loop. Level k holds up to `max_streams` ray streams per
 sample (a stream is one ray per sample with an RGB throughput weight); a glass hit splits a stream into a
 reflected and a refracted one. Where splitting would exceed `max_streams`, each stream follows only its
-heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level, and
-each dropped branch is counted in `RayCounts.dropped`).
+heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level; each
+dropped branch is counted in `RayCounts.dropped`, weighed in `RayCounts.dropped_weight`, and sets
+`Status.STREAM_LIMIT` on its sample, so a result that lost light says so by name).
 All streams of a level are traced in one batched query; inactive rays are compacted away by the tracer, so
 only live rays cost traversal. Rays that exhaust the depth contribute nothing (black), as in pbrt.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -27,10 +29,20 @@ from jaxtyping import Array, Float, Int
 
 from jaxss.render._compile import DeviceScene
 from jaxss.render._effects import Effects
-from jaxss.render._surface import _dot, _light_at, _normalize, _Surface, _surface, shadow_t_max
+from jaxss.render._surface import (
+    _dot,
+    _fresnel_refract,
+    _light_at,
+    _normalize,
+    _Surface,
+    _surface,
+    reflect,
+    shadow_t_max,
+)
 from jaxss.scene import MaterialKind
 from jaxss.trace import (
     Hit,
+    Status,
     TraceConfig,
     any_hit,
     closest_hit,
@@ -51,6 +63,20 @@ class ShadeConfig:
     max_streams: int = 4
     trace: TraceConfig = TraceConfig()
     texture_footprint: float = 0.0  # camera rays' textures filtered over this many pixels (0: point lookups)
+
+
+def exact_config(effects: Effects, config: ShadeConfig = ShadeConfig()) -> ShadeConfig:
+    """`config` with enough streams for the scene's whole ray tree: no branch is ever dropped.
+
+    With glass, every level may split each stream in two, so a tree of depth D needs 2**D streams; without glass
+    one stream holds every ray. References use this (they must answer every branch).
+
+    Args:
+        effects: the scene's static effects.
+        config: the settings to keep otherwise.
+    """
+    need = 2**effects.depth if effects.refraction else 1
+    return dataclasses.replace(config, max_streams=max(config.max_streams, need))
 
 
 class Features(NamedTuple):
@@ -149,31 +175,6 @@ def _direct(dev: DeviceScene, effects: Effects, s: _Surface, d, config: ShadeCon
     return rgb, mask, (n_shadow, jnp.stack([tests, jnp.float32(slots)])), status
 
 
-def _fresnel_refract(d, n, eta):
-    """Dielectric Fresnel reflectance (unpolarised) and refracted direction; n faces the incoming ray.
-
-    eta = n1 / n2. Total internal reflection gives F = 1 and a zero direction. NaN-free (double where).
-    """
-    cos_i = jnp.clip(-_dot(d, n), 0.0, 1.0)
-    sin2_t = eta * eta * (1.0 - cos_i * cos_i)
-    tir = sin2_t >= 1.0
-    cos_t = jnp.sqrt(jnp.where(tir, 0.0, 1.0 - sin2_t))
-    n1, n2 = eta, 1.0  # ratios suffice
-    rs_d = n1 * cos_i + n2 * cos_t
-    rp_d = n2 * cos_i + n1 * cos_t
-    rs = jnp.where(rs_d > 0, (n1 * cos_i - n2 * cos_t) / jnp.where(rs_d > 0, rs_d, 1.0), 1.0)
-    rp = jnp.where(rp_d > 0, (n2 * cos_i - n1 * cos_t) / jnp.where(rp_d > 0, rp_d, 1.0), 1.0)
-    f = jnp.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
-    t_dir = eta[..., None] * d + (eta * cos_i - cos_t)[..., None] * n
-    t_dir = jnp.where(tir[..., None], 0.0, _normalize(t_dir))
-    return jnp.clip(f, 0.0, 1.0), t_dir, tir
-
-
-def reflect(d: Float[Array, "... 3"], n: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
-    """The mirror direction of `d` about the unit normal `n`: d - 2 (d . n) n (same length as `d`)."""
-    return d - 2.0 * _dot(d, n)[..., None] * n
-
-
 class ShadeResult(NamedTuple):
     """What `shade` returns for N primary rays."""
 
@@ -238,6 +239,7 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
     r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
     children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
     n_dropped, w_dropped = tr.n_dropped, tr.w_dropped
+    drop_status = 0
     if effects.refraction:
         ior = dev.mat_ior[s.mat]
         eta = jnp.where(s.entering, 1.0 / ior, ior)
@@ -265,6 +267,8 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
             n_dropped = n_dropped + jnp.sum(both, dtype=jnp.int32)  # counted, never silent, and weighed:
             lost = jnp.where(take_t[..., None], refl_w, refr_w).mean(-1)
             w_dropped = w_dropped + jnp.sum(jnp.where(both, lost, 0.0))
+            # and flagged on the sample: its light is not all there
+            drop_status = status_or(jnp.where(both, int(Status.STREAM_LIMIT), 0).reshape(k, n), axis=0)
             children_o.append(jnp.where(take_t[..., None], t_org, r_org))
             children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
             children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
@@ -280,7 +284,7 @@ def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
     cd = jnp.concatenate(children_d)
     ca = jnp.concatenate(children_a)
     h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
-    status = tr.status | status_or(h.status.reshape(-1, n), axis=0)
+    status = tr.status | status_or(h.status.reshape(-1, n), axis=0) | drop_status
     n_refl, n_refr = tr.n_refl, tr.n_refr
     for j, kd in enumerate(kinds):
         a_j = children_a[j]

@@ -183,3 +183,28 @@ def shadow_rays(
     s = _surface(dev, effects, origins, directions, hit)
     l_dir, _, _, facing, dist, is_point = _light_at(dev, s, light)
     return ShadowRays(offset_origin(s.point, s.n_geo, s.magnitude), l_dir, shadow_t_max(dist, is_point), facing, s.tri)
+
+
+def _fresnel_refract(d, n, eta):
+    """Dielectric Fresnel reflectance (unpolarised) and refracted direction; n faces the incoming ray.
+
+    eta = n1 / n2. Total internal reflection gives F = 1 and a zero direction. NaN-free (double where).
+    """
+    cos_i = jnp.clip(-_dot(d, n), 0.0, 1.0)
+    sin2_t = eta * eta * (1.0 - cos_i * cos_i)
+    tir = sin2_t >= 1.0
+    cos_t = jnp.sqrt(jnp.where(tir, 0.0, 1.0 - sin2_t))
+    n1, n2 = eta, 1.0  # ratios suffice
+    rs_d = n1 * cos_i + n2 * cos_t
+    rp_d = n2 * cos_i + n1 * cos_t
+    rs = jnp.where(rs_d > 0, (n1 * cos_i - n2 * cos_t) / jnp.where(rs_d > 0, rs_d, 1.0), 1.0)
+    rp = jnp.where(rp_d > 0, (n2 * cos_i - n1 * cos_t) / jnp.where(rp_d > 0, rp_d, 1.0), 1.0)
+    f = jnp.where(tir, 1.0, 0.5 * (rs * rs + rp * rp))
+    t_dir = eta[..., None] * d + (eta * cos_i - cos_t)[..., None] * n
+    t_dir = jnp.where(tir[..., None], 0.0, _normalize(t_dir))
+    return jnp.clip(f, 0.0, 1.0), t_dir, tir
+
+
+def reflect(d: Float[Array, "... 3"], n: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
+    """The mirror direction of `d` about the unit normal `n`: d - 2 (d . n) n (same length as `d`)."""
+    return d - 2.0 * _dot(d, n)[..., None] * n

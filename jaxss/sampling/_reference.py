@@ -17,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxss.io import atomic, provenance
-from jaxss.render import Prepared, ShadeConfig
+from jaxss.render import Prepared, ShadeConfig, exact_config
 from jaxss.sampling._uniform import render_jittered
 from jaxss.trace import camera_closest_hit, image_blocks, status_names
 
@@ -55,6 +55,11 @@ def cache_dir() -> Path:
     return Path(os.environ.get("JAXSS_CACHE", Path.home() / ".cache" / "jaxss"))
 
 
+def reference_config(prep: Prepared) -> ShadeConfig:
+    """The shading settings of references: enough ray-tree streams that no branch is dropped (`exact_config`)."""
+    return exact_config(prep.effects)
+
+
 def scene_key(prep: Prepared) -> str:
     """A digest of everything that determines the image: geometry, materials, lights, camera, resolution, effects,
     and the code and settings that render it.
@@ -86,7 +91,7 @@ def scene_key(prep: Prepared) -> str:
     h.update(f"{prep.width}x{prep.height}".encode())
     h.update(repr(sorted(prep.effects.record().items())).encode())
     # the code and the settings that make the image: a changed tracer, shader or sampler is a new key
-    h.update(repr((provenance.source_digest(), prep.host.trace, ShadeConfig())).encode())
+    h.update(repr((provenance.source_digest(), prep.host.trace, reference_config(prep))).encode())
     return h.hexdigest()[:16]
 
 
@@ -119,7 +124,11 @@ def reference(
         except (OSError, ValueError, KeyError) as exc:
             problem = f"{path}: unreadable cached reference ({type(exc).__name__}: {exc}); rendering it anew"
             print(f"jaxss: warning: {problem}", file=sys.stderr)
-    r = render_jittered(prep, spp=spp, seed=seed, repeats=0, progress=progress)
+    config = reference_config(prep)
+    per_call = max(1, 16 // config.max_streams)  # as many ray slots per call as 4 samples of 4 streams
+    r = render_jittered(
+        prep, spp=spp, seed=seed, repeats=0, progress=progress, config=config, samples_per_call=per_call
+    )
     obj = centre_object_ids(prep)
     if use_cache:
         atomic.write_npz(

@@ -91,7 +91,15 @@ def render_filtered(prep: Prepared, spp: int = 1, repeats: int = 5) -> RenderRes
     return dataclasses.replace(r, method={"name": "filtered", "spp": spp}, extra=extra)
 
 
-def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int = 5, progress=None) -> RenderResult:
+def render_jittered(
+    prep: Prepared,
+    spp: int = 16,
+    seed: int = 0,
+    repeats: int = 5,
+    progress=None,
+    config: ShadeConfig = ShadeConfig(),
+    samples_per_call: int = 4,
+) -> RenderResult:
     """The jittered sampler: one keyed uniform sample per stratum of the n x n grid, box filter.
 
     Args:
@@ -100,6 +108,8 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
         seed: the jitter seed.
         repeats: timed frames after the warm-up (median reported).
         progress: ``progress(samples_done, spp)`` during the warm-up pass (see `render_samples`).
+        config: static shading settings.
+        samples_per_call: samples per pixel traced by one call of the compiled program (bounds memory).
 
     Returns:
         `RenderResult` with ``method={"name": "jittered", "spp": spp, "seed": seed}``.
@@ -108,7 +118,9 @@ def render_jittered(prep: Prepared, spp: int = 16, seed: int = 0, repeats: int =
         ParamError: a bad `spp`.
     """
     fn = jittered_offsets(prep.width, prep.height, spp, seed)
-    r = render_samples(prep, fn, n_samples=spp, repeats=repeats, samples_per_call=4, progress=progress)
+    r = render_samples(
+        prep, fn, n_samples=spp, repeats=repeats, config=config, samples_per_call=samples_per_call, progress=progress
+    )
     return dataclasses.replace(r, method={"name": "jittered", "spp": spp, "seed": seed})
 
 

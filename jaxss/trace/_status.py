@@ -19,12 +19,16 @@ class Status(enum.IntFlag):
     STEP_LIMIT: a BVH traversal stopped at `TraceConfig.max_steps` before it finished (the hit may be wrong).
     BIN_OVERFLOW: a device binning needed more (cell, triangle) entries than its capacity; its cell lists are
         incomplete (planned capacities never overflow; the bit says a list was built for other data).
+    STREAM_LIMIT: the shader's ray tree had no stream left for both branches of a glass split
+        (`jaxss.render.ShadeConfig.max_streams`) and followed only the heavier one: the lighter branch's light is
+        missing from the sample (counted in ``dropped_branches`` and weighed in ``dropped_weight_per_ray``).
     """
 
     STACK_OVERFLOW = 1
     STEP_LIMIT = 2
     # 4 is unused (it was a camera-tile pair capacity, which the pair loop no longer has)
     BIN_OVERFLOW = 8
+    STREAM_LIMIT = 16
 
 
 def status_names(word) -> list[str]:
