@@ -17,7 +17,18 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-__all__ = ["PSNR_CAP", "SSIM_SETTINGS", "edge_mask", "flip", "psnr", "score", "ssim", "ssim_map", "ssim_masked"]
+__all__ = [
+    "PSNR_CAP",
+    "SSIM_SETTINGS",
+    "NonFiniteError",
+    "edge_mask",
+    "flip",
+    "psnr",
+    "score",
+    "ssim",
+    "ssim_map",
+    "ssim_masked",
+]
 
 SSIM_SETTINGS = {
     "window": "gaussian 11x11",
@@ -205,6 +216,7 @@ def score(image, reference, obj_ids=None) -> dict:
         pixels), ``ssim_edges`` and ``psnr_edges`` (NaN when there are no edge pixels).
 
     Raises:
+        NonFiniteError: an image holds NaN or Inf, or a score is not finite.
         ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
     """
     out = {"ssim": ssim(image, reference)}
@@ -215,11 +227,22 @@ def score(image, reference, obj_ids=None) -> dict:
         out["ssim_edges"] = ssim_masked(image, reference, em)
         out["psnr_edges"], _ = psnr(image, reference, em)
     out["flip"] = flip(image, reference)
+    for k in ("ssim", "psnr", "flip"):  # finite images give finite scores; anything else is a fault, never a number
+        if out[k] is not None and not np.isfinite(out[k]):
+            raise NonFiniteError(f"score {k} is {out[k]!r} for finite images")
     out["ssim_settings"] = SSIM_SETTINGS
     return out
 
 
+class NonFiniteError(ValueError):
+    """An image or a score is NaN or infinite: nothing is scored from it (a study records the run as failed)."""
+
+
 def _check(a, b):
+    for name, x in (("image", a), ("reference", b)):
+        bad = ~np.isfinite(np.asarray(x, np.float64))
+        if bad.any():
+            raise NonFiniteError(f"the {name} has {int(bad.sum())} non-finite values (NaN or Inf); it cannot be scored")
     sa, sb = np.shape(a), np.shape(b)
     if sa != sb:
         raise ValueError(f"images differ in shape: {sa} vs {sb}")

@@ -28,13 +28,13 @@ from jaxss.study._equal import (
     scene_curves,
     uniform_curve,
 )
-from jaxss.study._execute import execute, scene_state
-from jaxss.study._jsonl import FAILED, read_failures
+from jaxss.study._execute import CacheMismatch, execute, scene_state
+from jaxss.study._jsonl import FAILED, STALE, count_stale, move_stale, read_failures
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import update_readme
 from jaxss.study._report import headline_pairs, write_report
-from jaxss.study._retime import run_params, time_settings
+from jaxss.study._retime import TIMINGS, read_timings_file, run_params, time_settings, timings_current
 from jaxss.study._rows import (
     MATCH_RATIO,
     VARIANT_ORDER,
@@ -49,6 +49,13 @@ from jaxss.study._sweep import read_rows, sweep
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
+    "CacheMismatch",
+    "STALE",
+    "TIMINGS",
+    "count_stale",
+    "move_stale",
+    "read_timings_file",
+    "timings_current",
     "FAILED",
     "TIMER",
     "ClusterError",

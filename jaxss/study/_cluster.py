@@ -14,7 +14,9 @@ atomic writes and the rows' form are those of a serial sweep. What runs where:
 
 A worker that dies, or a run that raises, fails that run only: it is tried once more (alone), and after a
 second failure recorded in ``failed.json`` with its error, for a resumed sweep to try again. A row made by a
-worker whose jaxss sources differ from the driver's (`provenance.source_digest`) is refused the same way.
+worker whose run hash differs from the driver's (other jaxss sources, scene files or decoder versions) is
+refused the same way. A sample-cache mismatch (`CacheMismatch`) is no failure of one run but of the code: the
+sweep stops with the setting named, as a serial sweep does.
 """
 
 from __future__ import annotations
@@ -29,19 +31,19 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from jaxss.io import atomic, provenance
+from jaxss.io import InputError, atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling import reference
 from jaxss.scene import get_scene
 from jaxss.study._config import run_hash
-from jaxss.study._execute import execute, scene_key, scene_state
+from jaxss.study._execute import CacheMismatch, execute, scene_key, scene_state
 from jaxss.study._retime import retime, time_settings
 
 TIMER = "jaxss_timer"  # the Ray resource a timed task holds: nodes offer 1 by default (one timed task at a time)
 INSTALL = "pip install -e '.[cluster]'"
 
 
-class ClusterError(ValueError):
+class ClusterError(InputError):
     """Ray is missing, unreachable, or its cluster cannot time runs; the message says what to do."""
 
 
@@ -56,8 +58,8 @@ class RayOptions:
         timers: timed tasks a local instance runs at once (its ``jaxss_timer``); more than 1 lets timed runs share
             cores, and every row then says so (``timed_on.timers_per_node``).
         retries: further tries of a failed run before it is recorded as failed.
-        kill: run hashes whose worker exits just before running them, on their first ``kill[hash]`` tries (fault
-            injection, for testing that a dead worker loses nothing).
+        kill: run hashes whose worker exits in the middle of them (rendered, nothing written), on their first
+            ``kill[hash]`` tries (fault injection, for testing that a dead worker loses nothing).
     """
 
     address: str | None = None
@@ -117,12 +119,12 @@ def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
     try:
         for run in runs:
             h = run_hash(run)
-            if h in kill:
-                os._exit(70)  # fault injection: the worker dies as a crash would kill it
+            die = (lambda: os._exit(70)) if h in kill else None  # fault injection: the worker dies mid-run
             where = _where(timers)
             try:
                 scene_state(run, tmp, cache, ref)
-                row = {"hash": h, "run": run, **provenance.record(), **execute(run, tmp, cache), "timed_on": where}
+                done = execute(run, tmp, cache, after_render=die)
+                row = {"hash": h, "run": run, **provenance.record(), **done, "timed_on": where}
                 names = [row["image"], row["reference_image"], *row["maps"]]
                 yield {"row": row, "files": {n: (tmp / n).read_bytes() for n in names}}
             except Exception as exc:  # a run that raises fails alone; the task goes on with the next
@@ -131,6 +133,7 @@ def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
                     "error": f"{type(exc).__name__}: {exc}",
                     "traceback": traceback.format_exc(),
                     "where": where,
+                    "stop": isinstance(exc, CacheMismatch),  # a fault of the code: the driver stops the sweep
                 }
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -142,6 +145,31 @@ def _retime_job(job, frames: int, timers, cache=None):
     (scene, w, h, _), chosen = job
     entry = time_settings(prepare(get_scene(scene), w, h), chosen, frames, progress=False)
     return {**entry, "timed_on": _where(timers)}
+
+
+def judge(item: dict, run: dict, digest: str) -> tuple[str, str | None]:
+    """What the driver does with what a worker sent for `run`: ``("row", None)`` to keep the row, or ``("fail",
+    why)`` to fail the run (it is retried, then recorded); a sample-cache mismatch stops the sweep.
+
+    A row is refused when its hash is not the driver's for the same run, or its sources' digest is not `digest`:
+    the worker ran other jaxss code, read other scene files or decoded them with other package versions.
+
+    Raises:
+        CacheMismatch: the worker found the sample cache's image unequal to the real run's (as a serial sweep
+            does, the sweep stops with the setting named; nothing is retried).
+    """
+    if item.get("stop"):
+        raise CacheMismatch(item["error"])
+    if "error" in item:
+        return "fail", item["error"]
+    row = item["row"]
+    if row["hash"] != run_hash(run) or row.get("source_digest") != digest:
+        return "fail", (
+            f"the worker's jaxss sources, scene files or decoders differ (run hash {row['hash']}, sources "
+            f"{row.get('source_digest')}; driver {run_hash(run)}, {digest}): install the same code and scenes on "
+            "every node"
+        )
+    return "row", None
 
 
 class _Session:
@@ -216,15 +244,9 @@ class _Session:
                     submit(rest[1:])
                 continue
             run = rest.pop(0)
-            if "error" in item:
-                failed(run, item["error"], item["where"])
-            elif item["row"]["source_digest"] != self.digest:
-                failed(
-                    run,
-                    f"the worker's jaxss sources differ (digest {item['row']['source_digest']}, driver "
-                    f"{self.digest}): install the same code on every node",
-                    item["row"]["timed_on"],
-                )
+            verdict, what = judge(item, run, self.digest)
+            if verdict == "fail":
+                failed(run, what, item.get("where") or item.get("row", {}).get("timed_on"))
             else:
                 for name, data in item["files"].items():
                     atomic.write_bytes(Path(out) / name, data)

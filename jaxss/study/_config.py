@@ -15,10 +15,10 @@ import json
 import tomllib
 from pathlib import Path
 
-from jaxss.io import provenance
+from jaxss.io import InputError, provenance
 from jaxss.sampling import METHODS, ParamError, check_jittered_spp
 from jaxss.sampling.sas import VARIANTS
-from jaxss.scene import BUILTIN_SCENES
+from jaxss.scene import BUILTIN_SCENES, scene_digest
 
 _TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
 _FIXED_KEYS = {"width", "height", "repeats", "ref_spp", "seeds", "measure"}
@@ -27,7 +27,7 @@ _SMOKE_KEYS = _FIXED_KEYS | {"scenes", "tau", "spp", "footprint"}
 _NOT_SWEPT = {"seed"}
 
 
-class ConfigError(ValueError):
+class ConfigError(InputError):
     """A study config is invalid; the message names the file and the key."""
 
 
@@ -228,13 +228,15 @@ def _uses(run: dict, test: str) -> bool:
 
 
 def run_hash(run: dict) -> str:
-    """A run's key: 16 hex digits of the SHA-256 of its sorted JSON and of the image-making sources' digest.
+    """A run's key: 16 hex digits of the SHA-256 of its sorted JSON, its scene's content and the run code's digest.
 
     Args:
         run: one run of `expand`.
 
-    A sweep resumes by these keys, so after a change to the tracer, shader or samplers
-    (`jaxss.io.provenance.source_digest`) every run is redone rather than kept from the old code.
+    A sweep resumes by these keys and keeps only the rows of its current runs, so a row is redone after any
+    change that could change it: the scene's file or its meshes and images (`jaxss.scene.scene_digest`), the
+    image-making sources, the metrics, the code that runs and scores a row, or the version of a package that
+    decodes the scene's inputs (`jaxss.io.provenance.run_digest`).
     """
-    key = {"run": run, "source_digest": provenance.source_digest()}
+    key = {"run": run, "code": provenance.run_digest(), "scene": scene_digest(run["scene"])}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]

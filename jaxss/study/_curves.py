@@ -19,6 +19,8 @@ from jaxss.sampling import Reference, cache_dir, render_method, scene_key
 from jaxss.study._equal import UNIFORM, Curve, uniform_curve
 
 CURVE_SPP = (1, 4, 9, 16, 25, 36, 64)
+# The code a cached curve depends on: what makes and scores its images, what times them, and this module.
+CURVE_SOURCES = provenance.RUN_SOURCES + ("study/_timing.py", "study/_curves.py")
 
 
 def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int = 1, progress=True) -> dict:
@@ -35,16 +37,19 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
         ``{"curves": [Curve], "rows": [row], "cache": path, "cached": bool, "commit": str}`` (the commit of
         the process that asks).
     """
-    code = provenance.source_digest(provenance.IMAGE_PACKAGES + ("metrics.py",))
+    code = provenance.source_digest(CURVE_SOURCES)
     commit = provenance.commit()
+    where = provenance.where()
     path = cache_dir() / "curves" / f"curve-{prep.scene.name}-{scene_key(prep)}-ref{ref_spp}.json"
     rows = None
     if path.exists():
         try:
             data = json.loads(path.read_text())
-            if data.get("code") == code and data.get("spp") == list(CURVE_SPP):
+            same = data.get("code") == code and data.get("spp") == list(CURVE_SPP)
+            # its times were measured on one host and device: never reused on another
+            if same and data.get("host") == where["host"] and data.get("device") == where["device"]:
                 rows = data["rows"]
-        except (json.JSONDecodeError, KeyError, TypeError):
+        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
             print(f"jaxss: warning: {path}: unreadable cached curve; measuring it anew", file=sys.stderr)
     cached = rows is not None
     if rows is None:
@@ -69,7 +74,8 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
                 )
         if progress:
             sys.stderr.write("\n")
-        atomic.write_json(path, {"code": code, "spp": list(CURVE_SPP), "rows": rows, **provenance.record()})
+        rec = {"code": code, "spp": list(CURVE_SPP), "rows": rows, **provenance.record(), "host": where["host"]}
+        atomic.write_json(path, rec)
     flagged = [r for r in rows if r.get("status")]
     for r in flagged:  # a curve point whose rays were not all answered exactly is left out, and said so
         print(

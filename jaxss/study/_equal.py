@@ -64,15 +64,29 @@ def all_rays_per_pixel(row: dict) -> float:
 
 
 def uniform_curve(rows: list[dict], method: str = "grid") -> Curve:
-    """The error curve of uniform sampler `method` in `rows` (one scene and size; the first row of each spp)."""
-    pts: dict[int, dict] = {}
+    """The error curve of uniform sampler `method` in `rows` (one scene and size).
+
+    Rows of one spp that differ only in their seed (a jittered sampler over several seeds) are averaged: error,
+    time and rays are their means.
+
+    Args:
+        rows: result rows of one scene and size (current rows only: a sweep moves the others aside).
+        method: the uniform sampler.
+
+    Raises:
+        ValueError: a row's SSIM or time is not a finite number (a NaN must never enter a curve).
+    """
+    pts: dict[int, list[dict]] = {}
     for r in rows:
         if r["run"]["method"] == method and r["run"].get("spp") is not None:
-            pts.setdefault(int(r["run"]["spp"]), r)
+            for k in ("ssim", "run_seconds"):
+                if not isinstance(r.get(k), (int, float)) or not np.isfinite(r[k]):
+                    raise ValueError(f"row {r.get('hash')} ({method} {r['run']['spp']} spp): {k} is {r.get(k)!r}")
+            pts.setdefault(int(r["run"]["spp"]), []).append(r)
     ks = sorted(pts)
 
     def col(f):
-        return np.array([f(pts[k]) for k in ks], float)
+        return np.array([np.mean([f(r) for r in pts[k]]) for k in ks], float)
 
     return Curve(
         np.array(ks, float),
@@ -85,8 +99,15 @@ def uniform_curve(rows: list[dict], method: str = "grid") -> Curve:
 
 
 def _crossing(error: float, curve):
-    """(segment end i, fraction f in log spp) where `curve` first falls to `error`; ("<", 0) / (">", K-1) outside."""
+    """(segment end i, fraction f in log spp) where `curve` first falls to `error`; ("<", 0) / (">", K-1) outside.
+
+    Raises:
+        ValueError: `error` or a point of the curve is not finite (NaN compares false with everything, so it would
+            read as better than every point: "> 64" spp).
+    """
     spp, err = np.asarray(curve[0], float), np.asarray(curve[1], float)
+    if not np.isfinite(error) or not np.all(np.isfinite(err)):
+        raise ValueError(f"equivalent spp of a non-finite error: error {error!r}, curve errors {err.tolist()}")
     if len(spp) == 0:
         return None, None
     if error >= err[0]:

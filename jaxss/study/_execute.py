@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss import metrics
-from jaxss.io import atomic, provenance
+from jaxss.io import atomic, checkpoint, provenance
 from jaxss.render import prepare, to_uint8
 from jaxss.sampling import get_method, reference, render_method
 from jaxss.sampling.sas import SampleCache, SASConfig
@@ -22,6 +22,13 @@ from jaxss.study._retime import run_params
 from jaxss.study._rows import scene_stem
 from jaxss.study._timing import timing
 from jaxss.trace import status_names
+
+
+class CacheMismatch(RuntimeError):
+    """An SAS run's sample-cache image differs from the real run's: the quality numbers would not be the run's.
+
+    This is a fault of the code, not of one run: a sweep stops on it (here or on Ray) with the setting named.
+    """
 
 
 def _timing_record(seconds) -> dict | None:
@@ -54,25 +61,34 @@ def scene_state(run: dict, out_dir: Path, cache: dict, ref=None) -> None:
     cache.update(key=key, prep=prep, ref=ref, ref_png=ref_png)
 
 
-def execute(run: dict, out_dir: Path, cache: dict) -> dict:
+def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
     """Render and score one run; returns its row (without the bookkeeping fields).
 
     Args:
         run: one run of `expand`.
         out_dir: the study's output folder (images, maps and references go beneath it).
         cache: kept between calls: the prepared scene, its reference and sample caches (one scene at a time).
+        after_render: called once the run is rendered, before anything of it is written (fault injection: a Ray
+            worker that dies mid-run).
 
     Times always come from the real run (its median frame after a warm-up); ``timed_on`` names the host, process
     and device that timed it. For SAS, the quality numbers come
     from the scene's `SampleCache` (pass 1 and the sixteen sub-pixel samples traced once per scene; at two
     adaptive levels also the 64 of the 8 x 8 grid), and the
-    row records whether that cached image is bit-equal to the real run's (`cache_equals_run`).
+    cached image and flags are checked bit-equal to the real run's: a mismatch raises `CacheMismatch`.
+
+    Raises:
+        CacheMismatch: the sample cache's image or flags differ from the real run's.
+        jaxss.metrics.NonFiniteError: the run's image or a score is not finite (the run fails; nothing is written).
     """
     scene_state(run, out_dir, cache)
     prep, ref = cache["prep"], cache["ref"]
     method = get_method(run["method"])
     params = run_params(run)
     res = render_method(prep, run["method"], repeats=run["repeats"], **params)
+    checkpoint("run")
+    if after_render is not None:
+        after_render()
     image, extra = res.image, {}
     if run["method"] == "sas":
         p = method.parse(params)
@@ -85,16 +101,20 @@ def execute(run: dict, out_dir: Path, cache: dict) -> dict:
         image = cached.image
         same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
         if not same:  # the quality numbers would not be the real run's: never a silent mismatch
-            raise RuntimeError(
+            raise CacheMismatch(
                 f"run {run_hash(run)} ({run['scene']}, sas {params}): the sample cache's image differs from the real "
                 "run's; its quality numbers cannot stand for the run"
             )
         extra = {
-            "quality_from": "sample_cache",
-            "cache_equals_run": same,
+            "quality_from": "sample_cache",  # bit-equal to the real run's image and flags (else CacheMismatch)
             "cache_build_seconds": samples.build_seconds,
             "cache_status": status_names(samples.status),
         }
+    for name, a in (("image", res.image), ("linear image", res.linear)):
+        if not np.all(np.isfinite(a)):
+            raise metrics.NonFiniteError(
+                f"run {run_hash(run)} ({run['scene']}, {run['method']} {params}): its {name} holds NaN or Inf"
+            )
     sc = metrics.score(image, ref.image, ref.obj)
     img = out_dir / "images" / f"{run_hash(run)}.png"
     atomic.write_png(img, to_uint8(image))

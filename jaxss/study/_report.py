@@ -18,7 +18,7 @@ from pathlib import Path
 from jaxss.io import atomic
 from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import TARGET_SPP, annotate, headline
-from jaxss.study._jsonl import FAILED, read_failures
+from jaxss.study._jsonl import FAILED, STALE, count_stale, read_failures
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
 from jaxss.study._rows import (
@@ -266,13 +266,21 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         f"{', '.join(str(f) for f in frames)} frame(s) after a warm-up, each setting timed alone; the headline "
         "pairs below are timed again after they were chosen, interleaved in one process (A B A B ...), and those "
         "times are the ones the headline ratios use. SAS quality numbers come from blends of cached sub-pixel "
-        "samples, each checked bit-equal to its real run "
-        f"({sum(bool(r.get('cache_equals_run')) for r in rows)} of {sum(r['run']['method'] == 'sas' for r in rows)} "
-        "SAS rows). Rays: camera rays, and all rays (camera, shadow, reflection, refraction) per pixel.",
+        "samples, each checked bit-equal to its real run when it was made (a mismatch stops the sweep; "
+        f"{sum(r.get('quality_from') == 'sample_cache' for r in rows)} of "
+        f"{sum(r['run']['method'] == 'sas' for r in rows)} SAS rows). Rays: camera rays, and all rays (camera, "
+        "shadow, reflection, refraction) per pixel.",
         "",
     ]
     if problems:
         lines += ["Skipped while reading:", ""] + [f"- {p}" for p in problems] + [""]
+    stale = count_stale(base)
+    if stale:
+        lines += [
+            f"{stale} rows of other code, scene files or settings were moved to `{STALE}` by a sweep; they are "
+            "kept there and read by nothing below.",
+            "",
+        ]
     failed = read_failures(base)
     if failed:
         lines += [f"**{len(failed)} runs failed and have no row** (`{FAILED}`; a resumed sweep tries them again):", ""]

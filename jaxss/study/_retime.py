@@ -9,10 +9,11 @@ them again, interleaved (A B A B ...), into ``timings.json``; the report's headl
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
-from jaxss.io import atomic, provenance
+from jaxss.io import atomic, checkpoint, provenance
 from jaxss.render import prepare
 from jaxss.sampling import get_method, method_frames
 from jaxss.scene import get_scene
@@ -33,6 +34,51 @@ def run_params(run: dict) -> dict:
         {parameter: value} for `jaxss.sampling.render_method` and `method_frames`.
     """
     return {k: run[k] for k in get_method(run["method"]).param_names if run.get(k) is not None}
+
+
+TIMING_SOURCES = ("study/_timing.py", "study/_retime.py")  # the code that times a setting (rows' hashes hold the rest)
+
+
+def _key() -> dict:
+    """What an entry of ``timings.json`` is valid for beside its rows' hashes: the timing code, host and device."""
+    w = provenance.where()
+    return {"timing_code": provenance.source_digest(TIMING_SOURCES), "host": w["host"], "device": w["device"]}
+
+
+def timings_current(entry: dict, chosen: list[dict]) -> bool:
+    """Whether a ``timings.json`` entry may stand for `chosen` rows here: timed for exactly those rows (whose hashes
+    cover the code, scene and settings that made them), by the same timing code, on this host and device.
+
+    Args:
+        entry: one scene's entry of ``timings.json``.
+        chosen: the rows the headline ratios compare now (`chosen_rows`).
+    """
+    key = _key()
+    return entry.get("hashes") == [r["hash"] for r in chosen] and all(entry.get(k) == v for k, v in key.items())
+
+
+def read_timings_file(path: Path) -> dict:
+    """The entries of a ``timings.json`` ({} when absent).
+
+    A file that cannot be read is reported on stderr and kept aside as ``timings.json.corrupt`` (its scenes are
+    retimed), never dropped without a word.
+
+    Args:
+        path: the ``timings.json``.
+    """
+    path = Path(path)
+    if not path.exists():
+        return {}
+    try:
+        data = json.loads(path.read_text())
+        if not isinstance(data, dict):
+            raise ValueError("not a JSON object")
+        return data
+    except (json.JSONDecodeError, UnicodeDecodeError, ValueError) as exc:
+        kept = path.with_name(path.name + ".corrupt")
+        os.replace(path, kept)
+        sys.stderr.write(f"jaxss: warning: {path}: unreadable ({exc}); moved to {kept}, every scene is retimed\n")
+        return {}
 
 
 def chosen_rows(rows: list[dict], ratio: float = MATCH_RATIO) -> list[dict]:
@@ -75,6 +121,7 @@ def time_settings(prep, chosen: list[dict], frames: int, progress=True) -> dict:
     return {
         "hashes": [r["hash"] for r in chosen],
         **provenance.record(),
+        **_key(),
         "timed_on": provenance.where(),
         "frames": frames,
         "settings": {r["hash"]: {**times[n].record(), "label": n} for n, r in names.items()},
@@ -86,7 +133,8 @@ def retime(
 ) -> Path:
     """Time each scene's headline settings interleaved, `frames` frames each, into ``<out>/timings.json``.
 
-    A scene's entry is kept when its chosen settings and the code's commit are those it was timed with.
+    A scene's entry is kept when it was timed for the same chosen rows (by hash: code, scene and settings), by
+    the same timing code, on this host and device (`timings_current`); a corrupt file is reported and retimed.
 
     Args:
         rows: every row of the sweep.
@@ -103,10 +151,7 @@ def retime(
         The path of ``timings.json``: ``{"<scene> <W>x<H>": entry}`` with the entries of `time_settings`.
     """
     path = Path(out) / TIMINGS
-    try:
-        data = json.loads(path.read_text()) if path.exists() else {}
-    except json.JSONDecodeError:
-        data = {}
+    data = read_timings_file(path)
     groups: dict[tuple, list[dict]] = {}
     for r in rows:
         run = r["run"]
@@ -116,11 +161,10 @@ def retime(
     for key, rs in groups.items():
         chosen = chosen_rows(rs, ratio)
         name = f"{key[0]} {key[1]}x{key[2]}"
-        prev = data.get(name, {})
-        if prev.get("hashes") == [r["hash"] for r in chosen] and prev.get("commit") == prov["commit"]:
+        if timings_current(data.get(name, {}), chosen):
             continue
         if not chosen:
-            data[name] = {"hashes": [], **prov, "frames": frames, "settings": {}}
+            data[name] = {"hashes": [], **prov, **_key(), "frames": frames, "settings": {}}
             data[name]["note"] = "no target grid has both a matching SAS setting and a matching uniform one"
             atomic.write_json(path, data)
             continue
@@ -134,6 +178,7 @@ def retime(
             yield time_settings(cache["prep"], chosen, frames, progress)
 
     for (key, _), entry in zip(jobs, (timer or here)(jobs), strict=True):
+        checkpoint("retime")
         data[f"{key[0]} {key[1]}x{key[2]}"] = entry
         atomic.write_json(path, data)
     return path

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxss.io import InputError
 from jaxss.sampling import METHODS
 from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import MATCH_RATIO, cheapest_match
@@ -14,7 +15,7 @@ from jaxss.study._jsonl import read_rows, row_status_names
 VARIANT_ORDER = ("geometry", "color", "both", "features")
 
 
-class ReportError(ValueError):
+class ReportError(InputError):
     """The results cannot be reported (missing file, no usable rows); the message names the file."""
 
 

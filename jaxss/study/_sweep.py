@@ -17,12 +17,22 @@ import sys
 import time
 from pathlib import Path
 
-from jaxss.io import atomic, provenance
+from jaxss.io import atomic, checkpoint, provenance
+from jaxss.metrics import NonFiniteError
 from jaxss.study._cluster import RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
 from jaxss.study._execute import execute
-from jaxss.study._jsonl import FAILED, _write_rows, read_failures, read_rows, row_status_names
+from jaxss.study._jsonl import (
+    FAILED,
+    STALE,
+    _write_rows,
+    clean_partial,
+    move_stale,
+    read_failures,
+    read_rows,
+    row_status_names,
+)
 from jaxss.study._retime import retime
 from jaxss.study._timing import FRAMES
 
@@ -119,15 +129,31 @@ def sweep(
     runs = expand(cfg, smoke, scenes)
     out = Path(out_dir or Path("out") / "studies" / (cfg["name"] + ("-smoke" if smoke else "")))
     results = out / "results.jsonl"
+    clean_partial(out)
     rows, problems = read_rows(results)
     for p in problems:
         print(p, file=sys.stderr)
-    done = {r["hash"] for r in rows}
-    todo = [r for r in runs if run_hash(r) not in done]
     if problems:  # rewrite without the broken lines, keeping every good row
         _write_rows(results, rows)
+    # Only the rows of the study's current runs stay (rows of other scenes of the study too, when `scenes` picks
+    # some): a row of other code, scene content or settings moves aside and is never read again.
+    current = {run_hash(r) for r in runs} | ({run_hash(r) for r in expand(cfg, smoke)} if scenes else set())
+    rows, moved = move_stale(results, rows, current)
+    if moved:
+        print(
+            f"{results}: moved {moved} row(s) that are no current run of this study (other code, scene files or "
+            f"settings) to {results.with_name(STALE)}; they are kept there and not read",
+            file=sys.stderr,
+        )
+    done = {r["hash"] for r in rows}
+    todo = [r for r in runs if run_hash(r) not in done]
     config_hash = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()[:16]
     book = _Book(out, rows, len(runs), config_hash, progress)
+    gone = [h for h in book.failed if h not in current]
+    for h in gone:  # a failure of a run the study no longer has says nothing about this study
+        del book.failed[h]
+    if gone:
+        book._write_failures()
     cache: dict = {}
     with ray_session(ray) if ray is not None else contextlib.nullcontext() as session:
         if session is not None:
@@ -135,7 +161,12 @@ def sweep(
         else:
             for run in todo:
                 row = {"hash": run_hash(run), "run": run, **provenance.record()}
-                row.update(execute(run, out, cache))
+                try:
+                    row.update(execute(run, out, cache))
+                except NonFiniteError as exc:  # this run's numbers cannot stand: it fails, the sweep goes on
+                    book.fail(run, f"{type(exc).__name__}: {exc}", 1, provenance.where())
+                    continue
+                checkpoint("row")
                 book.add(row)
         if progress:
             sys.stderr.write("\n")
