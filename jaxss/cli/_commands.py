@@ -1,8 +1,9 @@
 """The `jaxss` subcommands: render, compare, sweep, report and demo.
 
-Bad input ends with a `ValueError` (or `SceneError`) whose message names the option, file, key or value; the
-parser in `jaxss.cli._main` prints it as one line. Outputs are written to a temporary name and renamed, so
-nothing is left half-written.
+Bad input ends with a `jaxss.io.InputError` (`UsageError` for an option, `SceneError`, `ConfigError`, ...)
+whose message names the option, file, key or value; `jaxss.cli._main` prints it as one line and exits with
+status 2. Any other exception is a fault of the program: its traceback is printed and the status is 1.
+Outputs are written to a temporary name and renamed, so nothing is left half-written.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 
 from jaxss import metrics
 from jaxss.cli._demo import PAPER_STUDY, run_demo
+from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, provenance
 from jaxss.render import block_mesh, prepare, to_uint8
@@ -24,7 +26,9 @@ from jaxss.sampling.sas import budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
 from jaxss.study import (
     FAILED,
+    STALE,
     RayOptions,
+    count_stale,
     equal_quality,
     measured_curves,
     read_failures,
@@ -104,7 +108,7 @@ def method_params(args) -> tuple[str, dict]:
     try:
         method.parse(params)
     except ParamError as exc:
-        raise ValueError(f"{flag(exc.param)}: {exc.problem}") from None
+        raise UsageError(f"{flag(exc.param)}: {exc.problem}") from None
     if args.method != "sas":
         return args.method, params
     chosen = [
@@ -117,13 +121,13 @@ def method_params(args) -> tuple[str, dict]:
         if v is not None
     ]
     if len(chosen) > 1:
-        raise ValueError(f"{' and '.join(chosen)}: give one of them")
+        raise UsageError(f"{' and '.join(chosen)}: give one of them")
     if args.time_per_frame is not None and not args.time_per_frame > 0:
-        raise ValueError(
+        raise UsageError(
             f"--time-per-frame: the budget must be a positive number of seconds, got {args.time_per_frame}"
         )
     if args.rays_per_pixel is not None and not args.rays_per_pixel >= 1:
-        raise ValueError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
+        raise UsageError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
     return "sas", params
 
 
@@ -134,11 +138,11 @@ def cmd_render(args) -> int:
             print(f"{name:10s} {BUILTIN_SCENES[name]}")
         return 0
     if args.scene is None:
-        raise ValueError("render: name a scene (a built-in, see --list, or a .toml file)")
+        raise UsageError("render: name a scene (a built-in, see --list, or a .toml file)")
     method, params = method_params(args)  # validates before any work
     out = Path(args.out)
     if out.suffix.lower() != ".png":
-        raise ValueError(f"--out: expected a .png path, got {args.out!r}")
+        raise UsageError(f"--out: expected a .png path, got {args.out!r}")
     scene = get_scene(args.scene)
     prep = prepare(scene, args.width, args.height, mesh=_device_mesh(args.devices), unit_blocks=args.unit_blocks)
     budget = None
@@ -155,7 +159,7 @@ def cmd_render(args) -> int:
             seed=params["seed"],
         )
         if not rb.reachable:
-            raise ValueError(
+            raise UsageError(
                 f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
                 f"threshold ({rb.floor:.3f})"
             )
@@ -177,7 +181,7 @@ def cmd_render(args) -> int:
             seed=params["seed"],
         )
         if not tb.reachable:
-            raise ValueError(
+            raise UsageError(
                 f"--time-per-frame: {args.time_per_frame} s is below what the {params['variant']} variant takes at "
                 f"any threshold ({tb.seconds:.3f} s per frame here)"
             )
@@ -252,29 +256,42 @@ def _describe(method: dict) -> str:
     return f"{method['name']} {method['spp']} spp"
 
 
+def _read_scored(path: Path) -> np.ndarray:
+    """The display image in the file named: a PNG (8-bit) or a render's ``.npz`` (its float ``image``)."""
+    try:
+        if path.suffix.lower() == ".npz":
+            with np.load(path) as z:
+                image = np.asarray(z["image"], np.float32)
+        else:
+            from PIL import Image
+
+            with Image.open(path) as im:
+                image = np.asarray(im.convert("RGB"), np.float32) / 255.0
+    except (OSError, ValueError, KeyError) as exc:
+        raise UsageError(f"{path}: not a readable image ({type(exc).__name__}: {exc})") from None
+    if image.ndim != 3 or image.shape[2] != 3:
+        raise UsageError(f"{path}: expected an RGB image, got shape {image.shape}")
+    if not np.all(np.isfinite(image)):
+        raise UsageError(f"{path}: the image holds NaN or Inf values")
+    return image
+
+
 def cmd_compare(args) -> int:
-    """``jaxss compare``: score a rendered image against its scene's cached reference."""
+    """``jaxss compare``: score the image file named (PNG, or a render's ``.npz``) against its scene's reference."""
     img_path = Path(args.image)
     if not img_path.exists():
-        raise ValueError(f"{img_path}: no such image")
+        raise UsageError(f"{img_path}: no such image")
     rec_path = img_path.with_suffix(".json")
     rec = {}
     if rec_path.exists():
         try:
             rec = json.loads(rec_path.read_text())
         except json.JSONDecodeError as exc:
-            raise ValueError(f"{rec_path}: not a valid render record ({exc})") from None
+            raise UsageError(f"{rec_path}: not a valid render record ({exc})") from None
     scene_name = args.scene or rec.get("scene")
     if scene_name is None:
-        raise ValueError(f"{img_path}: no record beside it names the scene; pass --scene")
-    npz = img_path.with_suffix(".npz")
-    if npz.exists():
-        with np.load(npz) as z:
-            image = z["image"]
-    else:
-        from PIL import Image
-
-        image = np.asarray(Image.open(img_path).convert("RGB"), np.float32) / 255.0
+        raise UsageError(f"{img_path}: no record beside it names the scene; pass --scene")
+    image = _read_scored(img_path)
     h, w = image.shape[:2]
     prep = prepare(get_scene(scene_name), w, h)
     ref = reference(prep, spp=args.ref_spp)
@@ -287,7 +304,8 @@ def cmd_compare(args) -> int:
     atomic.write_json(out, m)
     flip = "n/a (flip-evaluator not installed)" if m["flip"] is None else f"{m['flip']:.4f}"
     print(
-        f"{img_path}: SSIM {m['ssim']:.4f} (edges {m['ssim_edges']:.4f}) | PSNR {m['psnr']:.2f} dB "
+        f"{img_path} ({'float image of the .npz' if img_path.suffix.lower() == '.npz' else '8-bit PNG'}): "
+        f"SSIM {m['ssim']:.4f} (edges {m['ssim_edges']:.4f}) | PSNR {m['psnr']:.2f} dB "
         f"(edges {m['psnr_edges']:.2f}) | FLIP {flip} | vs {ref.path.name} -> {out}"
     )
     return 0
@@ -301,7 +319,7 @@ def _device_mesh(n: int):
         return None
     devices = jax.devices()
     if n > len(devices):
-        raise ValueError(f"--devices: {n} asked for, but JAX sees {len(devices)} ({', '.join(map(str, devices))})")
+        raise UsageError(f"--devices: {n} asked for, but JAX sees {len(devices)} ({', '.join(map(str, devices))})")
     return block_mesh(devices[:n])
 
 
@@ -330,6 +348,9 @@ def cmd_report(args) -> int:
     text = path.read_text()
     summary = text[text.index("## Summary") :].split("\n## ")[0] if "## Summary" in text else ""
     print(summary.rstrip() + "\n")  # the equivalent spp and the equal-quality ratios, per scene
+    folder = Path(args.results) if Path(args.results).is_dir() else Path(args.results).parent
+    if count_stale(folder):
+        print(f"{count_stale(folder)} stale rows kept aside in {folder / STALE} (not read)")
     print(f"wrote {path}")
     if args.readme:
         _, changed = update_readme(args.readme)

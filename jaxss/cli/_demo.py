@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from jaxss import metrics
+from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare, to_uint8
@@ -59,7 +60,7 @@ def run_demo(
     """
     out = Path(out)
     if study is not None and not Path(study).exists():
-        raise ValueError(f"{study}: the study config is missing (the demo runs its smoke mode)")
+        raise UsageError(f"{study}: the study config is missing (the demo runs its smoke mode)")
     runs = [
         ("grid 1 spp", "grid", {"spp": 1}),
         ("grid 16 spp", "grid", {"spp": 16}),

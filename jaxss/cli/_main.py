@@ -19,10 +19,11 @@ from jaxss.cli._commands import (
     cmd_report,
     cmd_sweep,
 )
+from jaxss.io import InputError
 from jaxss.render import UNIT_BLOCKS
 from jaxss.sampling import METHODS
 from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_FOOTPRINT, DEFAULT_NORMAL_ANGLE_DEG, LEVELS, VARIANTS
-from jaxss.scene import DEFAULT_SCENE, SceneError
+from jaxss.scene import DEFAULT_SCENE
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -189,7 +190,7 @@ def main(argv=None) -> int:
     enable_compile_cache(not args.no_compile_cache)
     try:
         return args.func(args)
-    except (SceneError, ValueError, OSError) as exc:
+    except InputError as exc:  # bad input, named in the message: one line; anything else is a fault (traceback)
         print(f"jaxss: error: {exc}", file=sys.stderr)
         return 2
 
