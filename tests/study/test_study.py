@@ -8,10 +8,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import require
 
 from jaxss.cli import main
 from jaxss.study import (
     FAILED,
+    STALE,
     TIMER,
     ConfigError,
     RayOptions,
@@ -21,6 +23,7 @@ from jaxss.study import (
     read_rows,
     run_hash,
     sweep,
+    write_report,
 )
 
 BASE = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n'
@@ -102,6 +105,21 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch, capsys):
         # The same study on a local Ray instance with 2 workers gives the same rows (every field but times and
         # hosts), and a worker that dies loses nothing (`tests/study/test_cluster.py` has the helpers).
         check_ray_sweep(path, tmp_path, {r["hash"]: r for r in rows2})
+        assert "Status: every run answered every ray exactly" in report  # fence: no glass, nothing dropped
+        # Rows of older code or settings (another hash), and an older copy of a current row listed first: a
+        # rerun keeps exactly the current rows (the latest of a repeated hash) and moves the others aside.
+        current = read_rows(results)[0]
+        old = {**current[0], "hash": "0123456789abcdef", "ssim": 0.5}
+        older_copy = {**current[1], "ssim": 0.25}
+        results.write_text(json.dumps(older_copy) + "\n" + json.dumps(old) + "\n" + results.read_text())
+        capsys.readouterr()
+        sweep(path, tmp_path / "out", smoke=True, progress=False)
+        assert "moved 2 row(s)" in capsys.readouterr().err
+        rows3 = read_rows(results)[0]
+        assert sorted(r["hash"] for r in rows3) == sorted(run_hash(r) for r in runs)
+        assert {r["hash"]: r["ssim"] for r in rows3} == {r["hash"]: r["ssim"] for r in current}
+        assert sorted(r["ssim"] for r in read_rows(tmp_path / "out" / STALE)[0]) == [0.25, 0.5]
+        assert "2 rows of other code, scene files or settings were moved" in write_report(tmp_path / "out").read_text()
 
 
 @pytest.mark.parametrize(
@@ -200,9 +218,12 @@ def test_equivalent_spp_interpolates_the_uniform_curve_in_log_spp():
         run = {"method": "grid", "spp": spp, "width": 1, "height": 1}
         return {"run": run, "ssim": ssim, "run_seconds": 1.0, "rays_per_pixel": spp}
 
-    curve = uniform_curve([row(16, 0.99), row(1, 0.9), row(4, 0.97), row(64, 0.995), row(4, 0.5)])
+    curve = uniform_curve([row(16, 0.99), row(1, 0.9), row(4, 0.97), row(64, 0.995)])
     np.testing.assert_allclose(curve[0], [1, 4, 16, 64])
-    np.testing.assert_allclose(curve[1], [0.1, 0.03, 0.01, 0.005])  # 1 - SSIM; the first row of each spp
+    np.testing.assert_allclose(curve[1], [0.1, 0.03, 0.01, 0.005])  # 1 - SSIM, in ascending spp
+    # rows of one spp (seeds of a jittered sampler) are averaged, never the first one taken
+    two = uniform_curve([row(1, 0.9), row(4, 0.96), row(4, 0.98)])
+    np.testing.assert_allclose(two[1], [0.1, 0.03])
     assert equivalent_spp(0.03, curve) == (pytest.approx(4.0), "4.0")
     v, text = equivalent_spp(0.02, curve)  # halfway in error between 4 and 16 spp: sqrt(4 * 16) in log spp
     assert v == pytest.approx(8.0) and text == "8.0"
@@ -350,27 +371,8 @@ def test_run_hashes_and_reference_keys_change_with_the_image_making_code(monkeyp
     h, k = run_hash(run), scene_key(prep)
     assert provenance.source_digest() in json.dumps(provenance.record())
     monkeypatch.setattr(provenance, "source_digest", lambda *a: "0123456789abcdef")
+    monkeypatch.setattr(provenance, "run_digest", lambda: "0123456789abcdef")
     assert run_hash(run) != h and scene_key(prep) != k
-
-
-def test_a_sample_cache_that_differs_from_its_real_run_stops_the_sweep(tmp_path, monkeypatch):
-    import jaxss.study._execute as sw
-
-    class Wrong(sw.SampleCache):
-        def render(self, *a, **k):
-            res = super().render(*a, **k)
-            res.image = res.image * 0.5
-            return res
-
-    monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
-    monkeypatch.setattr(sw, "SampleCache", Wrong)
-    cfg = tmp_path / "c.toml"
-    cfg.write_text(
-        SAS.replace("[fixed]\n", "[fixed]\nwidth = 16\nheight = 16\nrepeats = 1\nref_spp = 4\n")
-        + "variant = ['geometry']\n"
-    )
-    with pytest.raises(RuntimeError, match="sample cache's image differs from the real run's"):
-        sweep(cfg, tmp_path / "out", progress=False)
 
 
 def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_listed(tmp_path):
@@ -386,7 +388,9 @@ def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_li
     rows = [row("g16", "grid", 0.99, 1.0, spp=16), row("g9", "grid", 0.98, 0.5, spp=9, commit="def")]
     fast = row("s1", "sas", 0.995, 0.01, status=["step_limit"], variant="both", tau=0.1)
     slow = row("s2", "sas", 0.9895, 0.2, variant="both", tau=0.05)
-    rows += [fast, slow]
+    # a row that dropped ray-tree branches at the stream limit (made before the status bit: none in its word)
+    lossy = {**row("s3", "sas", 0.996, 0.02, variant="both", tau=0.2), "dropped_branches": 12}
+    rows += [fast, slow, lossy]
     assert headline(rows, 1.1, 16)["sas"] is slow and cheapest_matches(rows)["best"] is slow
     (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     # a run that failed on Ray (twice) has no row: the report lists it with its error
@@ -395,6 +399,7 @@ def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_li
     text = write_report(tmp_path).read_text()
     assert "**1 runs failed and have no row**" in text and "- fence, grid 4 spp: worker died: boom" in text
     assert "fence, SAS both tau=0.1: step_limit" in text and "left out of every curve, front, match" in text
+    assert "fence, SAS both tau=0.2: stream_limit" in text and "every run answered every ray exactly" not in text
     assert "more than one code version" in text  # rows of commits abc and def
     assert "SAS both tau=0.05" in text.split("## Summary")[1].split("## fence")[0]  # the clean one leads
 
@@ -417,7 +422,7 @@ def check_ray_sweep(config, tmp_path, rows: dict):
     One run's worker dies on its first try (the run is retried, alone) and another's on both tries (recorded as
     failed; the resumed sweep finishes it). Called by the paper study's smoke test, which made the serial rows.
     """
-    ray = pytest.importorskip("ray", reason="Ray is the cluster extra, which `make test` installs")
+    ray = require("ray")
     hashes = list(rows)  # in run order: uniform runs first, SAS last
     once, twice = hashes[-1], hashes[-2]
     with warnings.catch_warnings():

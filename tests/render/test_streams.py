@@ -1,0 +1,47 @@
+"""The ray tree's stream limit: a sample that lost a branch says so by name, and references lose none.
+
+The scenes are the hard-case suite's glass scenes (`tests/test_hard_cases.py`) at its sizes, so the programs are
+shared with its stream tests.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+from test_hard_cases import _glass_scene
+
+from jaxss.render import ShadeConfig, exact_config, prepare
+from jaxss.sampling import reference, render_grid
+from jaxss.scene import get_scene
+
+
+def test_a_dropped_branch_sets_stream_limit_on_the_result_and_enough_streams_set_none():
+    prep = prepare(_glass_scene(2), 24, 24)
+    two = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
+    four = render_grid(prep, 1, repeats=0)
+    assert two.extra["dropped_branches"] > 0 and "stream_limit" in two.status_names
+    assert four.extra["dropped_branches"] == 0 and "stream_limit" not in four.status_names
+    assert exact_config(prep.effects).max_streams == 4  # 2**2: the whole tree of depth 2
+
+
+def test_references_trace_the_whole_tree_of_a_deep_glass_scene(monkeypatch):
+    # Depth 5: the default four streams drop branches from level 2 on (the hard-case test of the untruncated
+    # tree shows it); a reference is rendered with 2**5 streams, which drop none.
+    import jaxss.sampling._reference as refmod
+
+    prep = prepare(dataclasses.replace(_glass_scene(5), lights=()), 16, 16)
+    assert exact_config(prep.effects).max_streams == 32 and ShadeConfig().max_streams == 4
+    seen = {}
+
+    def record(prep, **kw):
+        seen.update(kw)
+        raise RuntimeError("recorded")
+
+    monkeypatch.setattr(refmod, "render_jittered", record)
+    with pytest.raises(RuntimeError, match="recorded"):
+        reference(prep, spp=4, use_cache=False)
+    assert seen["config"].max_streams == 32 and seen["samples_per_call"] == 1
+    # without glass one stream holds every ray, and the settings stay the defaults
+    flat = prepare(get_scene("fence"), 32, 32)
+    assert exact_config(flat.effects) == ShadeConfig()
