@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 from pathlib import Path
 
@@ -443,6 +444,15 @@ def check_ray_sweep(config, tmp_path, rows: dict):
         got = {r["hash"]: r for r in read_rows(results)[0]}
         assert not (out / FAILED).exists() and set(got) == set(hashes)
         assert all(got[h]["run_seconds"] == s for h, s in before.items())
+        # the headline pairs timed again on Ray: on a worker under the timer, interleaved
+        sweep(config, out, smoke=True, progress=False, retime_frames=2, ray=RayOptions())
+        timings = json.loads((out / "timings.json").read_text())
+        timed = [e for e in timings.values() if e["settings"]]
+        assert timed, "the smoke study has a headline pair to retime"
+        for e in timed:
+            assert e["timed_on"]["ray_node"] and e["timed_on"]["pid"] != os.getpid()
+            assert set(e["settings"]) == set(e["hashes"]) <= set(hashes)
+            assert all(len(t["seconds"]) == 2 and "interleaved" in t["how"] for t in e["settings"].values())
     finally:
         ray.shutdown()
     for h in hashes:  # every field but the times and who measured them, equal to the serial sweep's
