@@ -44,7 +44,14 @@ def report_block(folder: Path, ratio: float = MATCH_RATIO) -> str:
         "",
     ]
     lines += [f"- {p}" for p in problems + tproblems]
-    lines += [f"- left out, status {', '.join(row_status(r))}: {r['run']['scene']}, {label(r['run'])}" for r in bad]
+    groups: dict[tuple, list[dict]] = {}
+    for r in bad:  # one line per scene and status: how many rows, and which when few
+        groups.setdefault((r["run"]["scene"], ", ".join(row_status(r))), []).append(r)
+    for (scene, status), rs in groups.items():
+        what = ", ".join(label(r["run"]) for r in rs) if len(rs) <= 3 else f"{len(rs)} rows"
+        lines.append(f"- left out, status {status}: {scene}, {what}")
+    if bad:
+        lines.append("")
     body = summary_lines(by_scene, ratio, timings)
     return "\n".join(lines + body[2:]) + "\n"  # without the "## Summary" heading
 
