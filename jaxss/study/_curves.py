@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 
 from jaxss import metrics
 from jaxss.io import atomic, provenance
@@ -21,6 +22,28 @@ from jaxss.study._equal import UNIFORM, Curve, uniform_curve
 CURVE_SPP = (1, 4, 9, 16, 25, 36, 64)
 # The code a cached curve depends on: what makes and scores its images, what times them, and this module.
 CURVE_SOURCES = provenance.RUN_SOURCES + ("study/_timing.py", "study/_curves.py")
+
+
+def cached_curve_rows(path, code: str, where: dict) -> list[dict] | None:
+    """The rows of a cached curve file if they may be reused here, else None (an unreadable file is reported).
+
+    Args:
+        path: the cache file.
+        code: the digest of `CURVE_SOURCES` now.
+        where: `jaxss.io.provenance.where()` now: its times were measured on one host and device, and are never
+            reused on another.
+    """
+    path = Path(path)
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+        same = data.get("code") == code and data.get("spp") == list(CURVE_SPP)
+        if same and data.get("host") == where["host"] and data.get("device") == where["device"]:
+            return list(data["rows"])
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError):
+        print(f"jaxss: warning: {path}: unreadable cached curve; measuring it anew", file=sys.stderr)
+    return None
 
 
 def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int = 1, progress=True) -> dict:
@@ -41,16 +64,7 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
     commit = provenance.commit()
     where = provenance.where()
     path = cache_dir() / "curves" / f"curve-{prep.scene.name}-{scene_key(prep)}-ref{ref_spp}.json"
-    rows = None
-    if path.exists():
-        try:
-            data = json.loads(path.read_text())
-            same = data.get("code") == code and data.get("spp") == list(CURVE_SPP)
-            # its times were measured on one host and device: never reused on another
-            if same and data.get("host") == where["host"] and data.get("device") == where["device"]:
-                rows = data["rows"]
-        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError):
-            print(f"jaxss: warning: {path}: unreadable cached curve; measuring it anew", file=sys.stderr)
+    rows = cached_curve_rows(path, code, where)
     cached = rows is not None
     if rows is None:
         rows = []
