@@ -290,8 +290,10 @@ def ray_session(options: RayOptions):
                         log_to_driver=False,
                         configure_logging=False,
                     )
-                else:
-                    ray.init(address=options.address, log_to_driver=False)
+                else:  # a cluster's workers do not inherit this process's environment: pass the NaN checks on
+                    nans = os.environ.get("JAXSS_DEBUG_NANS")
+                    env = {"runtime_env": {"env_vars": {"JAXSS_DEBUG_NANS": nans}}} if nans else {}
+                    ray.init(address=options.address, log_to_driver=False, **env)
         except (ConnectionError, RuntimeError) as exc:
             raise ClusterError(f"--ray {options.address or ''}: cannot start or reach Ray ({exc})".strip()) from None
     try:
