@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import os
 import sys
+import zipfile
 from pathlib import Path
 from typing import NamedTuple
 
@@ -121,7 +122,7 @@ def reference(
             with np.load(path) as z:
                 status = int(z["status"]) if "status" in z.files else None
                 return Reference(z["image"], z["linear"], z["obj"], path, True, None, status)
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             problem = f"{path}: unreadable cached reference ({type(exc).__name__}: {exc}); rendering it anew"
             print(f"jaxss: warning: {problem}", file=sys.stderr)
     config = reference_config(prep)

@@ -366,12 +366,12 @@ class Scene:
             meta = getattr(m, "metadata", None) or {}
             # trimesh names a mesh after the file's geometry ("name", e.g. an OBJ group) or the file ("file_name");
             # a mesh without either, or whose name an earlier mesh took, is "mesh<i>"
-            name = str(meta.get("name") or Path(str(meta.get("file_name") or "")).stem or f"mesh{i}")
-            name = name if name not in names else f"mesh{i}"
-            names.add(name)
+            label = str(meta.get("name") or Path(str(meta.get("file_name") or "")).stem or f"mesh{i}")
+            label = label if label not in names else f"mesh{i}"
+            names.add(label)
             objects.append(
                 Object(
-                    name=name,
+                    name=label,
                     vertices=np.asarray(m.vertices, np.float64),
                     faces=np.asarray(m.faces),
                     uvs=None if uv is None or len(uv) != len(m.vertices) else np.asarray(uv, np.float64),

@@ -86,6 +86,84 @@ def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
     assert m2["ssim"] == m["ssim"]
 
 
+def _quadrant_flags(path):
+    """[H, W] flagged quadrants per pixel from a ``_flags.png`` (one sub-pixel per quadrant, white where flagged)."""
+    import numpy as np
+    from PIL import Image
+
+    q = np.asarray(Image.open(path)) > 0
+    h, w = q.shape[0] // 2, q.shape[1] // 2
+    return q.reshape(h, 2, w, 2).sum(axis=(1, 3))
+
+
+def test_cli_sas_two_levels_adds_rays_only_inside_flagged_quadrants(tmp_path):
+    import numpy as np
+    from matplotlib import colormaps
+    from PIL import Image
+
+    # the CLI test's scene, size and setting at one and two levels (the smoke `beyond_levels` study's programs)
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
+    argv += ["--width", "32", "--height", "32"]
+    one, two = tmp_path / "one.png", tmp_path / "two.png"
+    assert main([*argv, "--out", str(one)]) == 0
+    assert main([*argv, "--levels", "2", "--out", str(two)]) == 0
+    r1, r2 = (json.loads(p.with_suffix(".json").read_text()) for p in (one, two))
+    assert r2["method"]["levels"] == 2 and r2["levels"] == 2 and r1["method"]["levels"] == 1
+    names = {"two_flags.png", "two_density.png", "two_density_level1.png", "two_density_level2.png"}
+    assert set(r2["maps"]) == names and all((tmp_path / n).exists() for n in names)
+    assert Image.open(two).size == (32, 32)
+    # the same quadrants at level 1; each flagged quadrant adds at most its four cells' four rays each
+    n1, n2 = r2["flagged_quadrants"], r2["flagged_subcells"]
+    assert n1 == r1["flagged_quadrants"] > 0 and 0 < n2 <= 4 * n1
+    assert r2["rays_per_pixel"] == pytest.approx(r1["rays_per_pixel"] + 4 * n2 / (32 * 32))
+    assert r1["rays_per_pixel"] < r2["rays_per_pixel"] <= r1["rays_per_pixel"] + 4 * (r1["rays_per_pixel"] - 1)
+    assert r2["rays"]["primary"] == 32 * 32 + 4 * n1 + 4 * n2
+    # per pixel: the flag maps agree, and cells were refined only where a quadrant was
+    nq = _quadrant_flags(tmp_path / "two_flags.png")
+    assert np.array_equal(nq, _quadrant_flags(tmp_path / "one_flags.png")) and nq.sum() == n1
+    with np.load(two.with_suffix(".npz")) as z:
+        cells = (np.asarray(z["density"], np.int64) - 1 - 4 * nq) / 4
+    assert np.array_equal(cells, np.round(cells)) and cells.sum() == n2
+    assert cells.min() >= 0 and np.all(cells <= 4 * nq)
+    none = np.round(np.asarray(colormaps["viridis"](0.0)[:3]) * 255).astype(np.uint8)  # no ray added
+    for level, added in ((1, nq), (2, cells)):
+        png = np.asarray(Image.open(tmp_path / f"two_density_level{level}.png"))
+        assert np.array_equal(np.all(png == none, axis=-1), added == 0), level
+
+
+def test_cli_time_budget_records_its_calibration(tmp_path, capsys):
+    from jaxss.sampling.sas import COLOR_MEASURES
+
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--no-score", "--width", "32", "--height", "32"]
+    out = tmp_path / "t.png"
+    # a budget every threshold fits (no frame of 32 x 32 takes a minute): the smallest one, 0, is chosen
+    assert main([*argv, "--time-per-frame", "60", "--out", str(out)]) == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    b = rec["budget"]
+    assert {"seconds_per_frame", "tau", "seconds", "predicted_seconds", "reachable", "calibration_runs"} <= b.keys()
+    assert b["seconds_per_frame"] == 60 and b["reachable"] and b["tau"] == 0.0 == rec["method"]["tau"]
+    runs = b["calibration_runs"]
+    assert all(len(r) == 3 for r in runs) and runs[0][0] == COLOR_MEASURES["max_channel"].tau_max  # the floor
+    taus = [r[0] for r in runs]
+    assert len(set(taus)) == len(taus)  # no threshold measured twice
+    # the chosen threshold is the smallest measured one within the budget; its time is the measured one
+    within = [r for r in runs if r[2] <= b["seconds_per_frame"]]
+    chosen = min(within, key=lambda r: r[0])
+    assert chosen[0] == b["tau"] and chosen[2] == b["seconds"] and b["predicted_seconds"] <= b["seconds_per_frame"]
+    assert all(r[2] > b["seconds_per_frame"] for r in runs if r[0] < b["tau"])
+    # flagged blocks fall as the threshold grows, and the chosen run's are the rendered frame's: 16 quadrants a block
+    by_tau = sorted(runs)
+    assert all(a[1] >= c[1] for a, c in zip(by_tau, by_tau[1:], strict=False))
+    assert chosen[1] == -(-rec["flagged_quadrants"] // 16) > runs[0][1]
+    # a budget no frame fits: one line naming the option, exit status 2, nothing written
+    capsys.readouterr()
+    bad = tmp_path / "u.png"
+    assert main([*argv, "--time-per-frame", "1e-9", "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--time-per-frame: 1e-09 s is below" in err
+    assert not list(tmp_path.glob("u*")) and not list(tmp_path.glob(".*.tmp"))
+
+
 @pytest.mark.parametrize(
     "argv,needle",
     [

@@ -1,7 +1,8 @@
 """One frame over several devices: the image of one device, bit for bit, with the same ray counts.
 
-The CPU offers several host devices when asked before JAX starts (``XLA_FLAGS``), so the two-device renders run
-in a child process; the parent checks what it prints. Small work units make every pass several units per device.
+The CPU offers several host devices when asked before JAX starts (``XLA_FLAGS``), so the two-device renders (and
+`jaxss render --devices`) run in a child process; the parent checks what it prints and the files it writes. Small
+work units make every pass several units per device.
 """
 
 from __future__ import annotations
@@ -18,9 +19,10 @@ from jaxss.render import UNIT_BLOCKS, pad_units, prepare, units
 from jaxss.scene import get_scene
 
 CHILD = r"""
-import json, sys
+import contextlib, io, json, sys
 import jax
 import numpy as np
+from jaxss.cli import main
 from jaxss.render import block_mesh, prepare
 from jaxss.sampling import render_method
 from jaxss.sampling.sas import SampleCache, SASConfig
@@ -33,54 +35,78 @@ def compare(a, b, status, flags):
         "image": bool(np.array_equal(a.image, b.image)),
         "max_diff": float(np.abs(a.linear - b.linear).max()),
         "rays": [a.rays, b.rays],
-        "status": status,
+        "status": [int(s) for s in status],
         "flags": flags,
     }
 
 
+RUNS = {
+    "grid": ("grid", {"spp": 4}),
+    "jittered": ("jittered", {"spp": 4, "seed": 3}),
+    "sas": ("sas", {"variant": "both", "tau": 0.05}),
+    "sas 2 levels": ("sas", {"variant": "both", "tau": 0.05, "levels": 2}),
+}
 out = {}
-for scene, size in json.loads(sys.argv[1]):
+for scene, size, whats in json.loads(sys.argv[1]):
     sc = get_scene(scene)
     one = prepare(sc, size, size, unit_blocks=4)
     two = prepare(sc, size, size, mesh=block_mesh(), unit_blocks=4)
     shards = sorted({str(s.device) for s in two.dev.geom.tri_verts.addressable_shards})
-    runs = [
-        ("grid", "grid", {"spp": 4}),
-        ("jittered", "jittered", {"spp": 4, "seed": 3}),
-        ("sas", "sas", {"variant": "both", "tau": 0.05}),
-        ("sas 2 levels", "sas", {"variant": "both", "tau": 0.05, "levels": 2}),
-    ]
-    for what, name, kw in runs:
+    for what in whats:
+        if what == "sample cache":
+            ca, cb = SampleCache(one, SASConfig()), SampleCache(two, SASConfig())
+            ra = ca.render("both", 0.05, "max_channel", 30.0, None)
+            rb = cb.render("both", 0.05, "max_channel", 30.0, None)
+            flags = bool(np.array_equal(ra.flags, rb.flags))
+            out[f"{sc.name} {what}"] = {**compare(ra, rb, [ca.status, cb.status], flags), "replicated_on": shards}
+            continue
+        name, kw = RUNS[what]
         a, b = render_method(one, name, repeats=0, **kw), render_method(two, name, repeats=0, **kw)
         flags = None
         if name == "sas":
-            same = [np.array_equal(a.maps[k], b.maps[k]) for k in ("flags", "level_density")]
-            flags = bool(all(same))
+            flags = bool(all(np.array_equal(a.maps[k], b.maps[k]) for k in ("flags", "level_density")))
         out[f"{sc.name} {what}"] = {**compare(a, b, [a.status, b.status], flags), "replicated_on": shards}
-    ca, cb = SampleCache(one, SASConfig()), SampleCache(two, SASConfig())
-    ra = ca.render("both", 0.05, "max_channel", 30.0, None)
-    rb = cb.render("both", 0.05, "max_channel", 30.0, None)
-    flags = bool(np.array_equal(ra.flags, rb.flags))
-    out[f"{sc.name} sample cache"] = {**compare(ra, rb, [ca.status, cb.status], flags), "replicated_on": shards}
+        out[f"{sc.name} {what}"]["effects"] = one.effects.record()
+
+# the command line: --devices 2 and --devices 1 write their files for the parent to compare; 3 is too many here
+folder, cli = sys.argv[2], json.loads(sys.argv[3])
+for n in (1, 2, 3):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err):
+        rc = main([*cli, "--devices", str(n), "--out", f"{folder}/devices{n}.png"])
+    out[f"cli --devices {n}"] = {"rc": rc, "stderr": err.getvalue()}
 print("RESULT " + json.dumps(out))
 """
 
+ALL = ["grid", "jittered", "sas", "sas 2 levels", "sample cache"]
+# the sas run of the fence, whose programs the two-device renders above compiled already; work units of 4 blocks
+CLI = ["--no-compile-cache", "render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.05"]
+CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4", "--no-score"]
+
 
 @pytest.mark.slow
-def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit():
+def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     # fence: every stage of the uniform samplers, SAS at one and two levels and its sample cache, several units
-    # per device. Scenes with
-    # secondary rays take minutes to compile twice here; `experiments/bench_devices.py` checks whitted's bits.
-    scenes = [["fence", 40]]
+    # per device; whitted (shadows, reflection and refraction through the BVH, a checker texture) through the
+    # grid; then `jaxss render --devices`. Its SAS frame would double the compile time here;
+    # `experiments/bench_devices.py` checks whitted's.
+    # whitted with its ray tree cut to one bounce: the same effects, a fraction of the depth-5 program's compile
+    from jaxss.scene import builtin_path
+
+    text = builtin_path("whitted").read_text()
+    assert "\nmax_depth = 5\n" in text
+    (tmp_path / "whitted1.toml").write_text(text.replace("\nmax_depth = 5\n", "\nmax_depth = 1\n"))
+    scenes = [["fence", 40, ALL], [str(tmp_path / "whitted1.toml"), 40, ["grid"]]]
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    proc = subprocess.run(
-        [sys.executable, "-c", CHILD, json.dumps(scenes)], env=env, capture_output=True, text=True, timeout=600
-    )
+    env["JAXSS_CACHE"] = str(tmp_path / "cache")
+    argv = [sys.executable, "-c", CHILD, json.dumps(scenes), str(tmp_path), json.dumps(CLI)]
+    proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
     got = json.loads(line[len("RESULT ") :])
-    assert len(got) == 5
-    for what, r in got.items():
+    frames = {k: v for k, v in got.items() if not k.startswith("cli ")}
+    assert sorted(frames) == sorted([f"fence {w}" for w in ALL] + ["whitted grid"])
+    for what, r in frames.items():
         assert r["linear"] and r["image"] and r["max_diff"] == 0.0, what
         assert r["rays"][0] == r["rays"][1] and r["status"][0] == r["status"][1], what
         assert r["flags"] in (None, True), what
@@ -88,6 +114,36 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit():
     assert got["fence sas"]["rays"][0]["primary"] > 40 * 40  # the refinement traced rays
     # the second level, each device on its share of both levels, traced rays of its own
     assert got["fence sas 2 levels"]["rays"][0]["primary"] > got["fence sas"]["rays"][0]["primary"]
+    # the effects each scene was chosen for were in the frames, and traced rays
+    whitted = got["whitted grid"]
+    assert whitted["effects"]["shadows"] == [True] and whitted["effects"]["depth"] == 1
+    assert whitted["effects"]["reflection"] and whitted["effects"]["refraction"] and whitted["effects"]["textures"]
+    assert min(whitted["rays"][0][k] for k in ("shadow", "reflection", "refraction")) > 0
+
+    # `jaxss render --devices 2`: the one-device image bit for bit (PNG and float arrays), the same record
+    for n in (1, 2):
+        assert got[f"cli --devices {n}"]["rc"] == 0, got[f"cli --devices {n}"]["stderr"][-2000:]
+    recs = [json.loads((tmp_path / f"devices{n}.json").read_text()) for n in (1, 2)]
+    assert [r["devices"] for r in recs] == [{"n": 1, "unit_blocks": 4}, {"n": 2, "unit_blocks": 4}]
+    for key in ("rays", "rays_per_pixel", "status", "method", "dropped_branches"):
+        assert recs[0][key] == recs[1][key], key
+    assert [m.replace("devices1", "devices2") for m in recs[0]["maps"]] == recs[1]["maps"]
+    assert recs[1]["rays"] == got["fence sas"]["rays"][0]  # the library's frame, ray for ray
+    assert recs[1]["rays"]["primary"] > 40 * 40
+    with np.load(tmp_path / "devices1.npz") as a, np.load(tmp_path / "devices2.npz") as b:
+        assert np.array_equal(a["image"], b["image"]) and np.array_equal(a["density"], b["density"])
+        assert a["density"].max() > 1.0
+    from PIL import Image
+
+    for suffix in ("", "_flags", "_density"):
+        one, two = (np.asarray(Image.open(tmp_path / f"devices{n}{suffix}.png")) for n in (1, 2))
+        assert one.shape[:2] in ((40, 40), (80, 80)) and np.array_equal(one, two), suffix
+    # more devices than the process has: one line naming the option, exit status 2, nothing written
+    three = got["cli --devices 3"]
+    assert three["rc"] == 2
+    err = three["stderr"].strip()
+    assert len(err.splitlines()) == 1 and err.startswith("jaxss: error: --devices: 3 asked for, but JAX sees 2")
+    assert "Traceback" not in err and not list(tmp_path.glob("devices3*")) and not list(tmp_path.glob(".*.tmp"))
 
 
 def test_work_units_cover_every_block_once_in_equal_shares():
