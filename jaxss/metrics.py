@@ -6,15 +6,14 @@ images (sRGB-encoded, clipped to [0, 1]) as [H, W, 3] arrays.
 SSIM is pinned to scikit-image's `structural_similarity(a, b, gaussian_weights=True, sigma=1.5,
 use_sample_covariance=False, data_range=1.0, channel_axis=-1)`: an 11 x 11 Gaussian window with sigma 1.5
 (scipy's truncate 3.5), K1 = 0.01, K2 = 0.03, population covariance, averaged over the valid region (pixels
-at least 5 from the border) and then over the three channels. `SSIM_SETTINGS` is recorded with every result.
+at least 5 from the border) and then over the three channels, in float64. `SSIM_SETTINGS` is recorded with every
+result.
 PSNR of identical images is not infinite: the MSE is floored so that PSNR is at most `PSNR_CAP` dB, and results
 say so (`psnr_capped`).
 """
 
 from __future__ import annotations
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 __all__ = [
@@ -40,6 +39,7 @@ SSIM_SETTINGS = {
     "region": "valid (5-pixel border excluded)",
     "channels": "mean over RGB",
     "image": "display (sRGB, clipped)",
+    "precision": "float64",
 }
 PSNR_CAP = 100.0
 _RADIUS = 5
@@ -49,7 +49,7 @@ _SIGMA = 1.5
 def _gauss_1d() -> np.ndarray:
     x = np.arange(-_RADIUS, _RADIUS + 1, dtype=np.float64)
     k = np.exp(-0.5 * (x / _SIGMA) ** 2)
-    return (k / k.sum()).astype(np.float32)
+    return k / k.sum()
 
 
 def _filter_valid(x):
@@ -60,21 +60,21 @@ def _filter_valid(x):
     return sum(float(k[j]) * rows[:, j : w - 2 * _RADIUS + j] for j in range(2 * _RADIUS + 1))
 
 
-@jax.jit
-def ssim_map(a, b):
+def ssim_map(a, b) -> np.ndarray:
     """Per-pixel, per-channel SSIM map over the valid region (pinned settings, see the module docstring).
 
-    The shapes are not checked here (`ssim` and `ssim_masked` do).
+    Computed in float64 (NumPy): the studies live at 1 - SSIM of 1e-5 to 1e-3, where float32 moments
+    (E[x^2] - E[x]^2) lose the digits that matter. The shapes are not checked here (`ssim` and `ssim_masked` do).
 
     Args:
         a: [H, W, 3] display image (sRGB-encoded, in [0, 1]).
         b: [H, W, 3] display reference, the same shape.
 
     Returns:
-        [H - 10, W - 10, 3] float32 SSIM values (pixels at least 5 from the border).
+        [H - 10, W - 10, 3] float64 SSIM values (pixels at least 5 from the border).
     """
-    a = jnp.asarray(a, jnp.float32)
-    b = jnp.asarray(b, jnp.float32)
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
     c1 = (0.01 * 1.0) ** 2
     c2 = (0.03 * 1.0) ** 2
     ux, uy = _filter_valid(a), _filter_valid(b)
@@ -99,7 +99,7 @@ def ssim(a, b) -> float:
         ValueError: the images differ in shape, are not [H, W, 3], or are not larger than 11 x 11.
     """
     _check(a, b)
-    return float(jnp.mean(ssim_map(a, b)))
+    return float(np.mean(ssim_map(a, b)))
 
 
 def psnr(a, b, mask=None) -> tuple[float, bool]:

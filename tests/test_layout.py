@@ -1,5 +1,5 @@
 """The package layout: stages import one way, no import cycle, the host scene has no JAX, modules stay small,
-every public name has a docstring.
+every public name has a docstring, and a public function's ``Args:`` entries are exactly its parameters.
 
 The import graph is read from the source (every `import` and `from ... import`, at module level or inside a
 function), so the check needs no import side effects and sees imports that only run on some paths.
@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import importlib
 import inspect
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -164,8 +165,39 @@ def _public_objects(package: str):
             yield n, obj
 
 
+# An entry of a Google-style ``Args:`` section: ``name: ...``, ``name (type): ...``, ``a, b: ...``, ``**name: ...``
+_ARGS_ENTRY = re.compile(r"(\*{0,2}\w+(?:\s*,\s*\*{0,2}\w+)*)\s*(?:\([^)]*\))?\s*:(?:\s|$)")
+
+
+def args_entries(doc: str) -> tuple[list[str], list[str]] | None:
+    """The names a docstring's ``Args:`` section lists as entries (stars dropped), and its lines at the entries'
+    indentation that are no entry; None when the docstring has no ``Args:`` line."""
+    lines = doc.splitlines()
+    head = next((i for i, line in enumerate(lines) if line.strip() == "Args:"), None)
+    if head is None:
+        return None
+    base = len(lines[head]) - len(lines[head].lstrip())
+    names, stray, indent = [], [], None
+    for line in lines[head + 1 :]:
+        if not line.strip():
+            continue
+        depth = len(line) - len(line.lstrip())
+        if depth <= base:  # the next section (Returns:, Raises:, ...)
+            break
+        indent = depth if indent is None else indent
+        if depth > indent:  # an entry's continuation
+            continue
+        m = _ARGS_ENTRY.match(line.strip())
+        if m:
+            names += [n.strip().lstrip("*") for n in m[1].split(",")]
+        else:
+            stray.append(line.strip())
+    return names, stray
+
+
 def _doc_problem(obj) -> str | None:
-    """Why `obj`'s docstring falls short: missing, or parameters that it neither lists under Args nor names."""
+    """Why `obj`'s docstring falls short: missing; with several lines, no ``Args:`` section or one whose entries
+    are not exactly the parameters; on one line, a parameter it does not name as a word."""
     if not (inspect.isfunction(obj) or inspect.isclass(obj) or hasattr(obj, "lower")):
         return None  # constants and tables
     doc = inspect.getdoc(obj) or ""
@@ -177,12 +209,23 @@ def _doc_problem(obj) -> str | None:
         params = [p for p in inspect.signature(obj).parameters if p not in ("self", "cls")]
     except (TypeError, ValueError):
         return None
-    if not params or "Args:" in doc:
+    if not params:
         return None
-    if "\n" in doc.strip():
-        return "no Args: section"
-    unnamed = [p for p in params if p not in doc]  # a one-line docstring names every parameter
-    return f"one line that does not name {unnamed}" if unnamed else None
+    entries = args_entries(doc)
+    if entries is None:
+        if "\n" in doc.strip():
+            return "no Args: section"
+        unnamed = [p for p in params if not re.search(rf"\b{re.escape(p)}\b", doc)]
+        return f"one line that does not name {unnamed}" if unnamed else None
+    names, stray = entries
+    problems = []
+    if missing := [p for p in params if p not in names]:
+        problems.append(f"no Args: entry for {missing}")
+    if unknown := [n for n in names if n not in params]:
+        problems.append(f"Args: entries for no parameter {unknown}")
+    if stray:
+        problems.append(f"Args: lines that are no `name:` entry {stray}")
+    return "; ".join(problems) or None
 
 
 @pytest.mark.parametrize("package", PUBLIC)
@@ -201,6 +244,9 @@ def test_the_docstring_check_can_fail():
     def one_line(x, y):
         """Adds x."""
 
+    def inside_a_word(n):
+        """The mean."""
+
     def two_lines(x):
         """Does a thing.
 
@@ -209,10 +255,68 @@ def test_the_docstring_check_can_fail():
     def good(x, y):
         """The sum of `x` and `y`."""
 
+    def named_in_prose_only(x, y):
+        """The sum.
+
+        Args:
+            x: a number, added to y.
+
+        Returns:
+            The sum.
+        """
+
+    def stale_entry(x):
+        """The double.
+
+        Args:
+            x: a number.
+            y: gone.
+        """
+
+    def not_an_entry(x):
+        """The double.
+
+        Args:
+            the number x, doubled.
+        """
+
+    def entry_in_returns(x, y):
+        """The sum.
+
+        Args:
+            x: a number.
+
+        Returns:
+            y: the sum.
+        """
+
+    def good_args(x, y, z, *rest, **options):
+        """The sum.
+
+        Args:
+            x (float): a number, and
+                more about it: on a second line.
+            y, z: numbers.
+            *rest: more numbers.
+            **options: settings.
+
+        Returns:
+            The sum.
+        """
+
     assert _doc_problem(bare) == "no docstring"
     assert _doc_problem(one_line) == "one line that does not name ['y']"
+    assert _doc_problem(inside_a_word) == "one line that does not name ['n']"
     assert _doc_problem(two_lines) == "no Args: section"
     assert _doc_problem(good) is None
+    assert _doc_problem(named_in_prose_only) == "no Args: entry for ['y']"
+    assert _doc_problem(stale_entry) == "Args: entries for no parameter ['y']"
+    assert _doc_problem(not_an_entry) == (
+        "no Args: entry for ['x']; Args: lines that are no `name:` entry ['the number x, doubled.']"
+    )
+    assert _doc_problem(entry_in_returns) == "no Args: entry for ['y']"
+    assert args_entries(inspect.getdoc(good_args)) == (["x", "y", "z", "rest", "options"], [])
+    assert _doc_problem(good_args) is None
 
 
 def test_every_module_imports_in_a_fresh_interpreter():

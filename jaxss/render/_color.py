@@ -6,6 +6,7 @@ formula of `jaxss.scene.linear_to_srgb` run with jax.numpy. colour-science is th
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
@@ -13,8 +14,12 @@ from jaxtyping import Array, Float
 from jaxss.scene import linear_to_srgb
 
 
+@jax.jit
 def display(linear: Float[Array, "... 3"]) -> Float[Array, "... 3"]:
     """The display image of a linear-RGB image.
+
+    One compiled program, wherever it is called: a frame that encodes inside its own program (the SAS blend) and
+    one that encodes afterwards (the uniform samplers) give the same bits for the same linear values.
 
     Args:
         linear: linear RGB, any leading shape.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import require
 from skimage.metrics import structural_similarity
 
 from jaxss.metrics import PSNR_CAP, edge_mask, psnr, ssim, ssim_masked
@@ -23,6 +24,29 @@ def test_ssim_matches_scikit_image(seed):
         a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False, data_range=1.0, channel_axis=-1
     )
     assert ssim(a, b) == pytest.approx(ref, abs=1e-5)
+
+
+def _skimage_ssim64(a, b) -> float:
+    """scikit-image's SSIM with the pinned settings, computed in float64."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return structural_similarity(
+        a, b, gaussian_weights=True, sigma=1.5, use_sample_covariance=False, data_range=1.0, channel_axis=-1
+    )
+
+
+@pytest.mark.parametrize("target, sigma", [(1e-5, 2e-4), (1e-4, 6.3e-4), (1e-3, 2e-3)])
+def test_ssim_matches_scikit_image_near_one(target, sigma):
+    # a smooth image and the same plus faint noise: 1 - SSIM where the studies' settings lie
+    h, w = 40, 56
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    smooth = np.stack(
+        [0.5 + 0.3 * np.sin(2 * np.pi * x / w + c) * np.cos(2 * np.pi * y / h + 0.5 * c) for c in range(3)], -1
+    )
+    a = smooth.astype(np.float32)
+    b = np.clip(smooth + sigma * np.random.default_rng(0).normal(size=smooth.shape), 0, 1).astype(np.float32)
+    ref = 1.0 - _skimage_ssim64(a, b)
+    assert 0.5 * target < ref < 2.0 * target
+    assert 1.0 - ssim(a, b) == pytest.approx(ref, rel=1e-3)
 
 
 def test_ssim_and_psnr_on_identical_constant_and_black_images():
@@ -77,6 +101,6 @@ def test_flip_when_installed():
         import flip_evaluator  # noqa: F401
     except ImportError:
         assert flip(a, b) is None  # missing: None in every record, never a made-up number
-        pytest.skip("flip-evaluator is not installed (make test installs it: pip install -e '.[flip]')")
+    require("flip_evaluator")
     assert flip(a, a) == pytest.approx(0.0, abs=1e-6)
     assert flip(a, b) > 0.01

@@ -9,6 +9,7 @@ import pytest
 from jaxss.render import prepare
 from jaxss.sampling import grid_offsets, render_grid
 from jaxss.scene import get_scene, list_builtins
+from jaxss.trace import Status
 
 
 @pytest.mark.parametrize("name", list_builtins())
@@ -19,12 +20,29 @@ def test_every_builtin_scene_renders(name):
     assert res.linear.shape == (48, 64, 3) and res.image.shape == (48, 64, 3)
     assert np.all(np.isfinite(res.linear)) and np.all(res.linear >= 0)
     assert 0.0 <= res.image.min() and res.image.max() <= 1.0
-    assert res.status == 0
+    # every ray answered exactly; only glass deeper than four streams hold drops branches, and says so by name
+    assert res.status & ~Status.STREAM_LIMIT == 0
+    assert bool(res.status & Status.STREAM_LIMIT) == (res.extra["dropped_branches"] > 0)
+    assert res.extra["dropped_branches"] == 0 or (prep.effects.refraction and prep.effects.depth > 2)
     assert res.rays["primary"] == 64 * 48
     # Not a blank frame: the scene is in view.
     assert res.image.std() > 0.01
-    assert (res.rays["shadow"] > 0) == prep.effects.any_shadows
-    assert (res.rays["reflection"] > 0) <= prep.effects.reflection
+    # the effects, read off the scene's materials and lights here, and the rays the frame traced for them
+    scene = prep.scene
+    kinds = [o.material.kind for o in scene.objects]
+    reflects = any(
+        o.material.kind in ("mirror", "glass") or (o.material.kind == "phong" and o.material.reflectance > 0)
+        for o in scene.objects
+    )
+    refracts = "glass" in kinds
+    lit = any(k != "unlit" for k in kinds) and len(scene.lights) > 0
+    shadows = tuple(bool(light.shadows) and lit for light in scene.lights)
+    eff = prep.effects
+    assert (eff.reflection, eff.refraction, eff.shadows) == (reflects, refracts, shadows)
+    assert eff.depth == (scene.max_depth if reflects or refracts else 0)
+    assert (res.rays["shadow"] > 0) == any(shadows)
+    assert (res.rays["reflection"] > 0) == (reflects and scene.max_depth > 0)
+    assert (res.rays["refraction"] > 0) == (refracts and scene.max_depth > 0)
 
 
 def test_grid_offsets():

@@ -69,23 +69,55 @@ def test_mirror_reflects_at_the_mirror_angle():
     )
 
 
+def fresnel_exact(cos_i, n1, n2):
+    """Unpolarised dielectric Fresnel reflectance in float64: rs and rp from Snell's law, R = (rs^2 + rp^2) / 2,
+    and R = 1 beyond the critical angle. Returns (R, total internal reflection, cos of the refraction angle)."""
+    sin_t = n1 / n2 * np.sqrt(np.maximum(0.0, 1.0 - cos_i**2))
+    tir = sin_t >= 1.0
+    cos_t = np.sqrt(np.maximum(0.0, 1.0 - sin_t**2))
+    rs = (n1 * cos_i - n2 * cos_t) / (n1 * cos_i + n2 * cos_t)
+    rp = (n2 * cos_i - n1 * cos_t) / (n2 * cos_i + n1 * cos_t)
+    return np.where(tir, 1.0, 0.5 * (rs**2 + rp**2)), tir, cos_t
+
+
 @pytest.mark.parametrize("ior", [1.33, 1.5, 2.4])
-@pytest.mark.parametrize("theta_deg", [0.0, 20.0, 45.0, 70.0, 89.0])
-def test_snell_law_and_fresnel_entering(ior, theta_deg):
-    th = np.radians(theta_deg)
-    d = jnp.asarray([[np.sin(th), -np.cos(th), 0.0]], jnp.float32)
-    n = jnp.asarray([[0.0, 1.0, 0.0]], jnp.float32)
-    f, t, tir = _fresnel_refract(d, n, jnp.asarray([1.0 / ior], jnp.float32))
-    t = np.asarray(t)[0]
-    assert not bool(tir[0])
-    np.testing.assert_allclose(np.linalg.norm(t), 1.0, atol=1e-6)
-    sin_t = np.hypot(t[0], t[2])
-    np.testing.assert_allclose(1.0 * np.sin(th), ior * sin_t, atol=2e-6)  # n1 sin(theta1) = n2 sin(theta2)
-    assert t[1] < 0  # continues into the medium
-    # Fresnel: exact at normal incidence, in [0, 1], growing towards grazing.
-    if theta_deg == 0.0:
-        np.testing.assert_allclose(float(f[0]), ((ior - 1) / (ior + 1)) ** 2, rtol=1e-5)
-    assert 0.0 <= float(f[0]) <= 1.0
+@pytest.mark.parametrize("entering", [True, False], ids=["entering", "leaving"])
+def test_fresnel_and_snell_against_the_exact_formula(ior, entering):
+    # incidence angles from normal to grazing, each about its own random normal and plane of incidence
+    theta = np.radians(np.concatenate([np.arange(0.0, 90.0, 0.25), [89.9, 89.99]]))
+    rng = np.random.default_rng(int(ior * 100) + entering)
+    n = rng.normal(size=(len(theta), 3))
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    a = rng.normal(size=n.shape)
+    tangent = a - np.sum(a * n, axis=1, keepdims=True) * n
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    d32 = (np.sin(theta)[:, None] * tangent - np.cos(theta)[:, None] * n).astype(np.float32)
+    n32 = n.astype(np.float32)
+    n1, n2 = (1.0, ior) if entering else (ior, 1.0)
+    eta = jnp.full(len(theta), n1 / n2, jnp.float32)
+    f, t, tir = (np.asarray(v) for v in _fresnel_refract(jnp.asarray(d32), jnp.asarray(n32), eta))
+    # the reference sees the float32 directions the function saw, unit length in float64
+    d64 = d32 / np.linalg.norm(d32.astype(np.float64), axis=1, keepdims=True)
+    n64 = n32 / np.linalg.norm(n32.astype(np.float64), axis=1, keepdims=True)
+    cos_i = -np.sum(d64 * n64, axis=1)
+    ref, ref_tir, cos_t = fresnel_exact(cos_i, n1, n2)
+    np.testing.assert_array_equal(tir, ref_tir)
+    assert ref_tir.any() != entering  # leaving glass passes the critical angle, entering never does
+    # float32 carries about 1e-7 in sin^2 of the refraction angle; near the critical angle its cosine, and so R,
+    # magnify that by 1 / cos_t
+    tol = 3e-7 + 1e-6 / np.maximum(cos_t, 1e-3)
+    err = np.abs(f.astype(np.float64) - ref)
+    assert np.all(err <= tol), f"worst at {np.degrees(theta[np.argmax(err / tol)]):.2f} deg: {err.max():.3g}"
+    np.testing.assert_allclose(f[0], ((n1 - n2) / (n1 + n2)) ** 2, rtol=1e-5)  # normal incidence
+    assert np.all(f[ref_tir] == 1.0) and np.all(t[ref_tir] == 0.0) and np.all(f[~ref_tir] < 1.0)
+    t = t[~ref_tir].astype(np.float64)
+    dn, nn = d64[~ref_tir], n64[~ref_tir]
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1.0, atol=1e-6)  # unit
+    sin_i, sin_t = np.linalg.norm(np.cross(dn, nn), axis=1), np.linalg.norm(np.cross(t, nn), axis=1)
+    np.testing.assert_allclose(n1 * sin_i, n2 * sin_t, atol=1e-6)  # Snell: n1 sin(theta_i) = n2 sin(theta_t)
+    np.testing.assert_allclose(np.sum(t * np.cross(dn, nn), axis=1), 0.0, atol=1e-6)  # in the plane of incidence
+    assert np.all(np.sum(t * nn, axis=1) < 0)  # through the surface, not back
+    assert np.all(np.sum(np.cross(dn, nn) * np.cross(t, nn), axis=1) >= 0)  # on the far side of the normal
 
 
 def test_total_internal_reflection_beyond_the_critical_angle():

@@ -11,6 +11,7 @@ from jaxss import scene as primitives
 from jaxss.render import prepare
 from jaxss.sampling import hash_uniform, hash_uniform_device, render_grid, render_jittered
 from jaxss.sampling.sas import (
+    COLOR_MEASURES,
     TESTS,
     SampleCache,
     SASConfig,
@@ -64,7 +65,8 @@ def test_all_flagged_is_the_16_spp_grid_and_none_flagged_the_1_spp_grid(shadows_
     all_f = render_sas(shadows_prep, flags_override=np.ones((H, W, 4), bool), repeats=0)
     none_f = render_sas(shadows_prep, flags_override=np.zeros((H, W, 4), bool), repeats=0)
     np.testing.assert_allclose(all_f.linear, g16.linear, atol=1e-6)
-    np.testing.assert_allclose(none_f.linear, g1.linear, atol=1e-6)
+    np.testing.assert_array_equal(none_f.linear, g1.linear)
+    np.testing.assert_array_equal(none_f.image, g1.image)  # the display encoding too, bit for bit
     assert all_f.rays["primary"] == g16.rays["primary"] + g1.rays["primary"] == 17 * W * H
     assert all_f.rays["shadow"] == g16.rays["shadow"] + g1.rays["shadow"]
     assert none_f.rays_per_pixel == 1.0 and all_f.rays_per_pixel == 17.0
@@ -194,37 +196,89 @@ def test_budget_mode_finds_the_smallest_threshold_within_the_budget(shadows_prep
         budget_threshold(shadows_prep, 0.5)
 
 
-def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
-    from jaxss.sampling.sas import budget_threshold_time
-
-    p1 = pass1(shadows_prep)
+def block_counter(prep):
+    """Flagged refinement blocks of the `both` variant at a threshold, counted from pass 1 here."""
+    p1 = pass1(prep)
     en = jnp.asarray(enabled_mask("both"))
 
     def blocks(tau):
         f, _ = flag_quadrants(p1, jnp.float32(tau), jnp.float32(np.cos(np.radians(30))), en)
-        return int(compact(shadows_prep, f).n_blocks)
+        return int(compact(prep, f).n_blocks)
 
-    calls = []
+    return blocks
+
+
+def check_time_search(b, budget, blocks):
+    """The time-budget search's answer follows from the runs it recorded: it starts at the largest threshold,
+    stops at the first guess that fits, and answers with the smallest measured threshold within the budget."""
+    hi = COLOR_MEASURES["max_channel"].tau_max
+    assert b.runs[0].tau == hi
+    assert [r.blocks for r in b.runs] == [blocks(r.tau) for r in b.runs]
+    assert len({r.tau for r in b.runs}) == len(b.runs)  # no threshold measured twice
+    assert all(r.seconds > 0 for r in b.runs)
+    if b.runs[0].seconds > budget:  # the floor runs over: nothing else is tried
+        assert not b.reachable and len(b.runs) == 1 and (b.tau, b.seconds) == (hi, b.runs[0].seconds)
+        return
+    best = min((r for r in b.runs if r.seconds <= budget), key=lambda r: r.tau)
+    assert b.reachable and (b.tau, b.seconds) == (best.tau, best.seconds) and b.seconds <= budget
+    assert all(r.seconds > budget for r in b.runs[2:-1])  # the fitted guesses before the last ran over
+    assert np.isfinite(b.predicted_seconds)
+
+
+def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
+    from jaxss.sampling.sas import budget_threshold_time
+
+    blocks = block_counter(shadows_prep)
 
     def timer(tau):  # a frame time that is exactly linear in the blocks, so the fitted line is exact
-        calls.append(tau)
         return 0.01 + 0.001 * blocks(tau)
 
     floor, top = timer(1.0), timer(0.0)
     budget = 0.5 * (floor + top)
     b = budget_threshold_time(shadows_prep, budget, "both", timer=timer)
+    check_time_search(b, budget, blocks)
     assert b.reachable and b.seconds <= budget and b.seconds == timer(b.tau)
+    assert 0.0 < b.tau < 1.0  # the budget binds: neither extreme is the answer
     assert timer(b.tau * 0.98) > budget  # a slightly smaller threshold runs over
-    assert all(t in calls for t, _, _ in b.runs)  # every reported time came from the timer
+    assert all(r.seconds == 0.01 + 0.001 * r.blocks for r in b.runs)  # every reported time came from the timer
     low = budget_threshold_time(shadows_prep, 0.5 * floor, "both", timer=timer)
     assert not low.reachable
+    check_time_search(low, 0.5 * floor, blocks)
     with pytest.raises(ValueError, match="seconds_per_frame"):
         budget_threshold_time(shadows_prep, 0.0)
 
 
 @pytest.mark.slow
-def test_time_budget_with_real_runs(shadows_prep):
+def test_time_budget_with_real_runs():
+    """Real frames against budgets above every frame, below every frame, and between the cheapest and the dearest.
+
+    Each answer is checked against the runs its search recorded (`check_time_search`), which holds whatever the
+    machine's noise. The binding budget is the geometric mean of the floor's (the largest threshold) and
+    tau = 0's frame times as the first search recorded them: at 64 x 48 the second is about twice the first, so
+    the floor fits and tau = 0 runs over unless a frame runs some 40% faster or slower than it did there (at
+    24 x 24 the two differ by less than the run-to-run noise of a shared CPU). Frames vary by 10% or more from
+    run to run, so a guess aimed at the budget may run over: 12 rounds leave the search room to land inside.
+    """
     from jaxss.sampling.sas import budget_threshold_time
 
-    real = budget_threshold_time(shadows_prep, 1.0, "both", repeats=1)
-    assert real.reachable and 0 < real.seconds <= 1.0 and len(real.runs) >= 2
+    prep = prepare(get_scene("shadows"), 64, 48)  # the size of tests/render/test_render.py
+    blocks = block_counter(prep)
+    hi = COLOR_MEASURES["max_channel"].tau_max
+    # 1 s is ten times a frame's cost at any threshold: tau = 0 fits, is measured and chosen
+    loose = budget_threshold_time(prep, 1.0, "both", repeats=5)
+    check_time_search(loose, 1.0, blocks)
+    assert loose.reachable and loose.tau == 0.0 and len(loose.runs) == 3 and loose.runs[-1].tau == 0.0
+    # 0.1 ms is far below any frame: unreachable after the one run at the floor
+    tight = budget_threshold_time(prep, 1e-4, "both", repeats=1)
+    check_time_search(tight, 1e-4, blocks)
+    assert not tight.reachable
+    # between the floor's and tau = 0's frame times, as the first search recorded them
+    cheap, dear = loose.runs[0].seconds, loose.runs[-1].seconds
+    assert dear > 1.3 * cheap, f"tau = 0 ran {dear:.4f} s, the floor {cheap:.4f} s: the budget cannot bind"
+    budget = float(np.sqrt(cheap * dear))
+    mid = budget_threshold_time(prep, budget, "both", repeats=5, rounds=12)
+    check_time_search(mid, budget, blocks)
+    assert mid.reachable and 0.0 < mid.tau < hi  # the budget binds: neither extreme is the answer
+    # timed again, the answer's frame keeps to the budget up to the 40% drift allowed above
+    again = render_sas(prep, "both", tau=mid.tau, repeats=5).run_seconds
+    assert again <= 1.4 * budget, (again, budget)
