@@ -322,7 +322,7 @@ def test_compare_scores_the_file_it_is_given(tmp_path, monkeypatch, capsys):
     from jaxss.sampling import reference
 
     ref = reference(prepare(get_scene("fence"), 32, 32), spp=4)
-    assert m_png["ssim"] == pytest.approx(metrics.ssim(png / 255.0, ref.image), abs=1e-12)
+    assert m_png["ssim"] == pytest.approx(metrics.ssim(png.astype(np.float32) / 255.0, ref.image), abs=1e-12)
     assert m_npz["ssim"] == pytest.approx(metrics.ssim(np.full((32, 32, 3), 0.5), ref.image), abs=1e-6)
     assert not math.isclose(m_png["ssim"], m_npz["ssim"])
     (tmp_path / "bad.png").write_bytes(b"not a png")

@@ -278,9 +278,10 @@ def test_status_words_decode_to_names_and_unknown_bits_are_errors():
     assert status_names(0) == []
     assert status_names(int(Status.STACK_OVERFLOW | Status.BIN_OVERFLOW)) == ["stack_overflow", "bin_overflow"]
     assert status_names(np.int32(2)) == ["step_limit"]
-    assert [s.value for s in Status] == [1, 2, 8]  # one bit each, distinct (4 is retired)
-    with pytest.raises(ValueError, match="0x10"):
-        status_names(16 | 1)
+    assert [s.value for s in Status] == [1, 2, 8, 16]  # one bit each, distinct (4 is retired)
+    assert status_names(int(Status.STREAM_LIMIT)) == ["stream_limit"]
+    with pytest.raises(ValueError, match="0x20"):
+        status_names(32 | 1)
 
 
 def test_status_words_combine_by_or_never_by_max():
