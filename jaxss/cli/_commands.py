@@ -19,7 +19,7 @@ from jaxss import metrics
 from jaxss.cli._demo import PAPER_STUDY, run_demo
 from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
-from jaxss.io import atomic, provenance
+from jaxss.io import atomic, provenance, samples_progress
 from jaxss.render import block_mesh, prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
 from jaxss.sampling.sas import budget_threshold, budget_threshold_time
@@ -179,6 +179,7 @@ def cmd_render(args) -> int:
             footprint=params["footprint"],
             jitter=params["jitter"],
             seed=params["seed"],
+            progress=True,
         )
         if not tb.reachable:
             raise UsageError(
@@ -198,14 +199,16 @@ def cmd_render(args) -> int:
     rec["lanes"] = result.extra.get("lanes")
     rec["devices"] = {"n": args.devices, "unit_blocks": prep.unit_blocks}  # the frame's devices and work unit
     rec["timing"] = timing(result.run_seconds_all, f"{len(result.run_seconds_all)} frame(s) after a warm-up").record()
-    eq_text = ""
+    eq_text = " | not scored (--score scores it)"
+    rec["scored"] = bool(args.score)
     if args.score:
         rec.update(_score(prep, result, args.ref_spp))
         eq = rec["equal_quality"]["equivalent_spp"]
         eq_text = " | equivalent spp " + ", ".join(f"{m} {v[1]}" for m, v in eq.items())
+        eq_text += f" | vs {'cached ' if rec['reference_cached'] else ''}reference {Path(rec['reference']).name}"
     else:
         rec["equal_quality"] = None
-        rec["score"] = "skipped (--no-score)"
+        rec["score"] = None
     atomic.write_png(out, to_uint8(result.image))
     atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
     if method == "sas":
@@ -229,7 +232,9 @@ def cmd_render(args) -> int:
 
 def _score(prep, result, ref_spp: int) -> dict:
     """A render's score against the reference and its equal-quality record against the measured curves."""
-    ref = reference(prep, spp=ref_spp)
+    shown, close = samples_progress(f"reference {prep.scene.name} {prep.width}x{prep.height}, jittered {ref_spp} spp")
+    ref = reference(prep, spp=ref_spp, progress=shown)
+    close()
     if ref.status:
         warn_status(f"reference {ref.path}", ref.status)
     sc = metrics.score(result.image, ref.image, ref.obj)
@@ -244,6 +249,8 @@ def _score(prep, result, ref_spp: int) -> dict:
     return {
         "score": {k: v for k, v in sc.items() if k != "ssim_settings"},
         "reference": str(ref.path),
+        "reference_cached": ref.cached,
+        "reference_spp": ref_spp,
         "equal_quality": equal_quality(row, measured["curves"]),
         "uniform_curves": {"cache": measured["cache"], "cached": measured["cached"], "commit": measured["commit"]},
     }
@@ -294,7 +301,9 @@ def cmd_compare(args) -> int:
     image = _read_scored(img_path)
     h, w = image.shape[:2]
     prep = prepare(get_scene(scene_name), w, h)
-    ref = reference(prep, spp=args.ref_spp)
+    shown, close = samples_progress(f"reference {prep.scene.name} {w}x{h}, jittered {args.ref_spp} spp")
+    ref = reference(prep, spp=args.ref_spp, progress=shown)
+    close()
     if ref.status:
         warn_status(f"reference {ref.path}", ref.status)
     m = metrics.score(image, ref.image, ref.obj)

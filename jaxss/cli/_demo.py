@@ -7,14 +7,12 @@ frame and SSIM / PSNR against the scene's reference (jittered, cached on disk af
 from __future__ import annotations
 
 import os
-import sys
-import time
 from pathlib import Path
 
 from jaxss import metrics
 from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
-from jaxss.io import atomic, provenance
+from jaxss.io import Progress, atomic, provenance
 from jaxss.render import prepare, to_uint8
 from jaxss.sampling import method_frames, reference, render_method
 from jaxss.scene import DEFAULT_SCENE, get_scene
@@ -68,16 +66,12 @@ def run_demo(
         ("SAS features (default tau)", "sas", {"variant": "features"}),
     ]
     steps = 4 + len(runs) + (study is not None)
-    t0 = time.perf_counter()
 
-    last = [0]
+    bar = Progress("demo", total=steps, unit="step")
 
     def say(step, text, end="\n"):
-        """One progress line on stderr; end="" keeps the line open, to be overwritten by the next one."""
-        line = f"[{step}/{steps}] {text} ({time.perf_counter() - t0:.0f} s)"
-        sys.stderr.write("\r" + line.ljust(last[0]) + end)
-        sys.stderr.flush()
-        last[0] = len(line) if end == "" else 0
+        """Progress on stderr (`jaxss.io.Progress`): end="" says what step `step` is doing, else that it is done."""
+        bar.step(0 if end == "" else step - bar.done, note=text)
 
     say(1, f"loading and preparing `{scene_name}` at {size}x{size}", end="")
     scene = get_scene(scene_name)
@@ -189,9 +183,10 @@ def run_demo(
                 + ", ".join(f"![]({m})" for m in maps)
             )
     if study is not None:
-        say(steps, f"the smoke `{Path(study).stem}` study on `{scene_name}`")
+        say(steps, f"the smoke `{Path(study).stem}` study on `{scene_name}`", end="")
         results = sweep(study, out / "study", smoke=True, scenes=[scene_name])
         study_report = write_report(results)
+        say(steps, f"the smoke `{Path(study).stem}` study: {study_report}")
         lines += [
             "",
             f"## The smoke `{Path(study).stem}` study on `{scene_name}`",
@@ -203,6 +198,7 @@ def run_demo(
         ]
     report = out / "report.md"
     atomic.write_text(report, "\n".join(lines) + "\n")
+    bar.close()
     return report
 
 

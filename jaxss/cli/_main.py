@@ -88,10 +88,11 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"blocks of 64 camera rays per work unit, the shape dealt to devices (default {UNIT_BLOCKS})",
     )
     r.add_argument(
-        "--no-score",
-        dest="score",
-        action="store_false",
-        help="skip the score against the reference and the equivalent spp (the uniform curves, cached)",
+        "--score",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="also score the image against the scene's reference and give its equivalent spp along the uniform "
+        "curves (both rendered once per scene, size and code, then read from the cache; default: not scored)",
     )
     r.add_argument("--ref-spp", type=_positive_int("--ref-spp"), default=256, help="reference samples per pixel")
     r.set_defaults(func=cmd_render)

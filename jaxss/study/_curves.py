@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from jaxss import metrics
-from jaxss.io import atomic, provenance
+from jaxss.io import Progress, atomic, provenance
 from jaxss.render import Prepared
 from jaxss.sampling import Reference, cache_dir, render_method, scene_key
 from jaxss.study._equal import UNIFORM, Curve, uniform_curve
@@ -54,7 +54,7 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
         ref: its reference (`jaxss.sampling.reference`).
         ref_spp: the reference's samples per pixel (part of the cache key).
         repeats: timed frames per setting after its warm-up.
-        progress: a line per setting on stderr while measuring.
+        progress: show the measuring on stderr (`jaxss.io.Progress`).
 
     Returns:
         ``{"curves": [Curve], "rows": [row], "cache": path, "cached": bool, "commit": str}`` (the commit of
@@ -68,11 +68,10 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
     cached = rows is not None
     if rows is None:
         rows = []
-        for method in UNIFORM:
-            for spp in CURVE_SPP:
-                if progress:
-                    sys.stderr.write(f"\runiform curve: {method} {spp} spp   ")
-                    sys.stderr.flush()
+        where_ = f"{prep.scene.name} {prep.width}x{prep.height}"
+        settings = [(m, spp) for m in UNIFORM for spp in CURVE_SPP]
+        with Progress(f"uniform curves {where_}", total=len(settings), unit="setting", enabled=progress) as bar:
+            for method, spp in settings:
                 res = render_method(prep, method, repeats=repeats, spp=spp)
                 sc = metrics.score(res.image, ref.image, ref.obj)
                 run = {"method": method, "spp": spp, "width": prep.width, "height": prep.height}
@@ -86,8 +85,7 @@ def measured_curves(prep: Prepared, ref: Reference, ref_spp: int, repeats: int =
                         "status": res.status_names,
                     }
                 )
-        if progress:
-            sys.stderr.write("\n")
+                bar.step(note=f"{method} {spp} spp")
         rec = {"code": code, "spp": list(CURVE_SPP), "rows": rows, **provenance.record(), "host": where["host"]}
         atomic.write_json(path, rec)
     flagged = [r for r in rows if r.get("status")]

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxss import metrics
-from jaxss.io import atomic, checkpoint, provenance
+from jaxss.io import atomic, checkpoint, provenance, samples_progress
 from jaxss.render import prepare, to_uint8
 from jaxss.sampling import get_method, reference, render_method
 from jaxss.sampling.sas import SampleCache, SASConfig
@@ -40,7 +40,7 @@ def scene_key(run: dict) -> tuple:
     return (run["scene"], run["width"], run["height"], run["ref_spp"])
 
 
-def scene_state(run: dict, out_dir: Path, cache: dict, ref=None) -> None:
+def scene_state(run: dict, out_dir: Path, cache: dict, ref=None, progress: bool = False) -> None:
     """Make `cache` hold the prepared scene and reference of `run`'s scene (one scene at a time in memory).
 
     Args:
@@ -48,13 +48,18 @@ def scene_state(run: dict, out_dir: Path, cache: dict, ref=None) -> None:
         out_dir: the study's output folder (the reference PNG goes to ``references/``).
         cache: the sweep's cache, filled in place (kept when it already holds this scene).
         ref: the scene's `Reference` when it was rendered elsewhere (by another process); None renders or reads it.
+        progress: show the reference's rendering on stderr (`jaxss.io.Progress`; nothing when it is cached).
     """
     key = scene_key(run)
     if cache.get("key") == key:
         return
     cache.clear()
     prep = prepare(get_scene(run["scene"]), run["width"], run["height"])
-    ref = reference(prep, spp=run["ref_spp"]) if ref is None else ref
+    if ref is None:
+        what = f"reference {run['scene']} {run['width']}x{run['height']}, jittered {run['ref_spp']} spp"
+        shown, close = samples_progress(what, enabled=progress)
+        ref = reference(prep, spp=run["ref_spp"], progress=shown)
+        close()
     ref_png = Path(out_dir) / "references" / f"{scene_stem(run['scene'])}_{run['width']}x{run['height']}.png"
     if not ref_png.exists():
         atomic.write_png(ref_png, to_uint8(ref.image))

@@ -14,15 +14,14 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import sys
-import time
 from pathlib import Path
 
-from jaxss.io import atomic, checkpoint, provenance
+from jaxss.io import Progress, atomic, checkpoint, provenance
 from jaxss.metrics import NonFiniteError
 from jaxss.study._cluster import RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
-from jaxss.study._execute import execute
+from jaxss.study._execute import execute, scene_state
 from jaxss.study._jsonl import (
     FAILED,
     STALE,
@@ -34,32 +33,18 @@ from jaxss.study._jsonl import (
     row_status_names,
 )
 from jaxss.study._retime import retime
+from jaxss.study._rows import label
 from jaxss.study._timing import FRAMES
-
-
-def _progress(done, total, t0, first_done):
-    elapsed = time.perf_counter() - t0
-    new = done - first_done
-    eta = (elapsed / new) * (total - done) if new > 0 else float("nan")
-    width = 30
-    fill = int(width * done / max(total, 1))
-    sys.stderr.write(
-        f"\r[{'#' * fill}{'.' * (width - fill)}] {done}/{total} runs, {elapsed:6.0f} s elapsed, "
-        f"{'?' if eta != eta else f'{eta:.0f}'} s left   "
-    )
-    sys.stderr.flush()
 
 
 class _Book:
     """The driver's record of a sweep: rows and failures, each written atomically as it arrives."""
 
     def __init__(self, out: Path, rows: list[dict], total: int, config_hash: str, progress: bool):
-        self.out, self.rows, self.total, self.config_hash, self.progress = out, rows, total, config_hash, progress
+        self.out, self.rows, self.total, self.config_hash = out, rows, total, config_hash
         self.results = out / "results.jsonl"
         self.failed = read_failures(out)
-        self.t0, self.first = time.perf_counter(), len(rows)
-        if progress:
-            _progress(len(rows), total, self.t0, self.first)
+        self.progress = Progress(f"sweep {out.name}", total=total, unit="run", enabled=progress, initial=len(rows))
 
     def add(self, row: dict):
         """A finished run's row: kept, warned about when its status has a bit set, and written."""
@@ -68,19 +53,18 @@ class _Book:
         bad = row_status_names(row)
         if bad:
             what = f"run {row['hash']} ({row['run']['scene']}, {row['run']['method']})"
-            sys.stderr.write(f"\njaxss: warning: {what}: rays not answered exactly: {', '.join(bad)}\n")
+            self.progress.write(f"jaxss: warning: {what}: rays not answered exactly: {', '.join(bad)}")
         _write_rows(self.results, self.rows)
         if self.failed.pop(row["hash"], None) is not None:
             self._write_failures()
-        if self.progress:
-            _progress(len(self.rows), self.total, self.t0, self.first)
+        self.progress.step(note=f"{row['run']['scene']} {label(row['run'])}")
 
     def fail(self, run: dict, error: str, attempts: int, where: dict | None):
         """A run that failed its last try: recorded in ``failed.json`` (a resumed sweep tries it again)."""
         h = run_hash(run)
         self.failed[h] = {"run": run, "error": error, "attempts": attempts, "where": where}
         self._write_failures()
-        sys.stderr.write(f"\njaxss: warning: run {h} ({run['scene']}, {run['method']}) failed {attempts}x: {error}\n")
+        self.progress.write(f"jaxss: warning: run {h} ({run['scene']}, {run['method']}) failed {attempts}x: {error}")
 
     def _write_failures(self):
         path = self.out / FAILED
@@ -110,7 +94,8 @@ def sweep(
         config_path: the study config.
         out_dir: the output folder (default ``out/studies/NAME`` or ``NAME-smoke``).
         smoke: the config's smoke mode.
-        progress: show a progress bar with the time left on stderr.
+        progress: show the sweep's progress on stderr (`jaxss.io.Progress`: a bar on a terminal, a line per run
+            in a log).
         scenes: scene names that replace the study's.
         retime_frames: frames per setting in the interleaved retiming (0: none).
         ray: run on Ray (`jaxss.study.RayOptions`: a local instance or a cluster) instead of in this process.
@@ -162,14 +147,14 @@ def sweep(
             for run in todo:
                 row = {"hash": run_hash(run), "run": run, **provenance.record()}
                 try:
+                    scene_state(run, out, cache, progress=progress)  # the reference, shown when it is rendered
                     row.update(execute(run, out, cache))
                 except NonFiniteError as exc:  # this run's numbers cannot stand: it fails, the sweep goes on
                     book.fail(run, f"{type(exc).__name__}: {exc}", 1, provenance.where())
                     continue
                 checkpoint("row")
                 book.add(row)
-        if progress:
-            sys.stderr.write("\n")
+        book.progress.close()
         annotate(rows)
         _write_rows(results, rows)
         if retime_frames and session is not None:

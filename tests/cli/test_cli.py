@@ -15,9 +15,15 @@ def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
     out = tmp_path / "img.png"
     # the smoke `paper` study's scene, size and reference: its compiled programs serve both
     argv = ["render", "fence", "--spp", "4", "--width", "32", "--height", "32", "--ref-spp", "4"]
-    rc = main([*argv, "--out", str(out)])
+    # a plain render renders: no reference, no curves, and the record and the printed line say so
+    assert main([*argv, "--out", str(out)]) == 0 and out.exists()
+    plain = json.loads(out.with_suffix(".json").read_text())
+    assert plain["scored"] is False and plain["score"] is None and plain["equal_quality"] is None
+    assert "not scored" in capsys.readouterr().out and not (tmp_path / "cache").exists()
+    rc = main([*argv, "--score", "--out", str(out)])
     assert rc == 0 and out.exists()
     rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["scored"] is True and rec["reference_cached"] is False and rec["reference_spp"] == 4
     assert rec["rays"]["primary"] == 32 * 32 * 4
     # the record carries its equivalent spp: the 4-spp grid sits on its own curve at 4 spp
     eq = rec["equal_quality"]
@@ -26,10 +32,10 @@ def test_cli_render_writes_png_and_record(tmp_path, capsys, monkeypatch):
     assert "equivalent spp grid 4.0" in capsys.readouterr().out
     assert rec["lanes"]["camera"] == 32 * 32 * 4 and rec["timing"]["median"] == rec["run_seconds"]
     assert rec["lanes"]["shadow_tests"] == rec["rays"]["shadow"] == 0 == rec["lanes"]["bvh_slots"]  # fence: unshadowed
-    assert main([*argv, "--out", str(out)]) == 0  # the curves are read back from their cache
-    assert json.loads(out.with_suffix(".json").read_text())["uniform_curves"]["cached"]
-    assert main([*argv, "--no-score", "--out", str(out)]) == 0
-    assert json.loads(out.with_suffix(".json").read_text())["equal_quality"] is None
+    assert main([*argv, "--score", "--out", str(out)]) == 0  # the reference and curves are read from the cache
+    again = json.loads(out.with_suffix(".json").read_text())
+    assert again["uniform_curves"]["cached"] and again["reference_cached"]
+    assert "vs cached reference" in capsys.readouterr().out
     assert {"device", "jax", "commit", "compile_seconds", "run_seconds"} <= rec.keys()
     assert sorted(rec["rays"]) == ["primary", "reflection", "refraction", "shadow", "total"]
     assert not list(tmp_path.glob(".*.tmp"))
@@ -67,7 +73,7 @@ def test_cli_sas_and_compare(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "sas.png"
     # the smoke `paper` study's scene, size and setting: its compiled programs serve both
-    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1"]
     rc = main(argv + ["--width", "32", "--height", "32", "--out", str(out)])
     assert rc == 0
     rec = json.loads(out.with_suffix(".json").read_text())
@@ -102,7 +108,7 @@ def test_cli_sas_two_levels_adds_rays_only_inside_flagged_quadrants(tmp_path):
     from PIL import Image
 
     # the CLI test's scene, size and setting at one and two levels (the smoke `beyond_levels` study's programs)
-    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1", "--no-score"]
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.1"]
     argv += ["--width", "32", "--height", "32"]
     one, two = tmp_path / "one.png", tmp_path / "two.png"
     assert main([*argv, "--out", str(one)]) == 0
@@ -134,7 +140,7 @@ def test_cli_sas_two_levels_adds_rays_only_inside_flagged_quadrants(tmp_path):
 def test_cli_time_budget_records_its_calibration(tmp_path, capsys):
     from jaxss.sampling.sas import COLOR_MEASURES
 
-    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--no-score", "--width", "32", "--height", "32"]
+    argv = ["render", "fence", "--method", "sas", "--variant", "both", "--width", "32", "--height", "32"]
     out = tmp_path / "t.png"
     # a budget every threshold fits (no frame of 32 x 32 takes a minute): the smallest one, 0, is chosen
     assert main([*argv, "--time-per-frame", "60", "--out", str(out)]) == 0
@@ -159,8 +165,9 @@ def test_cli_time_budget_records_its_calibration(tmp_path, capsys):
     capsys.readouterr()
     bad = tmp_path / "u.png"
     assert main([*argv, "--time-per-frame", "1e-9", "--out", str(bad)]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "--time-per-frame: 1e-09 s is below" in err
+    *shown, err = capsys.readouterr().err.strip().splitlines()
+    assert err.startswith("jaxss: error: --time-per-frame: 1e-09 s is below")  # one line, after the real run
+    assert len(shown) == 1 and shown[0].startswith("time budget 1e-09 s [1/")  # the floor's run, shown
     assert not list(tmp_path.glob("u*")) and not list(tmp_path.glob(".*.tmp"))
 
 
@@ -181,7 +188,7 @@ def test_cli_bad_method_parameters(argv, needle, capsys, tmp_path, monkeypatch):
 
 
 def test_cli_budget_mode(tmp_path, capsys):
-    size = ["--width", "16", "--height", "16", "--no-score"]
+    size = ["--width", "16", "--height", "16"]
     out = tmp_path / "b.png"
     assert main(["render", "fence", "--method", "sas", "--rays-per-pixel", "17", *size, "--out", str(out)]) == 0
     rec = json.loads(out.with_suffix(".json").read_text())
@@ -210,8 +217,10 @@ def test_the_main_job_writes_its_images_and_report_and_shows_progress(tmp_path, 
     for name in ("fence_sas_both_flags.png", "fence_sas_both_density.png"):
         assert (out / name).exists()
     # progress: every step on stderr, the reference's samples as they are rendered
-    steps = [line for line in cap.err.replace("\r", "\n").splitlines() if line.startswith("[")]
-    assert {s.split("]")[0] + "]" for s in steps} == {f"[{k}/8]" for k in range(1, 9)}
+    # (a line per step: stderr is no terminal here, so no carriage returns)
+    assert "\r" not in cap.err
+    steps = [line[len("demo ") :] for line in cap.err.splitlines() if line.startswith("demo [")]
+    assert {s.split("]")[0] + "]" for s in steps} == {f"[{k}/8]" for k in range(0, 9)}
     # the report leads with SAS's equivalent spp and its equal-quality ratios
     lead = report.split("| method |")[0]
     assert "equivalent spp grid" in lead and "time ratio" in lead

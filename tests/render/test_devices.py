@@ -81,7 +81,7 @@ print("RESULT " + json.dumps(out))
 ALL = ["grid", "jittered", "sas", "sas 2 levels", "sample cache"]
 # the sas run of the fence, whose programs the two-device renders above compiled already; work units of 4 blocks
 CLI = ["--no-compile-cache", "render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.05"]
-CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4", "--no-score"]
+CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4"]
 
 
 @pytest.mark.slow

@@ -7,6 +7,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from jaxss.io import Progress
 from jaxss.render import Prepared
 from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._compact import compact
@@ -185,6 +186,7 @@ def budget_threshold_time(
     footprint: float = DEFAULT_FOOTPRINT,
     jitter: bool = False,
     seed: int = 0,
+    progress: bool = False,
 ) -> TimeBudget:
     """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
 
@@ -206,6 +208,7 @@ def budget_threshold_time(
         levels: the adaptive levels (1 or 2).
         footprint: the footprint test's threshold (where the variant has that test).
         jitter, seed: the refinement's jitter.
+        progress: show each real run on stderr (`jaxss.io.Progress`).
 
     Returns:
         `TimeBudget`; its `seconds` are measured, never predicted.
@@ -240,9 +243,18 @@ def budget_threshold_time(
                 repeats=repeats,
             ).run_seconds
 
+    bar = Progress(f"time budget {seconds_per_frame:g} s", total=2 + rounds, unit="run", enabled=progress)
+
+    def run(tau):
+        """One real run (or the test's timer), shown."""
+        seconds = timer(tau)
+        bar.step(note=f"tau {tau:.4g}: {seconds:.4f} s per frame")
+        return seconds
+
     hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
-    runs = [TimeRun(hi, blocks(hi), timer(hi))]
+    runs = [TimeRun(hi, blocks(hi), run(hi))]
     if runs[0].seconds > seconds_per_frame:
+        bar.close()
         return TimeBudget(hi, runs[0].seconds, runs[0].seconds, False, runs, status)
     b0 = blocks(0.0)
 
@@ -258,7 +270,7 @@ def budget_threshold_time(
 
     if b0 > runs[0].blocks:
         mid = smallest_tau(0.5 * (runs[0].blocks + b0))
-        runs.append(TimeRun(mid, blocks(mid), timer(mid)))
+        runs.append(TimeRun(mid, blocks(mid), run(mid)))
     for _ in range(rounds):
         b = np.array([r.blocks for r in runs], float)
         t = np.array([r.seconds for r in runs], float)
@@ -270,9 +282,10 @@ def budget_threshold_time(
         tau = smallest_tau((seconds_per_frame - icpt) / slope)
         if any(r.tau == tau for r in runs):  # measured already
             break
-        runs.append(TimeRun(tau, blocks(tau), timer(tau)))
+        runs.append(TimeRun(tau, blocks(tau), run(tau)))
         if runs[-1].seconds <= seconds_per_frame:
             break
     # the smallest measured threshold within the budget (the floor is, so there is one)
     best = min((r for r in runs if r.seconds <= seconds_per_frame), key=lambda r: r.tau)
+    bar.close()
     return TimeBudget(best.tau, best.seconds, float(icpt + slope * best.blocks), True, runs, status)
