@@ -338,3 +338,64 @@ def test_the_top_level_keeps_its_names():
     closest_hit closest_hit_bruteforce compile_scene derive_effects get_scene list_builtins load_scene prepare psnr
     reference render_grid render_method render_samples render_sas score ssim""".split()
     assert set(before) <= set(jaxss.__all__)
+
+
+def _layout_table() -> dict[str, tuple[str, str]]:
+    """The README's layout table: {package path: (what it owns, what it knows nothing of)}."""
+    readme = (PKG.parent / "README.md").read_text()
+    rows = {}
+    for line in readme.splitlines():
+        if line.startswith("| `jaxss/"):
+            cells = [c.strip() for c in line.strip().strip("|").split(" | ")]
+            rows[cells[0].strip("`")] = (cells[1], cells[2] if len(cells) > 2 else "")
+    return rows
+
+
+def test_the_readme_layout_table_names_every_module():
+    import re
+
+    table = _layout_table()
+    missing = []
+    for path in MODULES.values():
+        rel = path.relative_to(PKG.parent)
+        if rel.name in ("__init__.py", "__main__.py") or not rel.name.startswith("_"):
+            continue
+        row = table.get(str(rel.parent) + "/")
+        if row is None or not re.search(rf"`{re.escape(rel.stem)}`", row[0]):
+            missing.append(str(rel))
+    assert not missing, f"README layout table does not name {missing}"
+
+
+def _names_imported_from(package: str, source: str) -> set[str]:
+    """The names the modules of stage `package` import from the public package `source` (jaxss.trace ...)."""
+    out = set()
+    for name, path in MODULES.items():
+        if _stage(name) != package:
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module == source:
+                out |= {a.name for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith(source + "."):
+                out.add(node.module)  # a private module of the package: never allowed below
+    return out
+
+
+def test_the_readme_layout_table_says_what_each_stage_knows_nothing_of():
+    import re
+
+    table = _layout_table()
+    for pkg in ("io", "scene", "trace", "render", "sampling", "metrics"):
+        key = "jaxss/metrics.py" if pkg == "metrics" else f"jaxss/{pkg}/"
+        assert key in table, key
+    # io knows no other stage, the host scene no JAX (both checked above); the stages after their own know
+    # only what the table names
+    assert "no other stage" in table["jaxss/io/"][1] and "no `jax` import" in table["jaxss/scene/"][1]
+    for pkg in ("trace", "render", "sampling"):
+        assert "no later stage" in table[f"jaxss/{pkg}/"][1]
+    assert "no stage but `io`" in table["jaxss/metrics.py"][1]
+    assert {_stage(d) for n, deps in GRAPH.items() if _stage(n) == "metrics" for d in deps} <= {"metrics", "io"}
+    study = table["jaxss/study/"][1]
+    for source in ("jaxss.trace", "jaxss.render"):
+        listed = set(re.findall(r"`(\w+)`", study.split(f"of `{source}` only ")[1].split(", of ")[0]))
+        used = _names_imported_from("study", source)
+        assert used <= listed, f"study imports {sorted(used - listed)} from {source}, which the README denies"
