@@ -34,10 +34,7 @@ def write_maps(out: Path, result) -> list[Path]:
         p = out.with_name(out.stem + "_flags.png")
         atomic.write_png(p, quad * 255)
         written.append(p)
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # a colour map only: no figure, and the backend is left alone
 
     def viridis(name, a, top):
         rgb = colormaps["viridis"](np.asarray(a, np.float64) / top)[..., :3]

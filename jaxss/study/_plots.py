@@ -42,23 +42,17 @@ def _series(rows):
     return out
 
 
-def _pyplot(path):
-    """matplotlib's pyplot, on the Agg backend when the figure is to be written to a file."""
-    import matplotlib
+def _figure(figsize):
+    """A figure of its own (`matplotlib.figure.Figure`): no pyplot state, the process's backend left alone, so a
+    notebook keeps showing its own figures (a returned figure displays there as it is)."""
+    from matplotlib.figure import Figure
 
-    if path is not None:
-        matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return Figure(figsize=figsize)
 
 
 def _savefig(fig, path: Path):
-    import matplotlib.pyplot as plt
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    plt.close(fig)
     atomic.write_bytes(path, buf.getvalue())
 
 
@@ -68,16 +62,16 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
     Args:
         rows: result rows of one scene and resolution (at least one).
         title: the figure's title.
-        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+        path: where to write the figure as PNG (atomically); None to only return it.
 
     Returns:
-        The matplotlib figure (closed once written to `path`).
+        The `matplotlib.figure.Figure` (of its own: no pyplot state, the backend untouched).
     """
     import matplotlib.ticker
 
-    plt = _pyplot(path)
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    fig = _figure((11, 4.2))
+    axes = fig.subplots(1, 2)
     for ax, key, xlabel in (
         (axes[0], "run_seconds", "time per frame (s, median, log scale)"),
         (axes[1], "rays_per_pixel", "camera rays per pixel (log scale)"),
@@ -155,12 +149,11 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
         rows: result rows of one scene and resolution.
         match: the answer of `cheapest_matches` for `rows`.
         title: the figure's title.
-        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+        path: where to write the figure as PNG (atomically); None to only return it.
 
     Returns:
         The matplotlib figure (closed once written to `path`), or None when there is no panel to draw.
     """
-    plt = _pyplot(path)
 
     sas = match["best"] or max((r for r in rows if r["run"]["method"] == "sas"), key=lambda r: r["ssim"], default=None)
     ref_rel = next((r.get("reference_image") for r in rows if r.get("reference_image")), None)
@@ -190,7 +183,8 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
             panels.append((f"error x4: grid {spp} spp", error_map(_read_png(base / g[0]["image"]), ref)))
     if not panels:
         return None
-    fig, axes = plt.subplots(1, len(panels), figsize=(2.6 * len(panels), 2.9))
+    fig = _figure((2.6 * len(panels), 2.9))
+    axes = fig.subplots(1, len(panels))
     for ax, (name, im) in zip(np.atleast_1d(axes), panels, strict=True):
         ax.imshow(im, interpolation="nearest")
         ax.set_title(name, fontsize=7)
@@ -211,14 +205,13 @@ def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
     Args:
         rows: result rows of one scene and resolution (at least one).
         title: the figure's title.
-        path: where to write the figure as PNG (atomically, with the Agg backend); None to only return it.
+        path: where to write the figure as PNG (atomically); None to only return it.
 
     Returns:
-        The matplotlib figure (closed once written to `path`).
+        The `matplotlib.figure.Figure` (of its own: no pyplot state, the backend untouched).
     """
-    plt = _pyplot(path)
-
-    fig, ax = plt.subplots(figsize=(6.2, 4.4))
+    fig = _figure((6.2, 4.4))
+    ax = fig.subplots()
     floor = 1e-6  # a perfect score is drawn at this error, not dropped from the log axis
     for name, pick, colour in (
         ("uniform (grid, jittered)", lambda r: r["run"]["method"] != "sas", "k"),
