@@ -69,7 +69,6 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
     """
     import matplotlib.ticker
 
-
     fig = _figure((11, 4.2))
     axes = fig.subplots(1, 2)
     for ax, key, xlabel in (
