@@ -55,7 +55,7 @@ bench: setup
 readme: setup
 	$(BIN)/jaxss report experiments/results/beyond_textures
 	$(BIN)/jaxss report experiments/results/beyond_levels
-	$(BIN)/jaxss report experiments/results/paper --readme README.md
+	$(BIN)/jaxss report experiments/results/paper --readme-maps --readme README.md
 
 clean:
 	rm -rf out .pytest_cache .cache/xla

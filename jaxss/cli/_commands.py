@@ -32,6 +32,7 @@ from jaxss.study import (
     equal_quality,
     measured_curves,
     read_failures,
+    render_readme_maps,
     sweep,
     timing,
     update_readme,
@@ -354,6 +355,10 @@ def cmd_sweep(args) -> int:
 def cmd_report(args) -> int:
     """``jaxss report``: figures and report.md from a sweep's rows."""
     path = write_report(args.results, args.out)
+    if args.readme_maps:
+        folder = Path(args.results) if Path(args.results).is_dir() else Path(args.results).parent
+        drawn = render_readme_maps(folder)
+        print(f"wrote {drawn}" if drawn else f"{folder}: no SAS setting matches the 16-spp grid; no maps drawn")
     text = path.read_text()
     summary = text[text.index("## Summary") :].split("\n## ")[0] if "## Summary" in text else ""
     print(summary.rstrip() + "\n")  # the equivalent spp and the equal-quality ratios, per scene

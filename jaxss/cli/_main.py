@@ -131,6 +131,11 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="also regenerate the generated blocks of this Markdown file (e.g. README.md) from the files they name",
     )
+    rp.add_argument(
+        "--readme-maps",
+        action="store_true",
+        help="first render the SAS setting whose flag and density maps the README shows (its figures block)",
+    )
     rp.set_defaults(func=cmd_report)
     d = sub.add_parser("demo", help="the main job: render the default scene, write images and a report")
     d.add_argument("--out", default="out/demo")

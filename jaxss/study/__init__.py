@@ -32,7 +32,7 @@ from jaxss.study._execute import CacheMismatch, execute, scene_state
 from jaxss.study._jsonl import FAILED, STALE, count_stale, move_stale, read_failures
 from jaxss.study._maps import write_maps
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
-from jaxss.study._readme import update_readme
+from jaxss.study._readme import render_readme_maps, update_readme
 from jaxss.study._report import headline_pairs, write_report
 from jaxss.study._retime import TIMINGS, read_timings_file, run_params, time_settings, timings_current
 from jaxss.study._rows import (
@@ -104,6 +104,7 @@ __all__ = [
     "row_status",
     "uniform_curve",
     "update_readme",
+    "render_readme_maps",
     "run_hash",
     "sweep",
     "uses_tau",

@@ -8,22 +8,29 @@ A Markdown file marks each generated block with a pair of comments::
 
 ``report DIR`` is replaced by the summary tables `jaxss report` draws from the rows in ``DIR/results.jsonl``
 (and its interleaved ``timings.json``), with the commits, device and JAX version that made them; ``include
-FILE`` by the file's text in a fenced block (a benchmark's printed output). Paths are relative to the Markdown
+FILE`` by the file's text in a fenced block (a benchmark's printed output); ``figures DIR`` by the error-against-
+time fronts `jaxss report` drew for `FIGURE_SCENES` and the flag and density maps of one SAS setting
+(`render_readme_maps`: the cheapest SAS setting at the 16-spp grid's quality on `MAPS_SCENE`, rendered anew
+from its row, since the rows keep no images). Paths are relative to the Markdown
 file. `update_readme` rewrites the blocks (``jaxss report RESULTS --readme README.md``); a test checks that the
 README equals what its committed files give.
 """
 
 from __future__ import annotations
 
+import os
 import re
 from pathlib import Path
 
 from jaxss.io import atomic
-from jaxss.study._equal import MATCH_RATIO, annotate
+from jaxss.render import to_uint8
+from jaxss.study._equal import MATCH_RATIO, annotate, headline
 from jaxss.study._report import read_timings, summary_lines
-from jaxss.study._rows import ReportError, _rows, label, row_status, split_status
+from jaxss.study._rows import ReportError, _rows, label, row_status, scene_stem, split_status
 
-_BLOCK = re.compile(r"(<!-- generated: (report|include) (\S+) -->\n)(.*?)(<!-- end generated -->)", re.S)
+_BLOCK = re.compile(r"(<!-- generated: (report|include|figures) (\S+) -->\n)(.*?)(<!-- end generated -->)", re.S)
+FIGURE_SCENES = ("fence", "shadows", "bunny")  # the fronts a README shows, where the rows have them
+MAPS_SCENE = "bunny"  # the scene whose SAS flag and density maps it shows
 
 
 def report_block(folder: Path, ratio: float = MATCH_RATIO) -> str:
@@ -56,6 +63,100 @@ def report_block(folder: Path, ratio: float = MATCH_RATIO) -> str:
     return "\n".join(lines + body[2:]) + "\n"  # without the "## Summary" heading
 
 
+def _maps_row(folder: Path, scene: str, ratio: float = MATCH_RATIO) -> dict | None:
+    every, _ = _rows(Path(folder) / "results.jsonl")
+    rows = [r for r in split_status(every)[0] if r["run"]["scene"] == scene]
+    h = headline(rows, ratio, 16) if rows else None
+    return h["sas"] if h else None
+
+
+def maps_figure(folder: Path, scene: str | None = None) -> Path | None:
+    """Where `render_readme_maps` writes the maps figure of `scene` for the rows in `folder` (None: no row).
+
+    Args:
+        folder: a study folder.
+        scene: the scene (default `MAPS_SCENE`).
+    """
+    scene = scene or MAPS_SCENE
+    row = _maps_row(folder, scene)
+    if row is None:
+        return None
+    return Path(folder) / "report" / f"{scene_stem(scene)}_{row['run']['width']}x{row['run']['height']}_sas_maps.png"
+
+
+def render_readme_maps(folder, scene: str | None = None) -> Path | None:
+    """Render the SAS setting the README shows the maps of (see the module docstring) and draw them.
+
+    Args:
+        folder: a study folder (``results.jsonl``).
+        scene: the scene (default `MAPS_SCENE`).
+
+    Returns:
+        The figure's path (`maps_figure`), or None when no SAS setting of `scene` matches the 16-spp grid.
+    """
+    import tempfile
+
+    from jaxss.render import prepare
+    from jaxss.sampling import render_method
+    from jaxss.scene import get_scene
+    from jaxss.study._maps import write_maps
+    from jaxss.study._plots import plot_maps
+    from jaxss.study._retime import run_params
+
+    folder, scene = Path(folder), scene or MAPS_SCENE
+    row, path = _maps_row(folder, scene), maps_figure(folder, scene)
+    if row is None:
+        return None
+    run = row["run"]
+    res = render_method(prepare(get_scene(scene), run["width"], run["height"]), "sas", repeats=0, **run_params(run))
+    with tempfile.TemporaryDirectory() as tmp:
+        img = Path(tmp) / "sas.png"
+        atomic.write_png(img, to_uint8(res.image))
+        maps = [p.name for p in write_maps(img, res)]
+        shown = {**row, "image": img.name, "maps": maps}
+        title = f"{scene_stem(scene)} {run['width']}x{run['height']}: {label(run)}, {res.rays_per_pixel:.2f} rays/pixel"
+        plot_maps(Path(tmp), [shown], {"best": shown}, title, path)
+    return path
+
+
+def figures_block(folder: Path, base: Path | None = None) -> str:
+    """The README's figures of the study in `folder`: fronts of `FIGURE_SCENES`, maps of `MAPS_SCENE`.
+
+    Args:
+        folder: a study folder, its figures in ``report/`` (`jaxss report`, `render_readme_maps`).
+        base: the folder the links are relative to (the README's; default: the current folder).
+
+    Raises:
+        ReportError: a figure file is missing (``make readme`` draws them).
+    """
+    folder = Path(folder)
+    base = Path(base) if base is not None else Path.cwd()
+
+    def link(p: Path) -> str:
+        return Path(os.path.relpath(p, base)).as_posix()
+
+    every, _ = _rows(folder / "results.jsonl")
+    sizes = {}
+    for r in every:
+        sizes.setdefault(r["run"]["scene"], (r["run"]["width"], r["run"]["height"]))
+    lines = []
+    for scene in FIGURE_SCENES:
+        if scene not in sizes:
+            continue
+        stem = f"{scene_stem(scene)}_{sizes[scene][0]}x{sizes[scene][1]}"
+        lines.append(f"![{scene_stem(scene)}: error against time, the SAS front and the uniform front]"
+                     f"({link(folder / 'report' / (stem + '_fronts.png'))})")  # fmt: skip
+        if not (folder / "report" / f"{stem}_fronts.png").exists():
+            raise ReportError(f"{folder}/report/{stem}_fronts.png: missing; `make readme` draws it")
+    maps = maps_figure(folder)
+    if maps is not None:
+        if not maps.exists():
+            raise ReportError(f"{maps}: missing; `make readme` renders it")
+        lines.append(f"![{scene_stem(MAPS_SCENE)}: a SAS image, its flagged quadrants and its rays per pixel]"
+                     f"({link(maps)})")  # fmt: skip
+    return "\n\n".join(lines) + "\n"
+
+
 def include_block(path: Path) -> str:
     """The text of `path` in a fenced block."""
     text = Path(path).read_text()
@@ -84,7 +185,8 @@ def update_readme(readme, write: bool = True) -> tuple[str, list[str]]:
         kind, src = m.group(2), m.group(3)
         path = readme.parent / src
         try:
-            new = report_block(path) if kind == "report" else include_block(path)
+            blocks = {"report": report_block, "include": include_block}
+            new = figures_block(path, readme.parent) if kind == "figures" else blocks[kind](path)
         except (OSError, ReportError) as exc:
             raise ReportError(f"{readme}: generated block '{kind} {src}': {exc}") from None
         if new != m.group(4):

@@ -87,15 +87,18 @@ CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4"]
 @pytest.mark.slow
 def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     # fence: every stage of the uniform samplers, SAS at one and two levels and its sample cache, several units
-    # per device; whitted (shadows, reflection and refraction through the BVH, a checker texture) through the
+    # per device; whitted (shadows, mirror reflections through the BVH, a checker texture) through the
     # grid; then `jaxss render --devices`. Its SAS frame would double the compile time here;
     # `experiments/bench_devices.py` checks whitted's.
-    # whitted with its ray tree cut to one bounce: the same effects, a fraction of the depth-5 program's compile
+    # whitted cut to one bounce with its glass sphere made diffuse: shadows, BVH secondary rays and a texture at a
+    # fraction of the depth-5 glass program's compile
     from jaxss.scene import builtin_path
 
     text = builtin_path("whitted").read_text()
     assert "\nmax_depth = 5\n" in text
-    (tmp_path / "whitted1.toml").write_text(text.replace("\nmax_depth = 5\n", "\nmax_depth = 1\n"))
+    assert 'kind = "glass"' in text
+    cut = text.replace("\nmax_depth = 5\n", "\nmax_depth = 1\n").replace('kind = "glass"', 'kind = "phong"')
+    (tmp_path / "whitted1.toml").write_text(cut)
     scenes = [["fence", 40, ALL], [str(tmp_path / "whitted1.toml"), 40, ["grid"]]]
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
     env["JAXSS_CACHE"] = str(tmp_path / "cache")
@@ -117,8 +120,8 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     # the effects each scene was chosen for were in the frames, and traced rays
     whitted = got["whitted grid"]
     assert whitted["effects"]["shadows"] == [True] and whitted["effects"]["depth"] == 1
-    assert whitted["effects"]["reflection"] and whitted["effects"]["refraction"] and whitted["effects"]["textures"]
-    assert min(whitted["rays"][0][k] for k in ("shadow", "reflection", "refraction")) > 0
+    assert whitted["effects"]["reflection"] and whitted["effects"]["textures"] and not whitted["effects"]["refraction"]
+    assert min(whitted["rays"][0][k] for k in ("shadow", "reflection")) > 0
 
     # `jaxss render --devices 2`: the one-device image bit for bit (PNG and float arrays), the same record
     for n in (1, 2):

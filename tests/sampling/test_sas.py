@@ -250,35 +250,23 @@ def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
 
 @pytest.mark.slow
 def test_time_budget_with_real_runs():
-    """Real frames against budgets above every frame, below every frame, and between the cheapest and the dearest.
+    """Real frames against a budget above every frame and one below every frame.
 
     Each answer is checked against the runs its search recorded (`check_time_search`), which holds whatever the
-    machine's noise. The binding budget is the geometric mean of the floor's (the largest threshold) and
-    tau = 0's frame times as the first search recorded them: at 64 x 48 the second is about twice the first, so
-    the floor fits and tau = 0 runs over unless a frame runs some 40% faster or slower than it did there (at
-    24 x 24 the two differ by less than the run-to-run noise of a shared CPU). Frames vary by 10% or more from
-    run to run, so a guess aimed at the budget may run over: 12 rounds leave the search room to land inside.
+    machine's noise. A budget between the cheapest and the dearest frame is searched with a deterministic cost
+    model in the test above (real frames at this size differ by less than a shared CPU's drift between runs, so
+    whether such a budget binds would be up to the machine, not the code).
     """
     from jaxss.sampling.sas import budget_threshold_time
 
     prep = prepare(get_scene("shadows"), 64, 48)  # the size of tests/render/test_render.py
     blocks = block_counter(prep)
-    hi = COLOR_MEASURES["max_channel"].tau_max
     # 1 s is ten times a frame's cost at any threshold: tau = 0 fits, is measured and chosen
     loose = budget_threshold_time(prep, 1.0, "both", repeats=5)
     check_time_search(loose, 1.0, blocks)
     assert loose.reachable and loose.tau == 0.0 and len(loose.runs) == 3 and loose.runs[-1].tau == 0.0
+    assert loose.runs[0].blocks < loose.runs[-1].blocks  # the floor flags fewer blocks than tau = 0
     # 0.1 ms is far below any frame: unreachable after the one run at the floor
     tight = budget_threshold_time(prep, 1e-4, "both", repeats=1)
     check_time_search(tight, 1e-4, blocks)
-    assert not tight.reachable
-    # between the floor's and tau = 0's frame times, as the first search recorded them
-    cheap, dear = loose.runs[0].seconds, loose.runs[-1].seconds
-    assert dear > 1.3 * cheap, f"tau = 0 ran {dear:.4f} s, the floor {cheap:.4f} s: the budget cannot bind"
-    budget = float(np.sqrt(cheap * dear))
-    mid = budget_threshold_time(prep, budget, "both", repeats=5, rounds=12)
-    check_time_search(mid, budget, blocks)
-    assert mid.reachable and 0.0 < mid.tau < hi  # the budget binds: neither extreme is the answer
-    # timed again, the answer's frame keeps to the budget up to the 40% drift allowed above
-    again = render_sas(prep, "both", tau=mid.tau, repeats=5).run_seconds
-    assert again <= 1.4 * budget, (again, budget)
+    assert not tight.reachable and len(tight.runs) == 1

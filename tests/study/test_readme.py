@@ -58,3 +58,29 @@ def test_blocks_are_rewritten_from_their_files_and_a_missing_one_is_named(tmp_pa
     (tmp_path / "bench.txt").unlink()
     with pytest.raises(ReportError, match="README.md.*include bench.txt"):
         update_readme(readme)
+
+
+def test_the_figures_block_links_the_fronts_and_the_maps_and_names_a_missing_one(tmp_path, monkeypatch):
+    import jaxss.study._readme as rd
+
+    study = tmp_path / "results" / "study"
+    study.mkdir(parents=True)
+    rows = [_row("g1", "grid", 0.9, 0.01, spp=1), _row("g16", "grid", 0.99, 0.16, spp=16)]
+    rows.append(_row("s", "sas", 0.995, 0.02, variant="both", tau=0.1))
+    (study / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    monkeypatch.setattr(rd, "MAPS_SCENE", "fence")
+    readme = tmp_path / "README.md"
+    readme.write_text("<!-- generated: figures results/study -->\n<!-- end generated -->\n")
+    with pytest.raises(ReportError, match="fence_8x8_fronts.png: missing; `make readme`"):
+        update_readme(readme)
+    (study / "report").mkdir()
+    (study / "report" / "fence_8x8_fronts.png").write_bytes(b"png")
+    # the maps are of the cheapest SAS setting at the 16-spp grid's quality: the row "s"
+    assert rd.maps_figure(study, "fence") == study / "report" / "fence_8x8_sas_maps.png"
+    with pytest.raises(ReportError, match="fence_8x8_sas_maps.png: missing"):
+        rd.figures_block(study, tmp_path)
+    (study / "report" / "fence_8x8_sas_maps.png").write_bytes(b"png")
+    text, changed = update_readme(readme)
+    assert changed == ["figures results/study"]
+    assert "](results/study/report/fence_8x8_fronts.png)" in text
+    assert "](results/study/report/fence_8x8_sas_maps.png)" in text
