@@ -16,9 +16,16 @@ def warn_status(what: str, status) -> bool:
     """
     names = status_names(status) if isinstance(status, int) else list(status or [])
     if names:
+        why = []
+        if any(n != "stream_limit" for n in names):
+            why.append("some rays were not answered exactly, so the image may be wrong")
+        if "stream_limit" in names:
+            why.append(
+                "the ray tree dropped the lighter branch of some glass splits beyond its streams, so some light "
+                "is missing (references trace the whole tree)"
+            )
         print(
-            f"jaxss: warning: {what}: status {', '.join(names)}: some rays were not answered exactly, so the image "
-            "may be wrong (see jaxss.trace.Status)",
+            f"jaxss: warning: {what}: status {', '.join(names)}: {'; '.join(why)} (see jaxss.trace.Status)",
             file=sys.stderr,
         )
     return bool(names)
