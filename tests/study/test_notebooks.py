@@ -13,6 +13,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 ALLOWED = {"jaxss", "numpy", "matplotlib", "trimesh", "skimage", "colour", "os", "pathlib", "json", "math"}
+ALLOWED |= {"IPython"}  # the kernel a notebook runs in (its `display`; the notebooks fall back to print without it)
 
 
 def code_cells(path: Path) -> list[str]:
