@@ -25,7 +25,7 @@ from _printed import printed_to
 from jaxss.io import provenance
 from jaxss.render import prepare
 from jaxss.sampling import render_grid
-from jaxss.sampling.sas import render_sas
+from jaxss.sampling.sas import SASSetting, render_sas
 from jaxss.scene import get_scene
 
 
@@ -53,13 +53,14 @@ def bench(args) -> int:
     for name in args.scenes.split(","):
         prep = prepare(get_scene(name), w, h)
         render_grid(prep, 16, repeats=0)  # compile both before the rounds
-        render_sas(prep, "both", repeats=0)
+        both = SASSetting("both")
+        render_sas(prep, both, repeats=0)
         every = np.ones((h, w, 4), bool)
-        render_sas(prep, "both", repeats=0, flags_override=every)
+        render_sas(prep, both, repeats=0, flags_override=every)
         ref_ray, all_ray, grid_ray, extra = [], [], [], None
         for _ in range(args.rounds):
-            s = render_sas(prep, "both", repeats=1)
-            a = render_sas(prep, "both", repeats=1, flags_override=every)
+            s = render_sas(prep, both, repeats=1)
+            a = render_sas(prep, both, repeats=1, flags_override=every)
             g = render_grid(prep, 16, repeats=1)
             n_ref = s.rays["primary"] - w * h
             ref_ray.append(s.stage_seconds["refinement"] / max(n_ref, 1))

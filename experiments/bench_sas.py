@@ -23,7 +23,7 @@ from jaxss import metrics
 from jaxss.io import provenance
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
-from jaxss.sampling.sas import render_sas
+from jaxss.sampling.sas import SASSetting, render_sas
 from jaxss.scene import get_scene, list_builtins
 
 VARIANTS = ("geometry", "color", "both", "features")
@@ -100,7 +100,7 @@ def main(argv=None):
             flags = rng.uniform(size=(args.size, args.size, 4)) < frac
             if frac == 1.0:
                 flags[:] = True
-            res = render_sas(prep, "both", repeats=args.repeats, flags_override=flags)
+            res = render_sas(prep, SASSetting("both"), repeats=args.repeats, flags_override=flags)
             scaling.append(
                 {
                     "fraction": frac,

@@ -24,7 +24,7 @@ from jaxss import metrics
 from jaxss.io import provenance
 from jaxss.render import prepare
 from jaxss.sampling import reference, render_method
-from jaxss.sampling.sas import SampleCache, render_sas
+from jaxss.sampling.sas import SampleCache, SASSetting, render_sas
 from jaxss.scene import get_scene
 
 VARIANTS = ("geometry", "color", "both", "features")
@@ -60,14 +60,14 @@ def main(argv=None):
         t = time.perf_counter()
         for v in VARIANTS:
             for tau in taus:
-                c = cache.render(v, tau)
+                c = cache.render(SASSetting(v, tau))
                 cached[v, tau] = (c, metrics.ssim(c.image, ref.image))
         t_blend = time.perf_counter() - t
         t = time.perf_counter()
         equal = 0
         for v in VARIANTS:
             for tau in taus:
-                r = render_sas(prep, v, tau, repeats=args.repeats)
+                r = render_sas(prep, SASSetting(v, tau), repeats=args.repeats)
                 equal += bool(np.array_equal(r.image, cached[v, tau][0].image))
         t_timed = time.perf_counter() - t
         cheap = t_cache + t_blend

@@ -1,5 +1,8 @@
 """The `jaxss` subcommands: render, compare, sweep, report and demo.
 
+The subcommands render, score and time; the reports on what they did (a render's record, the demo's and a
+sweep's report) are written by `jaxss.study`.
+
 Bad input ends with a `jaxss.io.InputError` (`UsageError` for an option, `SceneError`, `ConfigError`, ...)
 whose message names the option, file, key or value; `jaxss.cli._main` prints it as one line and exits with
 status 2. Any other exception is a fault of the program: its traceback is printed and the status is 1.
@@ -19,10 +22,10 @@ from jaxss import metrics
 from jaxss.cli._demo import PAPER_STUDY, run_demo
 from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
-from jaxss.io import atomic, provenance, samples_progress
+from jaxss.io import atomic, samples_progress
 from jaxss.render import block_mesh, prepare, to_uint8
 from jaxss.sampling import ParamError, get_method, reference, render_method
-from jaxss.sampling.sas import budget_threshold, budget_threshold_time
+from jaxss.sampling.sas import SASSetting, budget_threshold, budget_threshold_time
 from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
 from jaxss.study import (
     FAILED,
@@ -34,9 +37,9 @@ from jaxss.study import (
     read_failures,
     render_readme_maps,
     sweep,
-    timing,
     update_readme,
     write_maps,
+    write_render_report,
     write_report,
 )
 from jaxss.trace import status_names
@@ -53,31 +56,6 @@ def _positive_int(name):
         return v
 
     return parse
-
-
-def _render_record(name, prep, result, method: dict) -> dict:
-    return {
-        "scene": name,
-        "method": method,
-        "width": prep.width,
-        "height": prep.height,
-        "rays": result.rays,
-        "rays_per_pixel": result.rays_per_pixel,
-        "compile_seconds": result.compile_seconds,
-        "run_seconds": result.run_seconds,
-        "stage_seconds": result.stage_seconds,
-        "status": result.status_names,
-        "effects": prep.effects.record(),
-        "scene_stats": {
-            "triangles": prep.host.n_triangles,
-            "bvh_nodes": prep.host.n_nodes,
-            "bvh_depth": prep.host.bvh_depth,
-            "bvh_build_seconds": prep.host.bvh_seconds,
-            "tile_items": prep.tile_stats.n_items,
-            "tile_binning_seconds": prep.tile_stats.seconds,
-        },
-        **provenance.record(),
-    }
 
 
 # Method parameters whose command-line option is not `--` + the name with dashes.
@@ -148,17 +126,7 @@ def cmd_render(args) -> int:
     prep = prepare(scene, args.width, args.height, mesh=_device_mesh(args.devices), unit_blocks=args.unit_blocks)
     budget = None
     if method == "sas" and args.rays_per_pixel is not None:
-        rb = budget_threshold(
-            prep,
-            args.rays_per_pixel,
-            params["variant"],
-            params["measure"],
-            params["normal_angle_deg"],
-            levels=params["levels"],
-            footprint=params["footprint"],
-            jitter=params["jitter"],
-            seed=params["seed"],
-        )
+        rb = budget_threshold(prep, args.rays_per_pixel, SASSetting.parse(params))
         if not rb.reachable:
             raise UsageError(
                 f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
@@ -170,17 +138,7 @@ def cmd_render(args) -> int:
         budget["status"] = status_names(rb.status)
     if method == "sas" and args.time_per_frame is not None:
         tb = budget_threshold_time(
-            prep,
-            args.time_per_frame,
-            params["variant"],
-            params["measure"],
-            params["normal_angle_deg"],
-            repeats=max(args.repeats, 1),
-            levels=params["levels"],
-            footprint=params["footprint"],
-            jitter=params["jitter"],
-            seed=params["seed"],
-            progress=True,
+            prep, args.time_per_frame, SASSetting.parse(params), repeats=max(args.repeats, 1), progress=True
         )
         if not tb.reachable:
             raise UsageError(
@@ -192,29 +150,16 @@ def cmd_render(args) -> int:
         budget["status"] = status_names(tb.status)
         budget["calibration_runs"] = [list(r) for r in tb.runs]  # every real run: [tau, blocks, seconds]
     result = render_method(prep, method, repeats=args.repeats, **params)
-    rec = _render_record(args.scene, prep, result, result.method)
-    rec["stage_seconds"] = result.stage_seconds
-    if budget is not None:
-        rec["budget"] = budget
-    rec.update({k: v for k, v in result.extra.items() if isinstance(v, (int, float, str))})
-    rec["lanes"] = result.extra.get("lanes")
-    rec["devices"] = {"n": args.devices, "unit_blocks": prep.unit_blocks}  # the frame's devices and work unit
-    rec["timing"] = timing(result.run_seconds_all, f"{len(result.run_seconds_all)} frame(s) after a warm-up").record()
+    scored = _score(prep, result, args.ref_spp) if args.score else None
     eq_text = " | not scored (--score scores it)"
-    rec["scored"] = bool(args.score)
-    if args.score:
-        rec.update(_score(prep, result, args.ref_spp))
-        eq = rec["equal_quality"]["equivalent_spp"]
+    if scored is not None:
+        eq = scored["equal_quality"]["equivalent_spp"]
         eq_text = " | equivalent spp " + ", ".join(f"{m} {v[1]}" for m, v in eq.items())
-        eq_text += f" | vs {'cached ' if rec['reference_cached'] else ''}reference {Path(rec['reference']).name}"
-    else:
-        rec["equal_quality"] = None
-        rec["score"] = None
+        eq_text += f" | vs {'cached ' if scored['reference_cached'] else ''}reference {Path(scored['reference']).name}"
     atomic.write_png(out, to_uint8(result.image))
     atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
-    if method == "sas":
-        rec["maps"] = [p.name for p in write_maps(out, result)]
-    atomic.write_json(out.with_suffix(".json"), rec)
+    maps = [p.name for p in write_maps(out, result)] if method == "sas" else None
+    rec = write_render_report(out.with_suffix(".json"), args.scene, prep, result, args.devices, budget, scored, maps)
     r = result.rays
     n_dropped = result.extra.get("dropped_branches", 0)
     w = result.extra.get("dropped_weight_per_ray", 0.0)

@@ -1,8 +1,8 @@
 """Parameter schemas of the sampling methods: each parameter's name, type, default, range and meaning.
 
 A method's schema is the one place its parameter names live: `render_method` checks calls against it, the
-command line checks its flags against it, and study configs are validated against it. Unknown names are errors,
-never swallowed.
+command line checks its flags against it, and study configs are validated against it (and a config's own
+tables against a schema of the same entries). Unknown names are errors, never swallowed.
 """
 
 from __future__ import annotations
@@ -29,13 +29,15 @@ class Param:
 
     Attributes:
         name: the keyword argument.
-        kind: `int`, `float`, `bool`, `str` or `tuple` (a tuple of strings).
+        kind: `int`, `float`, `bool`, `str`, `tuple` (a tuple of strings) or `list` (a non-empty list of values,
+            each parsed by `each`).
         default: the value when not given.
         doc: what it means, with units.
         low, high: inclusive bounds for numbers (None: unbounded).
         choices: the allowed values (strings), or of each element for a tuple.
         nullable: whether None is allowed (it then means "the method's default", see `doc`).
         check: an extra rule: returns a problem (a message) or None.
+        each: for a `list`, the entry each element is parsed by (None: elements of any kind).
     """
 
     name: str
@@ -47,12 +49,20 @@ class Param:
     choices: tuple | None = None
     nullable: bool = False
     check: Callable[[object], str | None] | None = None
+    each: Param | None = None
 
     def parse(self, value):
         """The validated value (ints given for a float become floats; lists for a tuple become tuples).
 
+        Args:
+            value: the given value.
+
+        Returns:
+            The value, converted as above; for a `list`, a list of the elements as `each` parses them.
+
         Raises:
-            ParamError: a value of the wrong type, out of range, not among the choices, or failing `check`.
+            ParamError: a value of the wrong type, out of range, not among the choices, or failing `check` (for
+                a `list`, also an element that `each` rejects: the message names this parameter).
         """
         if value is None:
             if self.nullable:
@@ -81,6 +91,8 @@ class Param:
             value = tuple(value)
             if not all(isinstance(v, str) for v in value):
                 raise bad
+        elif self.kind is list:
+            return self._parse_list(value, bad)
         if self.low is not None and value < self.low:
             raise ParamError(self.name, f"must be >= {self.low:g}, got {value!r}")
         if self.high is not None and value > self.high:
@@ -95,6 +107,20 @@ class Param:
                 raise ParamError(self.name, problem)
         return value
 
+    def _parse_list(self, value, bad: ParamError) -> list:
+        if isinstance(value, str) or not isinstance(value, (list, tuple)) or not value:
+            raise bad
+        if self.each is not None:
+            try:
+                value = [self.each.parse(v) for v in value]
+            except ParamError as exc:
+                raise ParamError(self.name, exc.problem) from None
+        value = list(value)
+        problem = self.check(value) if self.check is not None else None
+        if problem:
+            raise ParamError(self.name, problem)
+        return value
+
     def _kind_name(self) -> str:
         return {
             bool: "true or false",
@@ -102,6 +128,7 @@ class Param:
             float: "a number",
             str: "a string",
             tuple: "a list of strings",
+            list: "a non-empty list of values",
         }[self.kind] + (" or None" if self.nullable else "")
 
     def record(self) -> dict:
@@ -114,6 +141,7 @@ class Param:
             "choices": list(self.choices) if self.choices is not None else None,
             "nullable": self.nullable,
             "doc": self.doc,
+            **({"each": self.each.record()} if self.each is not None else {}),
         }
 
 

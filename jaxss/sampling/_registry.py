@@ -3,7 +3,8 @@
 `METHODS` maps a name to a `Method` (its render function and `Param` schema). `render_method` is how studies,
 the command line and notebooks run a method: unknown parameters are errors naming the known ones. A new
 sampling method is a module of this package with a render function returning `jaxss.render.RenderResult` and a
-schema, plus one entry here; nothing below this module imports the registry.
+schema, plus one entry here; nothing below this module imports the registry. SAS takes its parameters as one
+record (`jaxss.sampling.sas.SASSetting`); its entry here makes that record from the keywords.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from jaxss.sampling._uniform import (
     render_grid,
     render_jittered,
 )
-from jaxss.sampling.sas import SAS_PARAMS, render_sas, sas_frames
+from jaxss.sampling.sas import SAS_PARAMS, SASSetting, render_sas, sas_frames
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,16 @@ class Method:
         return parse_params(self.name, self.params, params)
 
 
+def _render_sas(prep: Prepared, repeats: int = 5, **params) -> RenderResult:
+    """`render_sas` with its setting's parameters as keywords (the registry's protocol)."""
+    return render_sas(prep, SASSetting.parse(params), repeats)
+
+
+def _sas_frames(prep: Prepared, **params) -> Callable[[], object]:
+    """`sas_frames` with its setting's parameters as keywords (the registry's protocol)."""
+    return sas_frames(prep, SASSetting.parse(params))
+
+
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
@@ -85,7 +96,7 @@ METHODS: dict[str, Method] = {
             "the grid with each sample's texture lookup filtered over its footprint (mip maps, box-filtered checkers)",
             filtered_frames,
         ),
-        Method("sas", render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)", sas_frames),
+        Method("sas", _render_sas, SAS_PARAMS, "selective and adaptive supersampling (Jin et al. 2009)", _sas_frames),
     )
 }
 

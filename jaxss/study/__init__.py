@@ -4,14 +4,25 @@ A study config (`experiments/configs/*.toml`) is validated against the method re
 runs (`load_config`, `expand`); `sweep` renders and scores each run against the scene's reference and writes
 one JSONL row per run, resumably, then gives every row its `equal_quality` record (equivalent spp and cost
 ratios against the uniform curves, `annotate`) and times the headline pairs again, interleaved (`interleaved`,
-into ``timings.json``); `write_report` draws what accuracy costs in time from the rows alone, and
+into ``timings.json``); `write_report` draws what accuracy costs in time from the rows alone (and
+`write_render_report` and `write_demo_report` report on single renders: the command line's), and
 `update_readme` regenerates a Markdown file's result blocks from committed result files. A sweep runs in this
 process or as Ray tasks (`RayOptions`: a local instance or a cluster), with the same rows. This package knows
 methods and metrics through their registries; it knows nothing of rays.
 """
 
 from jaxss.study._cluster import TIMER, ClusterError, RayOptions
-from jaxss.study._config import ConfigError, check_scenes, expand, load_config, method_keys, run_hash, uses_tau
+from jaxss.study._config import (
+    FIXED_PARAMS,
+    SMOKE_PARAMS,
+    ConfigError,
+    check_scenes,
+    expand,
+    load_config,
+    method_keys,
+    run_hash,
+    uses_tau,
+)
 from jaxss.study._curves import CURVE_SPP, measured_curves
 from jaxss.study._equal import (
     BASELINES,
@@ -45,11 +56,24 @@ from jaxss.study._rows import (
     pareto,
     row_status,
 )
+from jaxss.study._single import (
+    DemoRival,
+    DemoRun,
+    DemoStudy,
+    render_record,
+    write_demo_report,
+    write_render_report,
+)
 from jaxss.study._sweep import read_rows, sweep
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
     "CacheMismatch",
+    "DemoRival",
+    "DemoRun",
+    "DemoStudy",
+    "FIXED_PARAMS",
+    "SMOKE_PARAMS",
     "STALE",
     "TIMINGS",
     "count_stale",
@@ -109,5 +133,8 @@ __all__ = [
     "sweep",
     "uses_tau",
     "write_maps",
+    "render_record",
+    "write_demo_report",
+    "write_render_report",
     "write_report",
 ]

@@ -4,7 +4,9 @@ A config (TOML, see `experiments/configs/`) says what is fixed (`[fixed]`: resol
 samples, seeds, colour measure), what is under study (`[study]`: scenes and a list of methods, each with lists
 of parameter values to cross) and a `[smoke]` table of overrides that makes the whole study run in seconds.
 `expand` turns it into a list of flat dicts, one per run. Method parameter names and values are checked
-against each method's schema in `jaxss.sampling.METHODS`, the one place they are declared.
+against each method's schema in `jaxss.sampling.METHODS`, the one place they are declared; the `[fixed]` and
+`[smoke]` tables against schemas of the same `Param` entries here (`FIXED_PARAMS`, `SMOKE_PARAMS`), which reuse
+the methods' entries where a key is one of their parameters.
 """
 
 from __future__ import annotations
@@ -16,13 +18,45 @@ import tomllib
 from pathlib import Path
 
 from jaxss.io import InputError, provenance
-from jaxss.sampling import METHODS, ParamError, check_jittered_spp
+from jaxss.sampling import METHODS, Param, ParamError, check_jittered_spp
 from jaxss.sampling.sas import VARIANTS
 from jaxss.scene import BUILTIN_SCENES, scene_digest
 
 _TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
-_FIXED_KEYS = {"width", "height", "repeats", "ref_spp", "seeds", "measure"}
-_SMOKE_KEYS = _FIXED_KEYS | {"scenes", "tau", "spp", "footprint"}
+
+
+def _ssim_size(n: int) -> str | None:
+    """Whether an image side suits SSIM's 11 x 11 window: None, or the problem."""
+    return None if n >= 16 else f"must be at least 16 (SSIM uses an 11 x 11 window), got {n!r}"
+
+
+# What `[fixed]` may hold: every run's resolution, timing and reference, and the values crossed with the
+# methods (seeds) or filled in where a method does not sweep them (measure). Missing keys stay unset.
+FIXED_PARAMS = (
+    Param("width", int, None, "image width in pixels", check=_ssim_size),
+    Param("height", int, None, "image height in pixels", check=_ssim_size),
+    Param("repeats", int, None, "timed frames of each run after its warm-up", low=0),
+    Param(
+        "ref_spp",
+        int,
+        None,
+        "samples per pixel of the references (the jittered sampler's)",
+        low=1,
+        check=check_jittered_spp,
+    ),
+    Param("seeds", list, (0,), "seeds, crossed with every method that has a seed", each=METHODS["sas"].param("seed")),
+    METHODS["sas"].param("measure"),
+)
+# What `[smoke]` may hold: replacements of the fixed values, of the scenes, and of the methods' value lists
+# (each value is checked by the schema of each method of the study that sweeps the key, see `_validate`).
+SMOKE_PARAMS = FIXED_PARAMS + (
+    Param("scenes", list, None, "scenes that replace the study's", each=Param("scene", str, None, "a scene")),
+    Param("tau", list, None, "colour thresholds that replace each SAS method's"),
+    Param("spp", list, None, "samples per pixel that replace each uniform method's"),
+    Param("footprint", list, None, "footprint thresholds that replace each SAS method's"),
+)
+_FIXED_KEYS = tuple(p.name for p in FIXED_PARAMS)
+_FIXED_DEFAULT = {p.name: p.default for p in FIXED_PARAMS}
 # Seeds come from `fixed.seeds` (crossed with every method that has a seed), not from a method's own table.
 _NOT_SWEPT = {"seed"}
 
@@ -89,32 +123,14 @@ def _validate(cfg: dict, path: Path):
     for k in ("name", "fixed", "study"):
         if k not in cfg:
             raise err(k, "missing")
-    for k in cfg["fixed"]:
-        if k not in _FIXED_KEYS:
-            raise err(f"fixed.{k}", f"unknown key (known: {', '.join(sorted(_FIXED_KEYS))})")
-    for k in cfg.get("smoke", {}):
-        if k not in _SMOKE_KEYS:
-            raise err(f"smoke.{k}", f"unknown key (known: {', '.join(sorted(_SMOKE_KEYS))})")
-    for table in ("fixed", "smoke"):
-        t = cfg.get(table, {})
-        for k in ("width", "height", "repeats", "ref_spp"):
-            if k in t and (not isinstance(t[k], int) or isinstance(t[k], bool) or t[k] < (0 if k == "repeats" else 1)):
-                raise err(f"{table}.{k}", f"expected a positive integer, got {t[k]!r}")
-        if isinstance(t.get("ref_spp"), int) and check_jittered_spp(t["ref_spp"]):  # the references' sampler
-            raise err(f"{table}.ref_spp", check_jittered_spp(t["ref_spp"]))
-        for k in ("width", "height"):
-            if k in t and t[k] < 16:
-                raise err(f"{table}.{k}", f"must be at least 16 (SSIM uses an 11 x 11 window), got {t[k]!r}")
-        if "measure" in t:
-            try:
-                METHODS["sas"].param("measure").parse(t["measure"])
-            except ParamError as exc:
-                raise err(f"{table}.measure", exc.problem) from None
+    _check_table(err, "fixed", cfg["fixed"], FIXED_PARAMS)
+    _check_table(err, "smoke", cfg.get("smoke", {}), SMOKE_PARAMS)
     study = cfg["study"]
     scenes = study.get("scenes")
     if not isinstance(scenes, list) or not scenes:
         raise err("study.scenes", "expected a non-empty list of scene names")
-    check_scenes(scenes + cfg.get("smoke", {}).get("scenes", []), "study.scenes", f"{path}: ")
+    check_scenes(scenes, "study.scenes", f"{path}: ")
+    check_scenes(cfg.get("smoke", {}).get("scenes", []), "smoke.scenes", f"{path}: ")
     methods = study.get("methods")
     if not isinstance(methods, list) or not methods:
         raise err("study.methods", "expected a non-empty list of [[study.methods]] tables")
@@ -136,28 +152,29 @@ def _validate(cfg: dict, path: Path):
                     METHODS[name].param(k).parse(x)
                 except ParamError as exc:
                     raise err(f"study.methods[{i}].{k}", exc.problem) from None
-    # the values that replace or cross a method's axes are checked by the same schemas
-    for table in ("fixed", "smoke"):
-        seeds = cfg.get(table, {}).get("seeds")
-        if seeds is not None:
-            _check_list(err, f"{table}.seeds", seeds, METHODS["sas"].param("seed"))
+    # the values that replace a method's axes are checked by the schema of each method that sweeps them
     for key in ("tau", "spp", "footprint"):
         values = cfg.get("smoke", {}).get(key)
         if values is None:
             continue
         for m in methods:
             if key in m:
-                _check_list(err, f"smoke.{key}", values, METHODS[m["name"]].param(key))
+                each = Param(key, list, None, f"values of {m['name']}'s {key}", each=METHODS[m["name"]].param(key))
+                _check_table(err, "smoke", {key: values}, (each,))
 
 
-def _check_list(err, key: str, values, param):
-    if not isinstance(values, list) or not values:
-        raise err(key, f"expected a non-empty list of values, got {values!r}")
-    for x in values:
+def _check_table(err, table: str, values, schema: tuple[Param, ...]):
+    """Check a config table against its schema: every key known, every value one its entry parses."""
+    if not isinstance(values, dict):
+        raise err(table, f"expected a table, got {values!r}")
+    known = {p.name: p for p in schema}
+    for k, v in values.items():
+        if k not in known:
+            raise err(f"{table}.{k}", f"unknown key (known: {', '.join(sorted(known))})")
         try:
-            param.parse(x)
+            known[k].parse(v)
         except ParamError as exc:
-            raise err(key, exc.problem) from None
+            raise err(f"{table}.{k}", exc.problem) from None
 
 
 def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> list[dict]:
@@ -186,7 +203,7 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                 if smoke and k in axes and k in over:
                     axes[k] = over[k]
             keys = sorted(axes)
-            for seed in fixed.get("seeds", [0]):
+            for seed in fixed.get("seeds", _FIXED_DEFAULT["seeds"]):
                 for values in itertools.product(*(axes[k] for k in keys)):
                     run = {
                         "study": cfg["name"],
@@ -196,7 +213,7 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                     }
                     if m["name"] == "sas":
                         run.setdefault("variant", METHODS["sas"].param("variant").default)
-                        run.setdefault("measure", fixed.get("measure", "max_channel"))
+                        run.setdefault("measure", fixed.get("measure", _FIXED_DEFAULT["measure"]))
                         if "tau" in run and not uses_tau(run):
                             run["tau"] = None  # the threshold does nothing here: one run, not one per tau
                             run.pop("measure")

@@ -13,8 +13,8 @@ import numpy as np
 from jaxss import metrics
 from jaxss.io import atomic, checkpoint, provenance, samples_progress
 from jaxss.render import prepare, to_uint8
-from jaxss.sampling import get_method, reference, render_method
-from jaxss.sampling.sas import SampleCache, SASConfig
+from jaxss.sampling import reference, render_method
+from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
 from jaxss.study._config import run_hash
 from jaxss.study._maps import write_maps
@@ -88,7 +88,6 @@ def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
     """
     scene_state(run, out_dir, cache)
     prep, ref = cache["prep"], cache["ref"]
-    method = get_method(run["method"])
     params = run_params(run)
     res = render_method(prep, run["method"], repeats=run["repeats"], **params)
     checkpoint("run")
@@ -96,13 +95,13 @@ def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
         after_render()
     image, extra = res.image, {}
     if run["method"] == "sas":
-        p = method.parse(params)
-        seed = p["seed"] if p["jitter"] else 0  # without jitter the seed moves no sample: one cache serves all
-        key = ("samples", p["jitter"], seed, p["levels"])
+        setting = SASSetting.parse(params)
+        seed = setting.seed if setting.jitter else 0  # without jitter the seed moves no sample: one cache serves all
+        key = ("samples", setting.jitter, seed, setting.levels)
         if key not in cache:
-            cache[key] = SampleCache(prep, SASConfig(jitter=p["jitter"], seed=seed, levels=p["levels"]))
+            cache[key] = SampleCache(prep, SASConfig(jitter=setting.jitter, seed=seed, levels=setting.levels))
         samples = cache[key]
-        cached = samples.render(p["variant"], p["tau"], p["measure"], p["normal_angle_deg"], p["tests"], p["footprint"])
+        cached = samples.render(setting)
         image = cached.image
         same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
         if not same:  # the quality numbers would not be the real run's: never a silent mismatch

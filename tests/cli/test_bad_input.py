@@ -169,8 +169,17 @@ spp = [1, 4]
         ("width = 32", "width = 8", ["fixed.width", "at least 16"]),
         ('scenes = ["fence"]', 'scenes = ["fence", "attic"]', ["study.scenes", "attic"]),
         ('name = "grid"\nspp = [1, 4]', 'name = "sas"\ntau = [0.1, -0.5]', ["tau", "-0.5"]),
+        ("ref_spp = 4", 'ref_spp = 4\n[smoke]\nscenes = "fence"', ["smoke.scenes", "expected a non-empty list"]),
     ],
-    ids=["unknown key", "negative resolution", "wrong type", "too small", "unknown scene", "negative threshold"],
+    ids=[
+        "unknown key",
+        "negative resolution",
+        "wrong type",
+        "too small",
+        "unknown scene",
+        "negative threshold",
+        "smoke scenes not a list",
+    ],
 )
 def test_bad_study_configs_fail_with_one_line(old, new, fragments, tmp_path, capsys):
     cfg = tmp_path / "study.toml"

@@ -25,7 +25,7 @@ import numpy as np
 from jaxss.cli import main
 from jaxss.render import block_mesh, prepare
 from jaxss.sampling import render_method
-from jaxss.sampling.sas import SampleCache, SASConfig
+from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
 
 assert len(jax.devices()) == 2, jax.devices()
@@ -55,8 +55,8 @@ for scene, size, whats in json.loads(sys.argv[1]):
     for what in whats:
         if what == "sample cache":
             ca, cb = SampleCache(one, SASConfig()), SampleCache(two, SASConfig())
-            ra = ca.render("both", 0.05, "max_channel", 30.0, None)
-            rb = cb.render("both", 0.05, "max_channel", 30.0, None)
+            ra = ca.render(SASSetting("both", 0.05))
+            rb = cb.render(SASSetting("both", 0.05))
             flags = bool(np.array_equal(ra.flags, rb.flags))
             out[f"{sc.name} {what}"] = {**compare(ra, rb, [ca.status, cb.status], flags), "replicated_on": shards}
             continue

@@ -16,7 +16,7 @@ from jaxss.render import prepare
 from jaxss.render._surface import _uv_steps
 from jaxss.render._textures import texture, texture_filtered
 from jaxss.sampling import render_filtered, render_grid
-from jaxss.sampling.sas import TESTS, enabled_mask, flag_quadrants, pass1, render_sas
+from jaxss.sampling.sas import TESTS, SASSetting, enabled_mask, flag_quadrants, pass1, render_sas
 from jaxss.scene import Camera, Light, Material, Object, Scene, Texture, get_scene, plane
 from jaxss.trace import closest_hit, ray_directions
 
@@ -105,8 +105,8 @@ def test_footprint_flags_follow_the_numpy_rule_and_the_threshold_is_traced(check
     assert flag_quadrants._cache_size() <= size + 1  # one program for every threshold (none if compiled before)
     # the paper's variants do not hold the footprint test; the footprint variant adds it to both
     assert not enabled_mask("features")[TESTS.index("footprint")]
-    r = render_sas(checker, "footprint", repeats=0)
-    b = render_sas(checker, "both", repeats=0)
+    r = render_sas(checker, SASSetting("footprint"), repeats=0)
+    b = render_sas(checker, SASSetting("both"), repeats=0)
     assert r.method["footprint"] == 1.0 and "footprint" not in b.method
     assert r.extra["flagged_quadrants"] > b.extra["flagged_quadrants"]
 

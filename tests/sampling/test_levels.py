@@ -10,8 +10,8 @@ from oracle import closest_hit_f64
 from test_sas import two_objects
 
 from jaxss.render import prepare
-from jaxss.sampling import jittered_offsets, render_grid
-from jaxss.sampling.sas import SampleCache, SASConfig, budget_threshold, render_sas
+from jaxss.sampling import ParamError, jittered_offsets, render_grid
+from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting, budget_threshold, render_sas
 from jaxss.sampling.sas._levels import subcell_ray_positions
 from jaxss.sampling.sas._refine import _refine
 from jaxss.scene import get_scene
@@ -27,26 +27,26 @@ def fence():
 
 def test_both_levels_everywhere_is_the_64_spp_grid_and_no_subcell_the_16_spp_grid(fence):
     ones = np.ones((H, W, 4), bool)
-    full = render_sas(fence, levels=2, flags_override=ones, sub_override=True, repeats=0)
+    full = render_sas(fence, SASSetting(levels=2), flags_override=ones, sub_override=True, repeats=0)
     g64 = render_grid(fence, 64, repeats=0)
     np.testing.assert_allclose(full.linear, g64.linear, atol=1e-6)
     # every ray counted: the centre, 16 level-1 and 64 level-2 rays per pixel
     assert full.rays_per_pixel == 81.0 and full.rays["primary"] == (1 + 16) * W * H + g64.rays["primary"]
     assert np.all(full.density == 81) and full.extra["flagged_subcells"] == 16 * W * H
     np.testing.assert_array_equal(full.maps["level_density"], np.stack([np.full((H, W), n) for n in (1, 16, 64)]))
-    none2 = render_sas(fence, levels=2, flags_override=ones, sub_override=False, repeats=0)
+    none2 = render_sas(fence, SASSetting(levels=2), flags_override=ones, sub_override=False, repeats=0)
     np.testing.assert_allclose(none2.linear, render_grid(fence, 16, repeats=0).linear, atol=1e-6)
     assert none2.rays_per_pixel == 17.0
 
 
 def test_no_subcell_refined_is_level_1_bit_for_bit_and_thresholds_do_not_recompile(fence):
-    one = render_sas(fence, "features", levels=1, repeats=0)
-    two = render_sas(fence, "features", levels=2, sub_override=False, repeats=0)
+    one = render_sas(fence, SASSetting("features", levels=1), repeats=0)
+    two = render_sas(fence, SASSetting("features", levels=2), sub_override=False, repeats=0)
     assert np.array_equal(one.linear, two.linear) and np.array_equal(one.image, two.image)
     assert one.rays == two.rays and np.array_equal(one.density, two.density)
     programs = _refine._cache_size()
-    a = render_sas(fence, "features", levels=2, tau=0.05, repeats=0)
-    b = render_sas(fence, "features", levels=2, tau=0.2, repeats=0)
+    a = render_sas(fence, SASSetting("features", 0.05, levels=2), repeats=0)
+    b = render_sas(fence, SASSetting("features", 0.2, levels=2), repeats=0)
     assert _refine._cache_size() == programs  # thresholds are traced at level 2 too
     assert a.extra["flagged_subcells"] > b.extra["flagged_subcells"] > 0
     for r in (a, b):
@@ -56,13 +56,15 @@ def test_no_subcell_refined_is_level_1_bit_for_bit_and_thresholds_do_not_recompi
         assert r.rays["primary"] == W * H + 4 * r.extra["flagged_quadrants"] + 4 * r.extra["flagged_subcells"]
     # the sample cache's level-2 image of a threshold is the real run's, bit for bit
     cache = SampleCache(fence, SASConfig(levels=2))
-    c = cache.render("features", 0.05)
+    c = cache.render(SASSetting("features", 0.05, levels=2))
     assert np.array_equal(c.linear, a.linear) and np.array_equal(c.density, a.density)
-    assert c.rays_per_pixel == a.rays_per_pixel
+    assert c.rays_per_pixel == a.rays_per_pixel and c.method == a.method
+    with pytest.raises(ParamError, match="levels: 1 differs from the sample cache's config.levels = 2"):
+        cache.render(SASSetting("features", 0.05))  # a setting whose samples the cache does not hold
     # the ray budget counts both levels' rays without tracing a candidate threshold's
-    rb = budget_threshold(fence, a.rays_per_pixel, "features", levels=2)
+    rb = budget_threshold(fence, a.rays_per_pixel, SASSetting("features", levels=2))
     assert rb.reachable and rb.rays_per_pixel <= a.rays_per_pixel
-    real = render_sas(fence, "features", tau=rb.tau, levels=2, repeats=0)
+    real = render_sas(fence, SASSetting("features", rb.tau, levels=2), repeats=0)
     assert real.rays_per_pixel == pytest.approx(rb.rays_per_pixel)
 
 
@@ -89,7 +91,7 @@ def test_level_2_geometry_flags_follow_the_numpy_rule_on_two_objects():
     scene = two_objects()
     w, h = 40, 30
     prep = prepare(scene, w, h)
-    r = render_sas(prep, "geometry", levels=2, repeats=0)
+    r = render_sas(prep, SASSetting("geometry", levels=2), repeats=0)
     flags, sub = r.maps["flags"], r.maps["subcells"]
     assert flags.any() and 0 < sub.sum() < 4 * flags.sum()
     # ObjectIDs at the 16 level-1 positions of every pixel, from the float64 brute-force oracle

@@ -9,7 +9,7 @@ import pytest
 
 from jaxss.render import RenderResult, prepare
 from jaxss.sampling import METHODS, Param, ParamError, get_method, render_method
-from jaxss.sampling.sas import COLOR_MEASURES, TESTS, VARIANTS, SampleCache
+from jaxss.sampling.sas import COLOR_MEASURES, TESTS, VARIANTS, SampleCache, SASSetting
 from jaxss.scene import get_scene
 
 
@@ -86,6 +86,14 @@ def test_a_check_and_a_nullable_parameter():
     assert q.parse(None) is None and q.parse(2) == 2.0 and isinstance(q.parse(2), float)
 
 
+def test_a_list_parameter_parses_each_value_by_its_entry():
+    seeds = Param("seeds", list, (0,), "seeds", each=Param("seed", int, 0, "a seed", low=0))
+    assert seeds.parse((1, 2)) == [1, 2] and seeds.record()["each"]["name"] == "seed"
+    for bad, needle in (([], "expected a non-empty list"), ("1", "expected a non-empty list"), ([1, -1], ">= 0")):
+        with pytest.raises(ParamError, match=f"seeds: .*{needle}"):
+            seeds.parse(bad)
+
+
 def test_every_method_and_the_sample_cache_return_one_result_type(fence16):
     results = {
         "grid": render_method(fence16, "grid", spp=4, repeats=1),
@@ -93,7 +101,7 @@ def test_every_method_and_the_sample_cache_return_one_result_type(fence16):
         "sas": render_method(fence16, "sas", variant="both", tau=0.1, repeats=1),
     }
     cache = SampleCache(fence16)
-    results["cache"] = cache.render("both", 0.1)
+    results["cache"] = cache.render(SASSetting("both", 0.1))
     for key, r in results.items():
         assert type(r) is RenderResult, key
         assert r.image.shape == (16, 16, 3) and r.linear.shape == (16, 16, 3) and r.density.shape == (16, 16)
@@ -124,6 +132,6 @@ def test_a_parameter_that_contradicts_the_static_config_is_an_error(fence16):
     from jaxss.sampling.sas import SASConfig, render_sas
 
     with pytest.raises(ParamError, match="seed: 3 contradicts config.seed = 7"):
-        render_sas(fence16, seed=3, config=SASConfig(jitter=True, seed=7), repeats=0)
+        render_sas(fence16, SASSetting(jitter=True, seed=3), config=SASConfig(jitter=True, seed=7), repeats=0)
     with pytest.raises(ParamError, match="measure: 'luminance' contradicts config.measure = 'delta_e2000'"):
-        render_sas(fence16, measure="luminance", config=SASConfig(measure="delta_e2000"), repeats=0)
+        render_sas(fence16, SASSetting(measure="luminance"), config=SASConfig(measure="delta_e2000"), repeats=0)

@@ -3,18 +3,22 @@ compaction overflow, determinism and no retracing across thresholds."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from jaxss import scene as primitives
 from jaxss.render import prepare
-from jaxss.sampling import hash_uniform, hash_uniform_device, render_grid, render_jittered
+from jaxss.sampling import ParamError, hash_uniform, hash_uniform_device, render_grid, render_jittered
 from jaxss.sampling.sas import (
     COLOR_MEASURES,
+    SAS_PARAMS,
     TESTS,
     SampleCache,
     SASConfig,
+    SASSetting,
     compact,
     enabled_mask,
     flag_quadrants,
@@ -85,7 +89,7 @@ def test_geometry_test_flags_exactly_the_quadrants_at_the_objectid_boundary():
 
 
 def test_rays_counted_equal_the_flagged_quadrants_and_the_rays_traced(shadows_prep):
-    r = render_sas(shadows_prep, "features", repeats=0)
+    r = render_sas(shadows_prep, SASSetting("features"), repeats=0)
     flags = r.maps["flags"]
     n = int(flags.sum())
     assert 0 < n < flags.size
@@ -111,8 +115,8 @@ def test_rays_counted_equal_the_flagged_quadrants_and_the_rays_traced(shadows_pr
 def test_refinement_in_chunks_of_one_block_gives_the_same_frame(shadows_prep):
     """The loop over chunks of blocks (and so blocks that straddle tiles) changes the work's layout, not the image."""
     small = SASConfig(refine_blocks=1)
-    a = render_sas(shadows_prep, "both", config=small, repeats=0)
-    b = render_sas(shadows_prep, "both", repeats=0)
+    a = render_sas(shadows_prep, SASSetting("both"), config=small, repeats=0)
+    b = render_sas(shadows_prep, SASSetting("both"), repeats=0)
     assert a.extra["refine_iterations"] > b.extra["refine_iterations"] >= 1
     assert a.extra["refine_iterations"] == -(-a.extra["flagged_quadrants"] // 16)
     assert b.extra["refine_lanes"] >= 4 * b.extra["flagged_quadrants"]
@@ -122,19 +126,19 @@ def test_refinement_in_chunks_of_one_block_gives_the_same_frame(shadows_prep):
 
 
 def test_same_seed_same_image_and_jitter_matches_the_jittered_sampler(shadows_prep):
-    cfg = SASConfig(jitter=True, seed=7)
-    a = render_sas(shadows_prep, "both", config=cfg, repeats=0)
-    b = render_sas(shadows_prep, "both", config=cfg, repeats=0)
+    jit7 = SASSetting("both", jitter=True, seed=7)
+    a = render_sas(shadows_prep, jit7, repeats=0)
+    b = render_sas(shadows_prep, jit7, repeats=0)
     assert np.array_equal(a.image, b.image)
     from jaxss.sampling.sas._refine import _refine
 
     programs = _refine._cache_size()
-    c = render_sas(shadows_prep, "both", config=SASConfig(jitter=True, seed=8), repeats=0)
+    c = render_sas(shadows_prep, SASSetting("both", jitter=True, seed=8), repeats=0)
     assert not np.array_equal(a.image, c.image)
     assert _refine._cache_size() == programs  # the seed is traced: another seed compiles nothing
-    _assert_cached_blend_equals(SampleCache(shadows_prep, cfg).render("both"), a)  # jittered samples cache too
+    _assert_cached_blend_equals(SampleCache(shadows_prep, jit7.config()).render(jit7), a)  # jittered samples cache too
     # All quadrants flagged with jitter = the 16-spp jittered sampler with the same seed, sample for sample.
-    full = render_sas(shadows_prep, config=cfg, flags_override=np.ones((H, W, 4), bool), repeats=0)
+    full = render_sas(shadows_prep, jit7, flags_override=np.ones((H, W, 4), bool), repeats=0)
     jit16 = render_jittered(shadows_prep, spp=16, seed=7, repeats=0)
     np.testing.assert_allclose(full.linear, jit16.linear, atol=1e-6)
     px = np.arange(1000, dtype=np.uint32)
@@ -152,45 +156,75 @@ def _assert_cached_blend_equals(cached, real):
 
 def test_thresholds_and_variants_do_not_retrace_and_cached_sweeps_equal_real_runs(shadows_prep):
     cache = SampleCache(shadows_prep)  # pass 1 and all sixteen samples, traced once
-    _assert_cached_blend_equals(cache.render("both", 0.1), render_sas(shadows_prep, "both", tau=0.1, repeats=0))
+    _assert_cached_blend_equals(
+        cache.render(SASSetting("both", 0.1)), render_sas(shadows_prep, SASSetting("both", 0.1), repeats=0)
+    )
     size = flag_quadrants._cache_size()
     for tau in (0.05, 0.3):
         for variant in ("geometry", "color", "features"):
-            real = render_sas(shadows_prep, variant, tau=tau, repeats=0)
+            real = render_sas(shadows_prep, SASSetting(variant, tau), repeats=0)
             # the sweep's cheap image of this setting is the real adaptive run's image, bit for bit
-            _assert_cached_blend_equals(cache.render(variant, tau), real)
+            _assert_cached_blend_equals(cache.render(SASSetting(variant, tau)), real)
     assert flag_quadrants._cache_size() == size
     # a larger tau never flags more quadrants (the colour test is monotone in tau)
-    counts = [render_sas(shadows_prep, "color", tau=t, repeats=0).extra["flagged_quadrants"] for t in (0.02, 0.1, 0.4)]
+    counts = [
+        render_sas(shadows_prep, SASSetting("color", t), repeats=0).extra["flagged_quadrants"] for t in (0.02, 0.1, 0.4)
+    ]
     assert counts[0] >= counts[1] >= counts[2]
 
 
 def test_bad_parameters_are_clear_errors(shadows_prep):
-    with pytest.raises(ValueError, match="variant"):
-        render_sas(shadows_prep, "nope", repeats=0)
-    with pytest.raises(ValueError, match="tau"):
-        render_sas(shadows_prep, "both", tau=-0.1, repeats=0)
+    with pytest.raises(ParamError, match="variant"):
+        SASSetting("nope")
+    with pytest.raises(ParamError, match="tau"):
+        SASSetting("both", tau=-0.1)
+    with pytest.raises(ParamError, match="colour"):
+        SASSetting.parse({"colour": 0.1})  # an unknown name, not swallowed
     with pytest.raises(ValueError, match="measure"):
         SASConfig(measure="hsv")
+
+
+def test_a_setting_is_one_parsed_record_of_the_schema():
+    s = SASSetting.parse({"variant": "features", "measure": "luminance", "tests": ["color", "footprint"], "seed": 3})
+    assert [f.name for f in dataclasses.fields(SASSetting)] == [p.name for p in SAS_PARAMS]
+    assert s == SASSetting("features", None, "luminance", tests=("color", "footprint"), seed=3)
+    assert s.tau == COLOR_MEASURES["luminance"].default_tau and isinstance(SASSetting(tau=1).tau, float)
+    assert list(s.enabled) == [t in ("color", "footprint") for t in TESTS]
+    assert s.normal_cos == pytest.approx(np.cos(np.radians(30.0)))
+    assert s.config() == SASConfig(measure="luminance", seed=3)
+    assert s.config(SASConfig(refine_blocks=2)) == SASConfig(measure="luminance", seed=3, refine_blocks=2)
+    assert s.method_record() == {
+        "name": "sas",
+        "variant": "features",
+        "tau": s.tau,
+        "measure": "luminance",
+        "normal_angle_deg": 30.0,
+        "tests": ["color", "footprint"],
+        "jitter": False,
+        "seed": 3,
+        "levels": 1,
+        "footprint": 1.0,
+    }
+    assert "footprint" not in SASSetting("features").method_record()
 
 
 def test_budget_mode_finds_the_smallest_threshold_within_the_budget(shadows_prep):
     from jaxss.sampling.sas import budget_threshold
 
-    top = budget_threshold(shadows_prep, 17.0, variant="both")  # everything fits: tau = 0
+    top = budget_threshold(shadows_prep, 17.0, SASSetting("both"))  # everything fits: tau = 0
     assert top.tau == 0.0 and top.reachable
     target = 0.5 * (top.floor + top.rays_per_pixel)
     assert top.floor < target < top.rays_per_pixel
-    b = budget_threshold(shadows_prep, target, variant="both")
+    b = budget_threshold(shadows_prep, target, SASSetting("both"))
     assert b.reachable and b.rays_per_pixel <= target and b.tau > 0
     # the real adaptive run at that threshold traces what the budget counted
-    r = render_sas(shadows_prep, "both", tau=b.tau, repeats=0)
+    r = render_sas(shadows_prep, SASSetting("both", b.tau), repeats=0)
     assert r.rays_per_pixel == pytest.approx(b.rays_per_pixel)
     # and a slightly smaller threshold would exceed the budget
-    r_lo = render_sas(shadows_prep, "both", tau=b.tau * 0.98, repeats=0)
+    r_lo = render_sas(shadows_prep, SASSetting("both", b.tau * 0.98), repeats=0)
     assert r_lo.rays_per_pixel > target
     # below the floor set by the geometry test, the budget is unreachable and says so
-    low = budget_threshold(shadows_prep, 0.5 * (1.0 + top.floor), variant="both")
+    low = budget_threshold(shadows_prep, 0.5 * (1.0 + top.floor), SASSetting("both"))
     assert not low.reachable and low.floor == top.floor
     with pytest.raises(ValueError, match="rays_per_pixel"):
         budget_threshold(shadows_prep, 0.5)
@@ -235,13 +269,13 @@ def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
 
     floor, top = timer(1.0), timer(0.0)
     budget = 0.5 * (floor + top)
-    b = budget_threshold_time(shadows_prep, budget, "both", timer=timer)
+    b = budget_threshold_time(shadows_prep, budget, SASSetting("both"), timer=timer)
     check_time_search(b, budget, blocks)
     assert b.reachable and b.seconds <= budget and b.seconds == timer(b.tau)
     assert 0.0 < b.tau < 1.0  # the budget binds: neither extreme is the answer
     assert timer(b.tau * 0.98) > budget  # a slightly smaller threshold runs over
     assert all(r.seconds == 0.01 + 0.001 * r.blocks for r in b.runs)  # every reported time came from the timer
-    low = budget_threshold_time(shadows_prep, 0.5 * floor, "both", timer=timer)
+    low = budget_threshold_time(shadows_prep, 0.5 * floor, SASSetting("both"), timer=timer)
     assert not low.reachable
     check_time_search(low, 0.5 * floor, blocks)
     with pytest.raises(ValueError, match="seconds_per_frame"):
@@ -262,11 +296,11 @@ def test_time_budget_with_real_runs():
     prep = prepare(get_scene("shadows"), 64, 48)  # the size of tests/render/test_render.py
     blocks = block_counter(prep)
     # 1 s is ten times a frame's cost at any threshold: tau = 0 fits, is measured and chosen
-    loose = budget_threshold_time(prep, 1.0, "both", repeats=5)
+    loose = budget_threshold_time(prep, 1.0, SASSetting("both"), repeats=5)
     check_time_search(loose, 1.0, blocks)
     assert loose.reachable and loose.tau == 0.0 and len(loose.runs) == 3 and loose.runs[-1].tau == 0.0
     assert loose.runs[0].blocks < loose.runs[-1].blocks  # the floor flags fewer blocks than tau = 0
     # 0.1 ms is far below any frame: unreachable after the one run at the floor
-    tight = budget_threshold_time(prep, 1e-4, "both", repeats=1)
+    tight = budget_threshold_time(prep, 1e-4, SASSetting("both"), repeats=1)
     check_time_search(tight, 1e-4, blocks)
     assert not tight.reachable and len(tight.runs) == 1

@@ -2,9 +2,10 @@
 
 pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`; beyond the paper the
 footprint test) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
-and a second refinement) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the
-registry's method. Beside them: the budget modes (`budget_threshold`, `budget_threshold_time`) and the sample
-cache for cheap threshold sweeps (`SampleCache`). Knows scenes only through `jaxss.render.Prepared`.
+and a second refinement) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the method. Each takes
+one `SASSetting`, the parsed record of the parameters in `SAS_PARAMS`. Beside them: the budget modes
+(`budget_threshold`, `budget_threshold_time`) and the sample cache for cheap threshold sweeps (`SampleCache`).
+Knows scenes only through `jaxss.render.Prepared`.
 """
 
 from jaxss.sampling.sas._blend import blend, blend_quadrants
@@ -24,7 +25,7 @@ from jaxss.sampling.sas._config import (
     SASConfig,
     enabled_mask,
 )
-from jaxss.sampling.sas._frame import SAS_PARAMS, SASFrame, method_record, render_sas, sas_frame, sas_frames
+from jaxss.sampling.sas._frame import SASFrame, render_sas, sas_frame, sas_frames
 from jaxss.sampling.sas._measures import (
     COLOR_MEASURES,
     LUMINANCE_FLOOR,
@@ -39,6 +40,7 @@ from jaxss.sampling.sas._measures import (
 from jaxss.sampling.sas._pass1 import Pass1, pass1
 from jaxss.sampling.sas._quadrants import differ, flag_quadrants, subcell_flags
 from jaxss.sampling.sas._refine import Refined, quadrant_ray_positions, refine, refine_chunk
+from jaxss.sampling.sas._setting import SAS_PARAMS, SASSetting
 
 __all__ = [
     "REFINE_BLOCKS",
@@ -60,6 +62,7 @@ __all__ = [
     "Refined",
     "SASConfig",
     "SASFrame",
+    "SASSetting",
     "SampleCache",
     "TimeBudget",
     "TimeRun",
@@ -78,7 +81,6 @@ __all__ = [
     "luminance",
     "luminance_contrast",
     "max_channel",
-    "method_record",
     "pass1",
     "quadrant_ray_positions",
     "refine",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -9,20 +10,14 @@ import numpy as np
 
 from jaxss.io import Progress
 from jaxss.render import Prepared
-from jaxss.sampling._params import parse_params
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import (
-    DEFAULT_FOOTPRINT,
-    DEFAULT_NORMAL_ANGLE_DEG,
-    QUADS_PER_BLOCK,
-    SASConfig,
-    enabled_mask,
-)
-from jaxss.sampling.sas._frame import SAS_PARAMS, render_sas
+from jaxss.sampling.sas._config import QUADS_PER_BLOCK
+from jaxss.sampling.sas._frame import render_sas
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants, subcell_flags
 from jaxss.sampling.sas._refine import level1_samples
+from jaxss.sampling.sas._setting import SASSetting
 
 
 class RayBudget(NamedTuple):
@@ -71,21 +66,16 @@ class TimeBudget(NamedTuple):
     status: int = 0
 
 
-def _counter(prep, variant: str, measure: str, normal_angle_deg: float, levels: int, footprint: float, jitter, seed):
+def _counter(prep, setting: SASSetting):
     """Pass 1 once (and at level 2 the level-1 rays of every quadrant, once, with their records).
 
     Returns (tau -> (flagged quadrants, flagged sub-cells, refinement blocks of 16 items), the status bits of
-    the rays traced for it): the quadrant and sub-cell tests only, no candidate threshold traces a ray.
+    the rays traced for it): the quadrant and sub-cell tests only, no candidate threshold traces a ray. The
+    setting's own tau plays no part.
     """
-    parse_params(
-        "sas",
-        SAS_PARAMS,
-        dict(variant=variant, measure=measure, normal_angle_deg=normal_angle_deg, levels=levels, footprint=footprint),
-    )
-    fp = jnp.float32(footprint)
-    enabled = jnp.asarray(enabled_mask(variant))
-    ncos = jnp.float32(np.cos(np.radians(normal_angle_deg)))
-    config = SASConfig(measure=measure, levels=levels, jitter=jitter, seed=seed)  # level 2: they move the samples
+    _, ncos, enabled, fp = setting.thresholds
+    measure, levels = setting.measure, setting.levels
+    config = setting.config()  # level 2: jitter and seed move the level-1 samples the cell tests compare
     p1 = pass1(prep, config)
     status = int(p1.status)
     if levels == 2:
@@ -113,15 +103,9 @@ def _counter(prep, variant: str, measure: str, normal_angle_deg: float, levels: 
 def budget_threshold(
     prep: Prepared,
     rays_per_pixel: float,
-    variant: str = "both",
-    measure: str = "max_channel",
-    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    setting: SASSetting = SASSetting(),
     tau_max: float | None = None,
     iterations: int = 40,
-    levels: int = 1,
-    footprint: float = DEFAULT_FOOTPRINT,
-    jitter: bool = False,
-    seed: int = 0,
 ) -> RayBudget:
     """The smallest threshold tau whose SAS frame stays within `rays_per_pixel` camera rays per pixel.
 
@@ -133,12 +117,10 @@ def budget_threshold(
     Args:
         prep: the prepared scene.
         rays_per_pixel: the budget of camera rays per pixel (>= 1).
-        variant, measure, normal_angle_deg: the SAS setting (see `SAS_PARAMS`).
+        setting: the SAS setting whose threshold is searched (its own tau plays no part; at level 2 its jitter
+            and seed move the level-1 samples the cell tests compare).
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         iterations: bisection steps.
-        levels: the adaptive levels (1 or 2).
-        footprint: the footprint test's threshold (where the variant has that test).
-        jitter, seed: the refinement's jitter (at level 2 the level-1 samples the cell tests compare).
 
     Returns:
         `RayBudget`.
@@ -148,14 +130,14 @@ def budget_threshold(
     """
     if not rays_per_pixel >= 1.0:
         raise ValueError(f"rays_per_pixel: the budget must be at least 1 (the centre rays), got {rays_per_pixel!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint, jitter, seed)
+    count, status = _counter(prep, setting)
     n_pix = prep.width * prep.height
 
     def rpp(tau):
         n1, n2, _ = count(tau)
         return 1.0 + 4.0 * (n1 + n2) / n_pix
 
-    hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
+    hi = tau_max if tau_max is not None else COLOR_MEASURES[setting.measure].tau_max
     floor = rpp(hi)
     if floor > rays_per_pixel:
         return RayBudget(hi, floor, False, floor, status)
@@ -175,17 +157,11 @@ def budget_threshold(
 def budget_threshold_time(
     prep: Prepared,
     seconds_per_frame: float,
-    variant: str = "both",
-    measure: str = "max_channel",
-    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
+    setting: SASSetting = SASSetting(),
     repeats: int = 3,
     rounds: int = 4,
     tau_max: float | None = None,
     timer=None,
-    levels: int = 1,
-    footprint: float = DEFAULT_FOOTPRINT,
-    jitter: bool = False,
-    seed: int = 0,
     progress: bool = False,
 ) -> TimeBudget:
     """The smallest threshold tau whose SAS frame time stays within `seconds_per_frame`.
@@ -200,14 +176,12 @@ def budget_threshold_time(
     Args:
         prep: the prepared scene.
         seconds_per_frame: the budget (> 0).
-        variant, measure, normal_angle_deg: the SAS setting (see `SAS_PARAMS`).
+        setting: the SAS setting whose threshold is searched (its own tau plays no part); each real run is
+            this setting at a candidate tau.
         repeats: timed frames of each real run (median).
         rounds: at most this many fitted guesses after the first two runs.
         tau_max: the upper end of the search (default: the measure's `tau_max`).
         timer: `timer(tau) -> seconds` replaces the real run (for tests).
-        levels: the adaptive levels (1 or 2).
-        footprint: the footprint test's threshold (where the variant has that test).
-        jitter, seed: the refinement's jitter.
         progress: show each real run on stderr (`jaxss.io.Progress`).
 
     Returns:
@@ -222,7 +196,7 @@ def budget_threshold_time(
         raise ValueError(f"repeats: the search needs timed frames (at least 1), got {repeats!r}")
     if rounds < 1:
         raise ValueError(f"rounds: at least one search round is needed, got {rounds!r}")
-    count, status = _counter(prep, variant, measure, normal_angle_deg, levels, footprint, jitter, seed)
+    count, status = _counter(prep, setting)
 
     def blocks(tau):
         return count(tau)[2]
@@ -230,18 +204,7 @@ def budget_threshold_time(
     if timer is None:
 
         def timer(tau):
-            return render_sas(
-                prep,
-                variant,
-                tau=tau,
-                measure=measure,
-                normal_angle_deg=normal_angle_deg,
-                levels=levels,
-                footprint=footprint,
-                jitter=jitter,
-                seed=seed,
-                repeats=repeats,
-            ).run_seconds
+            return render_sas(prep, dataclasses.replace(setting, tau=tau), repeats).run_seconds
 
     bar = Progress(f"time budget {seconds_per_frame:g} s", total=2 + rounds, unit="run", enabled=progress)
 
@@ -251,7 +214,7 @@ def budget_threshold_time(
         bar.step(note=f"tau {tau:.4g}: {seconds:.4f} s per frame")
         return seconds
 
-    hi = tau_max if tau_max is not None else COLOR_MEASURES[measure].tau_max
+    hi = tau_max if tau_max is not None else COLOR_MEASURES[setting.measure].tau_max
     runs = [TimeRun(hi, blocks(hi), run(hi))]
     if runs[0].seconds > seconds_per_frame:
         bar.close()

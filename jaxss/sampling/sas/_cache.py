@@ -24,16 +24,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxss.render import Prepared, RenderResult
-from jaxss.sampling._params import parse_params
+from jaxss.sampling._params import ParamError
 from jaxss.sampling.sas._blend import blend_quadrants
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT, DEFAULT_NORMAL_ANGLE_DEG, SASConfig, enabled_mask
-from jaxss.sampling.sas._frame import SAS_PARAMS, method_record
+from jaxss.sampling.sas._config import SASConfig
 from jaxss.sampling.sas._levels import subcell_counts
-from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants, subcell_flags
 from jaxss.sampling.sas._refine import all_samples, refine
+from jaxss.sampling.sas._setting import SASSetting
 
 
 @jax.jit
@@ -47,7 +46,7 @@ class SampleCache:
 
     Attributes:
         prep: the prepared scene.
-        config: static SAS settings (jitter, seed and levels fix the samples; its measure is the default one).
+        config: static SAS settings (jitter, seed and levels fix the samples; a setting brings its own measure).
         p1: the pass-1 record.
         levels: the adaptive levels of its images (``config.levels``).
         quads, rgb: every quadrant's id [K, 16] and (level 1 only) mean colour [K, 16, 3].
@@ -83,86 +82,52 @@ class SampleCache:
             raise RuntimeError(f"the sample cache holds {n} of {4 * h * w} quadrants")
         self.build_seconds = time.perf_counter() - t
 
-    def flags(
-        self,
-        variant: str = "both",
-        tau: float | None = None,
-        measure: str | None = None,
-        normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
-        tests: tuple[str, ...] | None = None,
-        footprint: float = DEFAULT_FOOTPRINT,
-    ):
+    def check(self, setting: SASSetting) -> None:
+        """Check that `setting`'s samples are the cache's: its jitter and levels, and with jitter its seed.
+
+        Args:
+            setting: an SAS setting (its tests, thresholds and measure may be any).
+
+        Raises:
+            ParamError: the setting's jitter, levels or (jittered) seed differs from the cache's config.
+        """
+        cfg = self.config
+        for k in ("jitter", "levels") + (("seed",) if setting.jitter else ()):
+            v, c = getattr(setting, k), getattr(cfg, k)
+            if v != c:
+                raise ParamError(k, f"{v!r} differs from the sample cache's config.{k} = {c!r} (its samples)")
+
+    def flags(self, setting: SASSetting = SASSetting()):
         """The flagged quadrants [H, W, 4] of one setting (the same jitted test as the real run).
 
         Args:
-            variant, tau, measure, normal_angle_deg, tests, footprint: as for `render_sas` (`measure` None: the
-                cache's).
+            setting: the SAS setting (its samples the cache's, see `check`).
 
         Returns:
             bool [H, W, 4] (device array).
 
         Raises:
-            ParamError: a bad parameter.
+            ParamError: the setting's samples are not the cache's.
         """
-        return self._flags(self._params(variant, tau, measure, normal_angle_deg, tests, footprint))
+        self.check(setting)
+        return flag_quadrants(self.p1, *setting.thresholds, measure=setting.measure)[0]
 
-    def _flags(self, p: dict):
-        flags, _ = flag_quadrants(
-            self.p1,
-            jnp.float32(p["tau"]),
-            jnp.float32(np.cos(np.radians(p["normal_angle_deg"]))),
-            jnp.asarray(p["enabled"]),
-            jnp.float32(p["footprint"]),
-            measure=p["measure"],
-        )
-        return flags
-
-    def _params(self, variant, tau, measure, normal_angle_deg, tests, footprint) -> dict:
-        given = dict(variant=variant, tau=tau, measure=measure or self.config.measure)
-        given.update(normal_angle_deg=normal_angle_deg, tests=tests, footprint=footprint)
-        p = parse_params("sas", SAS_PARAMS, given)
-        if p["tau"] is None:
-            p["tau"] = COLOR_MEASURES[p["measure"]].default_tau
-        p["enabled"] = enabled_mask(p["variant"], p["tests"])
-        return p
-
-    def render(
-        self,
-        variant: str = "both",
-        tau: float | None = None,
-        measure: str | None = None,
-        normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
-        tests: tuple[str, ...] | None = None,
-        footprint: float = DEFAULT_FOOTPRINT,
-    ) -> RenderResult:
+    def render(self, setting: SASSetting = SASSetting()) -> RenderResult:
         """The image a real SAS run of this setting gives, blended from the cache (no time: not a real run).
 
         Args:
-            variant, tau, measure, normal_angle_deg, tests, footprint: as for `render_sas`.
+            setting: the SAS setting (its samples the cache's, see `check`).
 
         Returns:
-            `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``.
-        """
-        p = self._params(variant, tau, measure, normal_angle_deg, tests, footprint)
-        res = self.blend(self._flags(p), self._thresholds(p), p["measure"])
-        cfg = self.config
-        res.method = method_record(
-            p["variant"],
-            p["tau"],
-            p["measure"],
-            p["normal_angle_deg"],
-            p["enabled"],
-            cfg.jitter,
-            cfg.seed,
-            cfg.levels,
-            p["footprint"],
-        )
-        return res
+            `RenderResult` with ``compile_seconds`` and ``run_seconds`` None, camera rays only in ``rays``; its
+            ``method`` is `SASSetting.method_record`, as a real run's.
 
-    @staticmethod
-    def _thresholds(p: dict):
-        ncos = np.cos(np.radians(p["normal_angle_deg"]))
-        return jnp.float32(p["tau"]), jnp.float32(ncos), jnp.asarray(p["enabled"]), jnp.float32(p["footprint"])
+        Raises:
+            ParamError: the setting's samples are not the cache's.
+        """
+        res = self.blend(self.flags(setting), setting.thresholds, setting.measure)
+        res.method = setting.method_record()
+        return res
 
     def _sub_flags(self, flags, thresholds, measure):
         q = self.quads.reshape(-1)

@@ -20,8 +20,8 @@ Stages, each one jitted program with fixed shapes:
 
 Only the refinement traces extra rays, and its cost follows the number of blocks, i.e. of flagged quadrants.
 Each stage has its own module in this package; this one runs them as one frame (`sas_frame`) and as the
-registry's method (`render_sas`, with its parameter schema `SAS_PARAMS`). The package knows scenes only through
-`jaxss.render.Prepared`, and nothing of metrics.
+method (`render_sas`), each for one `SASSetting` (`jaxss.sampling.sas._setting`, with the parameter schema
+`SAS_PARAMS`). The package knows scenes only through `jaxss.render.Prepared`, and nothing of metrics.
 """
 
 from __future__ import annotations
@@ -34,61 +34,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
-from jaxss.sampling._params import Param, ParamError, parse_params
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
-from jaxss.sampling.sas._config import (
-    DEFAULT_FOOTPRINT,
-    DEFAULT_NORMAL_ANGLE_DEG,
-    LEVELS,
-    TESTS,
-    VARIANTS,
-    SASConfig,
-    enabled_mask,
-)
-from jaxss.sampling.sas._measures import COLOR_MEASURES
+from jaxss.sampling.sas._config import SASConfig
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
 from jaxss.sampling.sas._refine import refine
-
-SAS_PARAMS = (
-    Param("variant", str, "both", "which quadrant tests run (see VARIANTS)", choices=tuple(VARIANTS)),
-    Param("tau", float, None, "colour threshold of the measure (None: the measure's default)", low=0.0, nullable=True),
-    Param("measure", str, "max_channel", "colour measure of the colour test", choices=tuple(COLOR_MEASURES)),
-    Param(
-        "normal_angle_deg",
-        float,
-        DEFAULT_NORMAL_ANGLE_DEG,
-        "normal test: angle between neighbours, degrees",
-        low=0.0,
-        high=180.0,
-    ),
-    Param(
-        "tests",
-        tuple,
-        None,
-        "tests that replace the variant's (names from TESTS; None: the variant's)",
-        choices=TESTS,
-        nullable=True,
-    ),
-    Param(
-        "footprint",
-        float,
-        DEFAULT_FOOTPRINT,
-        "footprint test: flag a texture step between neighbours of more than this many checker squares or texels",
-        low=0.0,
-    ),
-    Param("jitter", bool, False, "jitter the extra rays inside their cells (1/4 pixel; 1/8 at level 2)"),
-    Param("seed", int, 0, "jitter seed (the 16-spp jittered sampler's keys; at level 2 the 64-spp one's)"),
-    Param(
-        "levels",
-        int,
-        1,
-        "adaptive levels: 1 = the paper; 2 = the four samples of a refined quadrant are tested against each other "
-        "and each failing 1/4-pixel cell gets four more rays (the 8 x 8 grid)",
-        choices=LEVELS,
-    ),
-)
+from jaxss.sampling.sas._setting import SASSetting
 
 
 class SASFrame(NamedTuple):
@@ -112,13 +64,10 @@ class SASFrame(NamedTuple):
 
 def sas_frame(
     prep: Prepared,
-    tau,
-    normal_cos,
-    enabled,
-    config: SASConfig,
+    setting: SASSetting,
+    config: SASConfig | None = None,
     flags_override=None,
     sub_override=None,
-    footprint=DEFAULT_FOOTPRINT,
 ) -> SASFrame:
     """One SAS frame, stage by stage, with per-stage wall times (each stage waits for its result).
 
@@ -127,17 +76,18 @@ def sas_frame(
 
     Args:
         prep: the prepared scene.
-        tau: the colour threshold.
-        normal_cos: the cosine of the normal-angle threshold.
-        enabled: bool [8] over `TESTS`.
-        config: static SAS settings.
+        setting: the SAS setting (its thresholds are traced inputs, its measure, jitter, seed and levels static).
+        config: static settings beyond the setting (see `SASSetting.config`; None: the defaults).
         flags_override: [H, W, 4] flags to refine instead of the tests' (tests and timing of stages).
         sub_override: level 2: True / False refines every / no sub-cell of the flagged quadrants (see `refine`).
-        footprint: the footprint test's threshold.
 
     Returns:
         The `SASFrame`.
+
+    Raises:
+        ParamError: `config` contradicts the setting.
     """
+    config = setting.config(config)
     times = {}
     t = time.perf_counter()
     prep = bin_camera(prep)  # what a moving camera redoes each frame
@@ -146,17 +96,9 @@ def sas_frame(
     p1 = jax.block_until_ready(pass1(prep, config))
     times["pass1"] = time.perf_counter() - t
     t = time.perf_counter()
+    thresholds = setting.thresholds  # the traced inputs of the tests, on the device
     if flags_override is None:
-        flags, tests = jax.block_until_ready(
-            flag_quadrants(
-                p1,
-                jnp.float32(tau),
-                jnp.float32(normal_cos),
-                jnp.asarray(enabled),
-                jnp.float32(footprint),
-                measure=config.measure,
-            )
-        )
+        flags, tests = jax.block_until_ready(flag_quadrants(p1, *thresholds, measure=config.measure))
     else:
         flags = jnp.asarray(flags_override)
         tests = flags[None]
@@ -165,7 +107,7 @@ def sas_frame(
     comp = jax.block_until_ready(compact(prep, flags))
     times["compaction"] = time.perf_counter() - t
     t = time.perf_counter()
-    refined = refine(prep, comp, config, (tau, normal_cos, enabled, footprint), sub_override)
+    refined = refine(prep, comp, config, thresholds, sub_override)
     jax.block_until_ready(refined.blocks)
     times["refinement"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -195,45 +137,9 @@ def sas_frame(
     )
 
 
-def method_record(
-    variant, tau, measure, normal_angle_deg, enabled, jitter, seed, levels=1, footprint=DEFAULT_FOOTPRINT
-) -> dict:
-    """The `RenderResult.method` of an SAS setting: its parameters, `tau` resolved, the enabled tests by name.
-
-    Args:
-        variant, measure, normal_angle_deg, jitter, seed, levels, footprint: the setting's parameters.
-        tau: the threshold used (the measure's default already filled in).
-        enabled: bool [8] over `TESTS`.
-
-    Returns:
-        ``{"name": "sas", "variant", "tau", "measure", "normal_angle_deg", "tests", "jitter", "seed", "levels"}``,
-        and ``footprint`` where the footprint test is enabled.
-    """
-    return {
-        "name": "sas",
-        "variant": variant,
-        "tau": float(tau),
-        "measure": measure,
-        "normal_angle_deg": normal_angle_deg,
-        "tests": [t for t, e in zip(TESTS, enabled, strict=True) if e],
-        "jitter": jitter,
-        "seed": seed,
-        "levels": levels,
-        **({"footprint": float(footprint)} if enabled[TESTS.index("footprint")] else {}),
-    }
-
-
 def render_sas(
     prep: Prepared,
-    variant: str = "both",
-    tau: float | None = None,
-    measure: str = "max_channel",
-    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
-    tests: tuple[str, ...] | None = None,
-    footprint: float = DEFAULT_FOOTPRINT,
-    jitter: bool = False,
-    seed: int = 0,
-    levels: int = 1,
+    setting: SASSetting = SASSetting(),
     repeats: int = 5,
     config: SASConfig | None = None,
     flags_override=None,
@@ -241,32 +147,30 @@ def render_sas(
 ) -> RenderResult:
     """Render with selective and adaptive supersampling: a warm-up frame, then `repeats` timed frames.
 
+    ``render_sas(prep, SASSetting(variant="features", tau=0.1), repeats=3)``; by name and keyword parameters,
+    ``jaxss.sampling.render_method(prep, "sas", variant="features", tau=0.1, repeats=3)`` does the same.
+
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels: the method's parameters
-            (`SAS_PARAMS`).
+        setting: the SAS setting (`SASSetting`; the default one: the paper's `both` at the default threshold).
         repeats: timed frames after the warm-up (medians reported; 0: none, times are then NaN).
-        config: static settings (capacities, shading) whose `measure`, `jitter`, `seed` and `levels` are used; giving
-            one of those parameters too, off its default and different from the config's, is an error.
+        config: static settings beyond the setting (capacities, shading); its measure, jitter, seed and levels
+            must be their defaults or the setting's (see `SASSetting.config`).
         flags_override: [H, W, 4] flags to refine instead of the tests' (for tests and benchmarks).
         sub_override: level 2: True / False refines every / no sub-cell of the flagged quadrants.
 
     Returns:
-        `RenderResult` with per-stage times, the flag and per-test maps, and the flagged fraction.
+        `RenderResult` with per-stage times, the flag and per-test maps, and the flagged fraction; its ``method``
+        is `SASSetting.method_record`.
 
     Raises:
-        ParamError: a parameter of the wrong type or out of range, or one that contradicts `config`.
+        ParamError: `config` contradicts the setting.
     """
-    p, cfg, tau, enabled, normal_cos = _setting(
-        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, config
-    )
+    cfg = setting.config(config)
     t0 = time.perf_counter()
-    fp = p["footprint"]
-    out = sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override, fp)
+    out = sas_frame(prep, setting, cfg, flags_override, sub_override)
     first = time.perf_counter() - t0
-    runs = [
-        sas_frame(prep, tau, normal_cos, enabled, cfg, flags_override, sub_override, fp).times for _ in range(repeats)
-    ]
+    runs = [sas_frame(prep, setting, cfg, flags_override, sub_override).times for _ in range(repeats)]
     if runs:
         stage = {k: float(np.median([r[k] for r in runs])) for k in out.times}
         compile_s = max(0.0, first - stage["frame"])
@@ -290,17 +194,7 @@ def render_sas(
     per_level = np.stack([np.ones((h, w), np.int32), 4 * flags.sum(axis=-1), 4 * sub.sum(axis=-1)])
     density = per_level.sum(axis=0).astype(np.int32)
     return RenderResult(
-        method=method_record(
-            p["variant"],
-            tau,
-            cfg.measure,
-            p["normal_angle_deg"],
-            enabled,
-            cfg.jitter,
-            cfg.seed,
-            cfg.levels,
-            p["footprint"],
-        ),
+        method=setting.method_record(),
         linear=np.asarray(out.linear),
         image=np.asarray(out.display),
         rays=rays,
@@ -337,54 +231,20 @@ def render_sas(
     )
 
 
-def _setting(variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, config):
-    """The parsed parameters of an SAS setting: (params, config, tau, enabled [8], cosine of the normal angle)."""
-    given = dict(variant=variant, tau=tau, measure=measure, normal_angle_deg=normal_angle_deg, tests=tests)
-    given.update(footprint=footprint, jitter=jitter, seed=seed, levels=levels)
-    p = parse_params("sas", SAS_PARAMS, given)
-    if config is not None:
-        defaults = {q.name: q.default for q in SAS_PARAMS}
-        for k in ("measure", "jitter", "seed", "levels"):
-            if p[k] != defaults[k] and p[k] != getattr(config, k):
-                raise ParamError(k, f"{p[k]!r} contradicts config.{k} = {getattr(config, k)!r}: give one of them")
-    cfg = config or SASConfig(measure=p["measure"], jitter=p["jitter"], seed=p["seed"], levels=p["levels"])
-    tau = COLOR_MEASURES[cfg.measure].default_tau if p["tau"] is None else p["tau"]
-    enabled = enabled_mask(p["variant"], p["tests"])
-    normal_cos = float(np.cos(np.radians(p["normal_angle_deg"])))
-    return p, cfg, tau, enabled, normal_cos
-
-
-def sas_frames(
-    prep: Prepared,
-    variant: str = "both",
-    tau: float | None = None,
-    measure: str = "max_channel",
-    normal_angle_deg: float = DEFAULT_NORMAL_ANGLE_DEG,
-    tests: tuple[str, ...] | None = None,
-    footprint: float = DEFAULT_FOOTPRINT,
-    jitter: bool = False,
-    seed: int = 0,
-    levels: int = 1,
-):
+def sas_frames(prep: Prepared, setting: SASSetting = SASSetting()):
     """A warm function that renders one SAS frame of this setting (binning included) and waits for it.
 
     Args:
         prep: the prepared scene.
-        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels: the method's parameters
-            (`SAS_PARAMS`).
+        setting: the SAS setting.
 
     Returns:
         ``frame() -> SASFrame``; its stages are compiled (one frame was rendered) before it is returned.
-
-    Raises:
-        ParamError: a bad parameter.
     """
-    p, cfg, tau, enabled, normal_cos = _setting(
-        variant, tau, measure, normal_angle_deg, tests, footprint, jitter, seed, levels, None
-    )
+    config = setting.config()
 
     def frame():
-        return sas_frame(prep, tau, normal_cos, enabled, cfg, footprint=p["footprint"])
+        return sas_frame(prep, setting, config)
 
     frame()
     return frame
