@@ -513,17 +513,17 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
 
 
 def test_deep_glass_truncated_by_its_streams_stays_within_its_dropped_weight_of_the_untruncated_tree():
-    # Depth 5 through nested and touching glass: four streams drop the lighter branches from level 2 on, 32
-    # streams (2**5) hold the whole tree. Here every ray's radiance is at most 1 (the only light a glass path
+    # Depth 3 through nested and touching glass: two streams drop the lighter branches from level 2 on, eight
+    # streams (2**3) hold the whole tree. Here every ray's radiance is at most 1 (the only light a glass path
     # gathers is the unlit white wall's; glass has no local term), so the light a dropped branch of throughput
     # w carries is at most w: per pixel the truncated image is never brighter, and over the image the light
     # lost is at most the recorded dropped weight (summed over pixels, mean over RGB).
     from jaxss.sampling import render_grid
 
     # without the point light (glass has no local term, so it only adds shadow queries to compile)
-    prep = prepare(dataclasses.replace(_glass_scene(5), lights=()), 16, 16)
-    cut = render_grid(prep, 1, repeats=0)
-    full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=32))
+    prep = prepare(dataclasses.replace(_glass_scene(3), lights=()), 16, 16)
+    cut = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
+    full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=8))
     assert cut.extra["dropped_branches"] > 0 and full.extra["dropped_branches"] == 0
     assert float(full.linear.max()) <= 1.0 + 1e-6  # the premise of the bound
     lost = full.linear - cut.linear

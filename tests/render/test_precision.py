@@ -1,7 +1,7 @@
 """float32 renders of every built-in scene agree with float64 renders of the same programs.
 
-The render is one ray per pixel centre, shaded with every effect the scene calls for, with its ObjectID: SAS pass 1
-(the 1-spp grid's rays, in one program that also records the ObjectIDs).
+The render is the 1-spp grid (one ray per pixel centre, shaded with every effect the scene calls for) at the size of
+`tests/render/test_render.py`, whose programs it reuses, with the centre rays' ObjectIDs.
 
 The float64 side runs in a child process with `JAX_ENABLE_X64=1` (x64 is process-wide); `jaxss.trace.real_dtype`
 makes every host-packed array float64 there, so the same jitted code runs in double precision.
@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from jaxss.render import prepare
-from jaxss.sampling.sas import pass1
+from jaxss.sampling import centre_object_ids, render_grid
 from jaxss.scene import get_scene, list_builtins
 
 W, H = 64, 48
@@ -32,16 +32,16 @@ import jax
 import numpy as np
 from jaxss.scene import get_scene
 from jaxss.render import prepare
-from jaxss.sampling.sas import pass1
+from jaxss.sampling import centre_object_ids, render_grid
 assert jax.config.jax_enable_x64
 out = {}
 for name in json.loads(sys.argv[1]):
     prep = prepare(get_scene(name), int(sys.argv[2]), int(sys.argv[3]))
     assert prep.dev.geom.tris.dtype == np.float64
-    p = pass1(prep)
-    assert p.linear.dtype == np.float64, p.linear.dtype
-    out[name + ".linear"] = np.asarray(p.linear)
-    out[name + ".obj"] = np.asarray(p.obj)
+    r = render_grid(prep, 1, repeats=0)
+    assert r.linear.dtype == np.float64, r.linear.dtype
+    out[name + ".linear"] = np.asarray(r.linear)
+    out[name + ".obj"] = centre_object_ids(prep)
 np.savez(sys.argv[4], **out)
 """
 
@@ -80,15 +80,14 @@ def f64_passes(tmp_path_factory):
         return {k: z[k] for k in z.files}
 
 
-@pytest.mark.slow  # about two minutes here, mostly compiling every scene's programs twice
+@pytest.mark.slow  # about two minutes here, mostly compiling every scene's float64 programs
 @pytest.mark.parametrize("name", list_builtins())
 def test_float32_render_agrees_with_float64(name, f64_passes):
     # Band: pixels next to an ObjectID change or next to a jump of more than 0.05 in the float64 image (shadow,
     # reflection, refraction and texture edges), where an edge may move by a fraction of a pixel between
     # precisions. Outside it, ObjectIDs are equal and colours agree within TOLERANCE.
     prep = prepare(get_scene(name), W, H)
-    p = pass1(prep)  # one ray per pixel centre, shaded (every effect), with its ObjectID: one program
-    lin, obj = np.asarray(p.linear), np.asarray(p.obj)
+    lin, obj = render_grid(prep, 1, repeats=0).linear, centre_object_ids(prep)  # every effect; the ObjectIDs
     assert lin.dtype == np.float32
     lin64, obj64 = f64_passes[name + ".linear"], f64_passes[name + ".obj"]
     band = _dilate(_changes(obj64) | _changes(lin64, 0.05))  # ObjectID changes and colour jumps
