@@ -168,7 +168,7 @@ def _broadcast(k, st, width):
 
 
 def mip_lookup(
-    mips: MipTables, k: Int[Array, "*batch"], st: Float[Array, "*batch 2"], width: Float[Array, "*batch"]
+    mips: MipTables, k: Int[Array, "*#batch"], st: Float[Array, "*#batch 2"], width: Float[Array, "*#batch"]
 ) -> Float[Array, "*batch 3"]:
     """Trilinear (mip-mapped) colour of image `k` at `st` for a footprint `width` texels wide.
 
@@ -198,7 +198,7 @@ def mip_lookup(
 
 
 def mip_contrast(
-    mips: MipTables, k: Int[Array, "*batch"], st: Float[Array, "*batch 2"], width: Float[Array, "*batch"]
+    mips: MipTables, k: Int[Array, "*#batch"], st: Float[Array, "*#batch 2"], width: Float[Array, "*#batch"]
 ) -> Float[Array, "*batch"]:
     """Contrast of image `k` at `st` over a step of `width` level-0 texels: the colour range that could hide there.
 

@@ -11,7 +11,7 @@ from collections.abc import Callable
 
 import jax.numpy as jnp
 import numpy as np
-from jaxtyping import Array, Float
+from jaxtyping import Array, Float, UInt32
 
 from jaxss.sampling._params import ParamError, perfect_square
 
@@ -20,7 +20,7 @@ check_grid_spp = perfect_square(1, 64, "the grid")
 check_jittered_spp = perfect_square(1, 1024, "jittered sampling")
 
 
-def _mix32(x: np.ndarray) -> np.ndarray:
+def _mix32(x: np.ndarray | np.integer) -> np.ndarray | np.integer:
     """A 32-bit integer finaliser (lowbias32): a bijection with good avalanche."""
     x = x.astype(np.uint32)
     x ^= x >> np.uint32(16)
@@ -59,7 +59,7 @@ def _mix32_device(x):
     return x ^ (x >> 16)
 
 
-def hash_uniform_device(seed: int, pixel, index, dim: int):
+def hash_uniform_device(seed: int | UInt32[Array, ""], pixel, index, dim: int):
     """The device twin of `hash_uniform`, bit for bit (usable inside `jit`; `dim` static).
 
     Args:

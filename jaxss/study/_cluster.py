@@ -27,6 +27,7 @@ import shutil
 import sys
 import tempfile
 import traceback
+import typing
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -111,6 +112,7 @@ def _reference(key: tuple, cache=None):
     return reference(prepare(get_scene(scene), w, h), spp=ref_spp)
 
 
+@typing.no_type_check  # Ray runs a generator function as a streaming task: a checking wrapper would hide that
 def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
     """Streaming task: `execute` each run in turn; yields each row with its files, or the run's error."""
     _use_compile_cache(cache)

@@ -166,7 +166,7 @@ def write_demo_report(
     scene: str,
     prep: Prepared,
     runs: list[DemoRun],
-    curves: dict,
+    curves: list,
     repeats: int,
     ref_spp: int,
     ref_cached: bool,

@@ -94,7 +94,7 @@ def bin_ranges(
     keep: Bool[Array, " Q"],
     *,
     n_cells: int,
-    grid_w: int,
+    grid_w: int | Int[Array, ""],
     n_tris: int,
     capacity: int,
     order: str = "rows",

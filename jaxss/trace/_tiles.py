@@ -244,7 +244,7 @@ def camera_closest_hit(
     tiles: CameraTiles,
     frame: CameraFrame,
     xy: Float[Array, "B R 2"],
-    block_tile: Int[Array, " B"],
+    block_tile: Int[Array, " B"] | None,
     block_valid=None,
     groups=None,
     chunk: int = CAMERA_CHUNK,
@@ -261,7 +261,7 @@ def camera_closest_hit(
         frame: the camera, from `camera_frame`.
         xy: [B, R, 2] image-plane positions in pixel units (y down); every position of a block must lie in its
             tile's closed pixel range (or in one of its groups' tiles, with `groups`).
-        block_tile: [B] the tile of each block (ignored with `groups`).
+        block_tile: [B] the tile of each block (ignored with `groups`, and may then be None).
         block_valid: optional [B] bool; blocks with False (padding) are not tested and get no hit.
         groups: optional (group_tile [Q], group_block [Q], ray_tile [B, R]) for blocks whose rays lie in
             several tiles: group q pairs block group_block[q] (non-decreasing) with the items of tile

@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import math
 from fractions import Fraction
-from types import SimpleNamespace
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxss.render import DeviceScene
 from jaxss.render._effects import Effects
 from jaxss.render._mip import build_mips, checker_box, mip_contrast, mip_lookup
 from jaxss.render._textures import texture
@@ -177,7 +177,8 @@ def test_lookup_at_small_width_equals_texture(images, mips):
     rng = np.random.default_rng(4)
     img, size = padded(images)
     n = len(images)
-    dev = SimpleNamespace(
+    # the texture fields of a scene's device arrays (the rest unused here)
+    tex = dict(
         tex_kind=jnp.full(n, int(TextureKind.IMAGE), jnp.int32),
         tex_scale=jnp.ones(n, jnp.float32),
         tex_a=jnp.zeros((n, 3)),
@@ -186,6 +187,7 @@ def test_lookup_at_small_width_equals_texture(images, mips):
         images=jnp.asarray(img),
         image_size=jnp.asarray(size),
     )
+    dev = DeviceScene(**(dict.fromkeys(DeviceScene._fields) | tex))
     eff = Effects(0, (), False, False, 0, True, True, False, ())
     st = random_st(rng, 100)
     mat = rng.integers(0, n, len(st)).astype(np.int32)

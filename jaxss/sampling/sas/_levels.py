@@ -17,6 +17,7 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
+from jaxtyping import Array, Int
 
 from jaxss.sampling._patterns import hash_uniform_device
 from jaxss.sampling.sas._compact import Compacted
@@ -120,14 +121,14 @@ def cell_positions(pixel, ci, cj, n: int, width: int, jitter: bool, seed):
     return jnp.stack([px + ox, py + oy], axis=-1)
 
 
-def append_cells(acc, out, q, t, start: int):
+def append_cells(acc, out, q, t, start: int | Int[Array, ""]):
     """One chunk of level 1 at two levels: its samples and cell flags stored by slot, its flagged cells appended.
 
     Args:
         acc: (samples [P, 4, 3], cell flags [P, 4], level-2 item ids [4 P], their tiles [4 P], items so far).
         out: the chunk's (samples [n, 4, 3], cell flags [n, 4]).
         q: [n] the chunk's quadrant ids (-1: none); t: [n] their tiles.
-        start: the chunk's first slot.
+        start: the chunk's first slot (traced in the refinement loop).
 
     Returns:
         `acc` updated: the flagged cells ``slot * 4 + k`` follow the items so far in slot order (tile order).

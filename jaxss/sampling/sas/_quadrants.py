@@ -39,7 +39,7 @@ def _neighbours(a, sx, sy):
     return out
 
 
-def differ(a: dict, b: dict, tau, normal_cos, footprint, textures: TextureTables, measure: str) -> list:
+def differ(a: dict, b: dict, tau, normal_cos, footprint, textures: TextureTables | None, measure: str) -> list:
     """By which tests two samples differ, in `TESTS` order (one bool array per test, broadcast shapes).
 
     The footprint test fails where both samples lie on one textured object, the step between their texture
@@ -137,7 +137,7 @@ def sample_record(linear, features) -> dict:
 def subcell_flags(
     linear,
     features,
-    textures: TextureTables,
+    textures: TextureTables | None,
     tau,
     normal_cos,
     enabled: Bool[Array, " 8"],
@@ -154,7 +154,7 @@ def subcell_flags(
     Args:
         linear: [N, 4, 3] the samples' linear colours.
         features: their `Features` (leaves [N, 4, ...]).
-        textures: the scene's `jaxss.render.TextureTables` (for the footprint test).
+        textures: the scene's `jaxss.render.TextureTables` (for the footprint test; None: it never fails).
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
         enabled: bool [8] over `TESTS` (traced).
