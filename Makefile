@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 
-.PHONY: setup demo test test-fast test-nans lint bench readme clean
+.PHONY: setup demo test test-fast test-nans lint bench readme notebooks clean
 
 $(VENV)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -56,6 +56,13 @@ readme: setup
 	$(BIN)/jaxss report experiments/results/beyond_textures
 	$(BIN)/jaxss report experiments/results/beyond_levels
 	$(BIN)/jaxss report experiments/results/paper --readme-maps --readme README.md
+
+# The notebooks executed in place in full mode (the analysis on the committed paper rows, the tour on the built-in
+# scenes), their outputs and figures kept for the repository page; each is stamped with the code and inputs that
+# made it, and a test fails when that stamp is not the current one.
+notebooks: setup
+	$(BIN)/python -m pip install --quiet -e '.[notebooks]'
+	$(BIN)/python experiments/run_notebooks.py
 
 clean:
 	rm -rf out .pytest_cache .cache/xla

@@ -100,6 +100,29 @@ def run_digest() -> str:
     return h.hexdigest()[:16]
 
 
+# What a notebook's outputs depend on: every package but the command line.
+NOTEBOOK_SOURCES = IMAGE_PACKAGES + ("study", "io", "metrics.py")
+
+
+def notebook_digest(code_cells: list[str], inputs: tuple[Path, ...] = ()) -> str:
+    """16 hex digits over a notebook's code, the jaxss sources it runs and the files it reads.
+
+    An executed notebook carries it (``metadata.jaxss.digest``), so a test can tell that its outputs were made by
+    the code and the inputs as they are now.
+
+    Args:
+        code_cells: the sources of its code cells, in order.
+        inputs: the data files it reads (a study's rows).
+    """
+    h = hashlib.sha256(source_digest(NOTEBOOK_SOURCES).encode())
+    h.update(repr(sorted(decoder_versions().items())).encode())
+    for src in code_cells:
+        h.update(src.encode() + b"\0")
+    for path in inputs:
+        h.update(Path(path).name.encode() + b"\0" + Path(path).read_bytes() + b"\0")
+    return h.hexdigest()[:16]
+
+
 def device() -> str:
     """The first JAX device, as ``platform:kind`` (and the processor on the CPU)."""
     d = jax.devices()[0]

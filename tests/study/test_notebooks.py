@@ -1,10 +1,15 @@
-"""The notebooks run top to bottom in smoke mode and import only jaxss and the project's listed packages."""
+"""The notebooks run top to bottom in smoke mode and import only jaxss and the project's listed packages; the
+committed ones hold their outputs, figures included, made by the code and the inputs as they are now
+(`experiments/run_notebooks.py` executes them, `make notebooks`)."""
 
 from __future__ import annotations
 
 import ast
+import contextlib
+import io
 import json
 import os
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +22,10 @@ ALLOWED |= {"IPython"}  # the kernel a notebook runs in (its `display`; the note
 
 
 def code_cells(path: Path) -> list[str]:
+    """The Python of each code cell of `path`, its IPython magics (``%matplotlib inline``) left out."""
     nb = json.loads(path.read_text())
-    return ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+    cells = ["".join(c["source"]) for c in nb["cells"] if c["cell_type"] == "code"]
+    return ["".join(line for line in src.splitlines(keepends=True) if not line.startswith("%")) for src in cells]
 
 
 def test_the_tour_and_the_analysis_notebooks_exist():
@@ -26,7 +33,8 @@ def test_the_tour_and_the_analysis_notebooks_exist():
 
 
 def run_notebook(path: Path, tmp_path: Path, monkeypatch, env: dict[str, str]) -> dict:
-    """Run the code cells of `path` in order in one namespace (with `env` set, in `tmp_path`); the namespace."""
+    """Run the code cells of `path` in order in one namespace (with `env` set, in `tmp_path`); the namespace, whose
+    ``__stdout__`` holds what each code cell printed."""
     cells = code_cells(path)
     imported = set()
     for src in cells:
@@ -45,14 +53,19 @@ def run_notebook(path: Path, tmp_path: Path, monkeypatch, env: dict[str, str]) -
         monkeypatch.setenv(key, value)
     monkeypatch.chdir(tmp_path)
     ns: dict = {"__name__": "__main__"}
+    printed = []
     try:
         for i, src in enumerate(cells):
+            out = io.StringIO()
             try:
-                exec(compile(src, f"{path.name}[cell {i}]", "exec"), ns)
+                with contextlib.redirect_stdout(out):
+                    exec(compile(src, f"{path.name}[cell {i}]", "exec"), ns)
             except Exception as exc:  # name the cell that failed
                 raise AssertionError(f"{path.name}: code cell {i} failed: {exc!r}") from exc
+            printed.append(out.getvalue())
     finally:
         plt.close("all")
+    ns["__stdout__"] = printed
     return ns
 
 
@@ -121,3 +134,66 @@ def test_the_analysis_notebook_reads_the_committed_paper_results(tmp_path, monke
     ns = run_notebook(ROOT / "notebooks" / "analysis.ipynb", tmp_path, monkeypatch, env)
     check_analysis(ns, results)
     assert len(ns["rows"]) == sum(1 for line in results.read_text().splitlines() if line.strip())
+    # re-executed on the committed rows, it prints what the committed notebook shows, to the character (every
+    # number there comes from the committed rows and timings); outside a kernel `display` prints each figure's
+    # repr, which a kernel shows as the image instead
+    committed = [stream_text(c) for c in committed_cells(ROOT / "notebooks" / "analysis.ipynb")]
+    figure = re.compile(r"^Figure\(\d+x\d+\)\n", re.MULTILINE)
+    assert [figure.sub("", out) for out in ns["__stdout__"]] == committed
+
+
+def committed_cells(path: Path) -> list[dict]:
+    """The code cells of the committed notebook `path`, outputs included."""
+    return [c for c in json.loads(path.read_text())["cells"] if c["cell_type"] == "code"]
+
+
+def stream_text(cell: dict) -> str:
+    """What a committed code cell printed (its stdout streams, joined)."""
+    return "".join(
+        "".join(o["text"]) for o in cell.get("outputs", []) if o["output_type"] == "stream" and o["name"] == "stdout"
+    )
+
+
+def figures_expected(stem: str) -> int:
+    """The figures a notebook shows at least, in full mode: the tour's five figure cells; in the analysis, the
+    error-against-time front and the trade-off plot of each scene of the committed rows."""
+    if stem == "tour":
+        return 5
+    return 2 * len({r["run"]["scene"] for r in file_rows(ROOT / "experiments" / "results" / "paper" / "results.jsonl")})
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+def test_the_committed_notebooks_hold_their_outputs_made_by_the_committed_code(path):
+    from jaxss.io import provenance
+
+    nb = json.loads(path.read_text())
+    cells = committed_cells(path)
+    stamp = nb["metadata"].get("jaxss")
+    assert stamp, f"{path.name} is not executed: run `make notebooks`"
+    assert stamp["mode"] == "full"
+    inputs = tuple(ROOT / p for p in stamp["inputs"])
+    assert inputs == (
+        (ROOT / "experiments" / "results" / "paper" / "results.jsonl",) if path.stem == "analysis" else ()
+    )
+    digest = provenance.notebook_digest(["".join(c["source"]) for c in cells], inputs)
+    assert stamp["digest"] == digest, (
+        f"{path.name} was executed by other code or on other inputs than these: run `make notebooks`"
+    )
+    for i, c in enumerate(cells):
+        kinds = [o["output_type"] for o in c.get("outputs", [])]
+        assert kinds, f"{path.name}: code cell {i} has no output"
+        assert "error" not in kinds, f"{path.name}: code cell {i} failed when executed"
+        for o in c["outputs"]:
+            if o["output_type"] == "stream":
+                assert o["name"] == "stdout", f"{path.name}: code cell {i} wrote to stderr: {''.join(o['text'])[:300]}"
+    images = [
+        o["data"]["image/png"]
+        for c in cells
+        for o in c["outputs"]
+        if o["output_type"] in ("display_data", "execute_result") and "image/png" in o.get("data", {})
+    ]
+    assert len(images) >= figures_expected(path.stem), f"{path.name} shows {len(images)} figures"
+    import base64
+
+    for png in images:
+        assert base64.b64decode("".join(png) if isinstance(png, list) else png)[:8] == b"\x89PNG\r\n\x1a\n"
