@@ -89,22 +89,21 @@ def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     ref = render_grid(prep, 1, repeats=0, config=ShadeConfig(trace=TraceConfig(shadow_bvh=True)))
     assert ref.rays == ok.rays
     assert np.array_equal(ok.linear, ref.linear)
-    # camera rays use the tile path (no step limit); shadow rays on the BVH reference path can run out of steps
-    short = ShadeConfig(trace=TraceConfig(max_steps=2, shadow_bvh=True))
+    # camera rays use the tile path (no step limit); shadow rays on the BVH reference path can run out of steps,
+    # and a stack of one entry overflows there: one program shows both bits
+    short = ShadeConfig(trace=TraceConfig(max_steps=4, stack_size=1, shadow_bvh=True))
+    both = int(Status.STEP_LIMIT | Status.STACK_OVERFLOW)
     r = render_grid(prep, 1, repeats=0, config=short)
-    assert "step_limit" in r.status_names
+    assert {"step_limit", "stack_overflow"} <= set(r.status_names)
     s = render_sas(prep, config=SASConfig(shade=short), flags_override=np.zeros((16, 16, 4), bool), repeats=0)
-    assert "step_limit" in s.status_names  # from pass 1: nothing was refined
+    assert {"step_limit", "stack_overflow"} <= set(s.status_names)  # from pass 1: nothing was refined
     assert s.extra["refine_iterations"] == 0
     # ... and from the refinement alone (pass 1's status left out), and in the sample cache's
     from jaxss.sampling.sas import SampleCache, compact, refine
 
     refined = refine(prep, compact(prep, jnp.ones((16, 16, 4), bool)), SASConfig(shade=short))
-    assert refined.status & Status.STEP_LIMIT
-    assert SampleCache(prep, SASConfig(shade=short)).status & Status.STEP_LIMIT
-    # a stack of one entry overflows on the BVH path, and says so
-    deep = render_grid(prep, 1, repeats=0, config=ShadeConfig(trace=TraceConfig(stack_size=1, shadow_bvh=True)))
-    assert "stack_overflow" in deep.status_names
+    assert refined.status & both == both
+    assert SampleCache(prep, SASConfig(shade=short)).status & both == both
     # the work beside the rays is counted: the bundles' ray-triangle tests, or the BVH query's slots
     assert ok.extra["lanes"]["shadow_tests"] > 0 and ok.extra["lanes"]["bvh_slots"] == 0
     assert ref.extra["lanes"]["bvh_slots"] >= ref.rays["shadow"] > 0 and ref.extra["lanes"]["shadow_tests"] == 0

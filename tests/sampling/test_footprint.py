@@ -141,7 +141,7 @@ def test_filtered_lookups_and_the_filtered_baseline(checker):
     b = texture_filtered(checker.dev, checker.effects, mat, uv, jnp.zeros((500, 2, 2), jnp.float32))
     np.testing.assert_allclose(np.asarray(b), np.asarray(a), atol=1e-6)
     # filtering the texture at 1 spp beats point-sampling it at 1 spp, against a 64-spp grid
-    ref = render_grid(checker, 64, repeats=0).image
+    ref = render_grid(checker, 64, repeats=0, samples_per_call=1).image  # one sample a call: g1's program
     f1 = render_filtered(checker, 1, repeats=0)
     g1 = render_grid(checker, 1, repeats=0)
     assert f1.method == {"name": "filtered", "spp": 1} and f1.rays_per_pixel == 1.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -23,6 +24,17 @@ from jaxss.trace import (
     trace_camera,
 )
 
+REF_RAYS = 8192  # every BVH reference query below traces this many rays: one compiled program per geometry
+
+
+def bvh_hits(g, frame, dirs):
+    """The BVH reference hits of camera rays `dirs` [N, 3] (N <= REF_RAYS), the batch padded to REF_RAYS with
+    repeats so that every image size shares one compiled program."""
+    n = dirs.shape[0]
+    pad = jnp.asarray(dirs)[jnp.arange(REF_RAYS) % n]
+    ref = closest_hit(g, jnp.broadcast_to(frame.origin, pad.shape), pad)
+    return jax.tree.map(lambda a: a[:n], ref)
+
 
 def tile_hits(v, f, cam, w, h, offsets, chunk=None, device=True):
     """Tile-path hits (device binning, as `prepare` does; `device=False`: the host reference) and BVH hits."""
@@ -33,8 +45,7 @@ def tile_hits(v, f, cam, w, h, offsets, chunk=None, device=True):
     need = pairs_needed(np.asarray(tiles.tile_start), bt)
     kw = {} if chunk is None else {"chunk": chunk}
     hit = camera_closest_hit(g, tiles, frame, jnp.asarray(xy), jnp.asarray(bt), **kw)
-    dirs = ray_directions(frame, jnp.asarray(xy)).reshape(-1, 3)
-    ref = closest_hit(g, jnp.broadcast_to(frame.origin, dirs.shape), dirs)
+    ref = bvh_hits(g, frame, ray_directions(frame, jnp.asarray(xy)).reshape(-1, 3))
     return hit, ref, pix, need
 
 
@@ -217,13 +228,10 @@ def test_trace_camera_gives_every_sample_of_every_pixel(bunny_mesh):
     assert hit.tri.shape == (h, w, 2) and hit.normal.shape == (h, w, 2, 3)
     ys, xs = np.mgrid[0:h, 0:w]
     xy = np.stack([xs[..., None] + offsets[None, None, :, 0], ys[..., None] + offsets[None, None, :, 1]], -1)
-    dirs = ray_directions(frame, jnp.asarray(xy, jnp.float32)).reshape(-1, 3)
-    ref = closest_hit(g, jnp.broadcast_to(frame.origin, dirs.shape), dirs)
+    ref = bvh_hits(g, frame, ray_directions(frame, jnp.asarray(xy, jnp.float32)).reshape(-1, 3))
     compare(jax_flat(hit), ref)
     assert (np.asarray(hit.tri) >= 0).mean() > 0.2
 
 
 def jax_flat(hit):
-    import jax
-
     return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[3:]), hit)

@@ -11,6 +11,7 @@ from jaxss.trace import (
     EPS_SURFACE,
     Status,
     any_hit,
+    bucket,
     build_geometry,
     build_light_tiles,
     light_occluded,
@@ -18,6 +19,19 @@ from jaxss.trace import (
 from jaxss.trace._bundle import bin_ranges, bin_rays, count_entries, morton
 
 GRID = 16  # small cube faces keep the programs small; the default grid is tested through the renderer
+M = 4096  # shadow rays per query: every test traces this many (fewer repeated up to it), so they share programs
+
+
+def padded(tri):
+    """[T, 3, 3] corners padded with zero-area rows up to the bucket, as `Geometry.tri_verts` is (row k is still
+    triangle k): the soup with and without an extra triangle shares the binning programs."""
+    return np.concatenate([tri, np.zeros((bucket(tri.shape[0]) - tri.shape[0], 3, 3))])
+
+
+def repeated(*arrays):
+    """Per-ray arrays repeated cyclically up to M rays."""
+    k = np.arange(M) % len(arrays[0])
+    return tuple(np.asarray(a)[k] for a in arrays)
 
 
 def _segment_crossings(v, f, light, o):
@@ -58,7 +72,7 @@ def soup():
     tiny = (tiny_c + rng.normal(scale=0.004, size=(200, 3, 3))).reshape(-1, 3)
     f = np.concatenate([f, v.shape[0] + np.arange(600).reshape(200, 3)])
     v = np.concatenate([v, tiny])
-    m = 4096
+    m = M
     o = rng.uniform(-1.6, 1.6, (m, 3))
     k = np.arange(256)
     s = rng.uniform(0.1, 0.9, 256)[:, None]
@@ -72,11 +86,11 @@ def soup():
 
 def test_point_light_occlusion_agrees_with_float64_brute_force_and_the_bvh(soup):
     v, f, light, o = soup
-    lt = build_light_tiles(v[f], light, GRID)
+    lt = build_light_tiles(padded(v[f]), light, GRID)
     assert int(lt.bins.status) == 0
     act = np.ones(o.shape[0], bool)
     act[::7] = False
-    occ, cnt = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), jnp.asarray(act))
+    occ, cnt = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1, jnp.int32), jnp.asarray(act))
     occ = np.asarray(occ)
     assert not occ[~act].any()  # inactive rays report not occluded
     t, margin, det = _segment_crossings(v.astype(np.float32).astype(np.float64), f, light, o.astype(np.float32))
@@ -106,15 +120,16 @@ def test_point_light_occlusion_agrees_with_float64_brute_force_and_the_bvh(soup)
 
 def test_the_own_triangle_is_skipped_and_the_segment_ends_before_the_light(soup):
     v, f, light, _ = soup
-    lt = build_light_tiles(v[f], light, GRID)
+    lt = build_light_tiles(padded(v[f]), light, GRID)
     # origins 1e-3 of the way *behind* their triangle's centroid: the own triangle crosses the segment at
     # t = 1 - 1e-3, and is skipped by index
     c = v[f[:300]].mean(1)
     o = c + (c - light) * 1e-3
     own = np.arange(300)
-    occ_own, _ = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.asarray(own), jnp.ones(300, bool))
-    occ_any, _ = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(300, -1), jnp.ones(300, bool))
-    assert np.asarray(occ_any).all()  # without the index every ray is blocked by its own triangle
+    om, own_m = (jnp.asarray(a) for a in repeated(o.astype(np.float32), own.astype(np.int32)))
+    occ_own = np.asarray(light_occluded(lt, om, own_m, jnp.ones(M, bool))[0])[:300]
+    occ_any = np.asarray(light_occluded(lt, om, jnp.full(M, -1, jnp.int32), jnp.ones(M, bool))[0])[:300]
+    assert occ_any.all()  # without the index every ray is blocked by its own triangle
     t, margin, det = _segment_crossings(v, f, light, o)
     inside = (margin >= 0) & (det != 0)
     other = inside & (t > EPS_LIGHT) & (t < 1 - EPS_SURFACE)
@@ -124,13 +139,13 @@ def test_the_own_triangle_is_skipped_and_the_segment_ends_before_the_light(soup)
     clear = ~np.any(tie, axis=1)
     expect = np.any(other, axis=1)
     assert 0 < expect.sum() < 300
-    assert np.array_equal(np.asarray(occ_own)[clear], expect[clear])
+    assert np.array_equal(occ_own[clear], expect[clear])
     # a triangle around the light itself does not occlude (crossings at t <= EPS_LIGHT are the light's own)
     cap_v = np.concatenate([v, light + np.array([[-1e-7, -1e-7, 0], [1e-7, 0, 0], [0, 1e-7, 0]])])
     cap_f = np.concatenate([f, [[v.shape[0], v.shape[0] + 1, v.shape[0] + 2]]])
-    lt2 = build_light_tiles(cap_v[cap_f], light, GRID)
-    occ2, _ = light_occluded(lt2, jnp.asarray(o, jnp.float32), jnp.asarray(own), jnp.ones(300, bool))
-    assert np.array_equal(np.asarray(occ2)[clear], expect[clear])
+    lt2 = build_light_tiles(padded(cap_v[cap_f]), light, GRID)
+    occ2 = np.asarray(light_occluded(lt2, om, own_m, jnp.ones(M, bool))[0])[:300]
+    assert np.array_equal(occ2[clear], expect[clear])
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1.0, 1e5])
@@ -138,9 +153,9 @@ def test_hard_case_scales_agree_with_the_bvh(scale, soup):
     """A whole scene scaled by 1e-4 ... 1e5: the same occlusion as the BVH on every ray outside the ties."""
     v, f, light, o = soup
     v, light, o = v * scale, light * scale, o * scale
-    lt = build_light_tiles(v[f], light, GRID)
+    lt = build_light_tiles(padded(v[f]), light, GRID)
     act = jnp.ones(o.shape[0], bool)
-    occ, _ = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), act)
+    occ, _ = light_occluded(lt, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1, jnp.int32), act)
     geom, _ = build_geometry(v, f, np.zeros(f.shape[0], np.int32), np.arange(f.shape[0], dtype=np.int32))
     to_l = light - o
     dist = np.linalg.norm(to_l, axis=1)

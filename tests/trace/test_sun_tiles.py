@@ -11,6 +11,16 @@ from jaxss.trace import any_hit, build_geometry, build_sun_tiles, sun_occluded
 GRID = 16  # a small grid keeps the programs small; the default grid is tested through the renderer
 # axis-parallel, oblique, and grazing (nearly in the fan's plane) directions towards the light
 DIRECTIONS = {"axis": (0.0, 0.0, 1.0), "oblique": (0.3, -0.5, 1.0), "grazing": (1.0, 0.2, 2e-3)}
+M = 4096  # shadow rays per query: every test traces this many (fewer repeated up to it), so they share programs
+
+
+def occluded(st, o, own=None):
+    """`sun_occluded` of every ray of `o` [n <= M, 3] (all active), the batch repeated up to M rays."""
+    n = o.shape[0]
+    k = np.arange(M) % n
+    own = jnp.full(M, -1, jnp.int32) if own is None else jnp.asarray(np.asarray(own, np.int32)[k])
+    occ, _ = sun_occluded(st, jnp.asarray(np.asarray(o, np.float32)[k]), own, jnp.ones(M, bool))
+    return np.asarray(occ)[:n]
 
 
 def _ray_crossings(v, f, l_dir, o):
@@ -46,7 +56,7 @@ def _soup(l_dir, rng):
     tiny = (tiny_c + rng.normal(scale=0.004, size=(200, 3, 3))).reshape(-1, 3)
     f = np.concatenate([f, v.shape[0] + np.arange(600).reshape(200, 3)])
     v = np.concatenate([v, tiny])
-    m = 4096
+    m = M
     o = rng.uniform(-1.6, 1.6, (m, 3))
     s = rng.uniform(0.1, 0.9, 256)[:, None]
     spokes = np.array([0.0, 0.0, 1.5]) + s * (ring[np.arange(256) % 8] - [0.0, 0.0, 1.5])
@@ -68,7 +78,8 @@ def case(request):
 def _bvh(v, f, o, l_dir, act):
     geom, _ = build_geometry(v, f, np.zeros(f.shape[0], np.int32), np.arange(f.shape[0], dtype=np.int32))
     d = jnp.asarray(np.broadcast_to(l_dir, o.shape), jnp.float32)
-    ref, st = any_hit(geom, jnp.asarray(o, jnp.float32), d, jnp.full(o.shape[0], jnp.inf), jnp.asarray(act))
+    t_max = jnp.full(o.shape[0], jnp.inf, jnp.float32)
+    ref, st = any_hit(geom, jnp.asarray(o, jnp.float32), d, t_max, jnp.asarray(act))
     assert not np.asarray(st).any()
     return np.asarray(ref)
 
@@ -86,7 +97,7 @@ def test_directional_occlusion_agrees_with_float64_brute_force_and_the_bvh(case)
     assert int(st.bins.status) == 0 and int(st.n_lost) == 0
     act = np.ones(o.shape[0], bool)
     act[::7] = False
-    occ, cnt = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), jnp.asarray(act))
+    occ, cnt = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1, jnp.int32), jnp.asarray(act))
     occ = np.asarray(occ)
     assert not occ[~act].any()  # inactive rays report not occluded
     v32, o32 = v.astype(np.float32).astype(np.float64), o.astype(np.float32).astype(np.float64)
@@ -109,10 +120,9 @@ def test_the_own_triangle_is_skipped_and_occluders_below_the_origin_do_not_count
     c = v[f[:300]].mean(1)
     o = c - l_dir * 1e-3  # just beneath each triangle's centroid, seen from the light: the own triangle crosses
     own = np.arange(300)
-    occ_own, _ = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.asarray(own), jnp.ones(300, bool))
-    occ_any, _ = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(300, -1), jnp.ones(300, bool))
+    occ_own, occ_any = occluded(st, o, own), occluded(st, o)
     t, margin, det = _ray_crossings(v, f, l_dir, o)
-    assert np.asarray(occ_any)[np.abs(det[own, own]) > 1e-3].all()  # without the index, the own triangle blocks
+    assert occ_any[np.abs(det[own, own]) > 1e-3].all()  # without the index, the own triangle blocks
     other = (margin >= 0) & (det != 0) & (t > 0)
     other[own, own] = False
     tie = ((np.abs(margin) < 1e-4) & (t > -1e-4)) | ((margin >= 0) & (np.abs(t) < 1e-4))
@@ -120,13 +130,13 @@ def test_the_own_triangle_is_skipped_and_occluders_below_the_origin_do_not_count
     clear = ~np.any(tie, axis=1)
     expect = np.any(other, axis=1)
     assert 0 < expect.sum() < 300
-    assert np.array_equal(np.asarray(occ_own)[clear], expect[clear])
+    assert np.array_equal(occ_own[clear], expect[clear])
     # the same origins moved above their triangles (towards the light): only triangles above them count
     up = c + l_dir * 1e-3
-    occ_up, _ = sun_occluded(st, jnp.asarray(up, jnp.float32), jnp.full(300, -1), jnp.ones(300, bool))
+    occ_up = occluded(st, up)
     t2, m2, d2 = _ray_crossings(v, f, l_dir, up)
     clear2 = ~_ties(t2, m2, d2, 1.0)
-    assert np.array_equal(np.asarray(occ_up)[clear2], np.any((m2 >= 0) & (d2 != 0) & (t2 > 0), axis=1)[clear2])
+    assert np.array_equal(occ_up[clear2], np.any((m2 >= 0) & (d2 != 0) & (t2 > 0), axis=1)[clear2])
 
 
 @pytest.mark.parametrize("scale", [1e-4, 1e5])
@@ -136,7 +146,7 @@ def test_hard_case_scales_agree_with_the_bvh(scale, case):
     v, o = v * scale, o * scale
     st = build_sun_tiles(v[f], l_dir, GRID)
     act = np.ones(o.shape[0], bool)
-    occ, _ = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1), jnp.asarray(act))
+    occ, _ = sun_occluded(st, jnp.asarray(o, jnp.float32), jnp.full(o.shape[0], -1, jnp.int32), jnp.asarray(act))
     t, margin, det = _ray_crossings(v, f, l_dir, o)
     tie = _ties(t, margin, det, scale)
     assert not ((np.asarray(occ) != _bvh(v, f, o, l_dir, act)) & ~tie).any(), name

@@ -22,6 +22,19 @@ from jaxss.trace import (
 
 SMALL = TraceConfig(lanes=256)  # few lanes, so the wavefront refills many times
 REF = TraceConfig(reference=True)
+# One ray count and (mostly) one config for the whole module: every distinct (query, config, ray count, padded
+# geometry size) is an XLA compile of several seconds. Scenes of up to about two dozen triangles share the
+# smallest padded sizes, and soups of about a thousand those of the 1001-triangle soup (1028 slots, 2048 nodes),
+# so most queries below reuse the programs of `test_bvh_equals_bruteforce_on_random_soups`.
+N = 2000
+DEEP = 1001  # the deep tree's soup size
+
+
+def tiled(*rays, n=N):
+    """Rays repeated cyclically up to `n` (so a hand-made batch uses the module's compiled programs); every
+    assertion over the copies is the assertion over the original rays."""
+    k = np.arange(n) % len(rays[0])
+    return tuple(np.asarray(r)[k] for r in rays)
 
 
 def assert_same_hits(h, hb, rtol=1e-5):
@@ -61,9 +74,9 @@ def test_bvh_equals_bruteforce_on_random_soups(n):
 
 
 def test_any_hit_respects_t_max(random_rays):
-    v, f = soup(100, seed=5)
+    v, f = soup(DEEP, seed=5)
     g = geometry(v, f)
-    o, d = random_rays(2000, seed=6)
+    o, d = random_rays(N, seed=6)
     hb = closest_hit_bruteforce(g, o, d)
     t = np.asarray(hb.t)
     # Half-way to the first hit: nothing in between. Just past it: occluded.
@@ -75,10 +88,10 @@ def test_any_hit_respects_t_max(random_rays):
 
 
 def test_inactive_rays_report_misses(random_rays):
-    v, f = soup(100, seed=7)
+    v, f = soup(DEEP, seed=7)
     g = geometry(v, f)
-    o, d = random_rays(1000, seed=8)
-    active = np.arange(1000) % 3 == 0
+    o, d = random_rays(N, seed=8)
+    active = np.arange(N) % 3 == 0
     h = closest_hit(g, o, d, None, jnp.asarray(active), config=SMALL)
     hb = closest_hit_bruteforce(g, o, d)
     np.testing.assert_array_equal(np.asarray(h.tri)[active], np.asarray(hb.tri)[active])
@@ -88,20 +101,20 @@ def test_inactive_rays_report_misses(random_rays):
 
 def test_empty_scene_misses_everything(random_rays):
     g = geometry(np.zeros((0, 3)), np.zeros((0, 3), np.int64))
-    o, d = random_rays(100)
+    o, d = random_rays(N)
     for h in (closest_hit(g, o, d, config=SMALL), closest_hit(g, o, d, config=REF), closest_hit_bruteforce(g, o, d)):
         assert np.all(np.isinf(np.asarray(h.t)))
         assert np.all(np.asarray(h.tri) == -1) and np.all(np.asarray(h.obj) == -1)
         assert np.asarray(h.t).dtype == np.float32 and np.asarray(h.tri).dtype == np.int32
-    occ, _ = any_hit(g, o, d)
+    occ, _ = any_hit(g, o, d, config=SMALL)
     assert not np.any(np.asarray(occ))
 
 
 def test_agrees_with_float64_oracle_away_from_edges(random_rays):
-    v, f = soup(300, seed=11, size=0.4)
+    v, f = soup(DEEP, seed=11, size=0.4)
     g = geometry(v, f)
-    o, d = random_rays(4000, seed=12)
-    h = closest_hit(g, o, d)
+    o, d = random_rays(N, seed=12)
+    h = closest_hit(g, o, d, config=SMALL)
     t64, tri64, b1, b2, margin = closest_hit_f64(v[f[:, 0]], v[f[:, 1]], v[f[:, 2]], o, d)
     tri = np.asarray(h.tri)
     # Exclude rays within 1e-4 (barycentric) of an edge of the oracle's hit, where float32 may pick the
@@ -176,8 +189,8 @@ def test_axis_parallel_rays_on_geometry_planes():
                         dd[axis] = sign
                         o.append(p)
                         d.append(dd)
-    o, d = np.asarray(o, np.float32), np.asarray(d, np.float32)
-    h = closest_hit(g, o, d)
+    o, d = tiled(np.asarray(o, np.float32), np.asarray(d, np.float32))
+    h = closest_hit(g, o, d, config=SMALL)
     hb = closest_hit_bruteforce(g, o, d)
     np.testing.assert_array_equal(np.asarray(h.tri) >= 0, np.asarray(hb.tri) >= 0)
     t64, tri64, *_ = closest_hit_f64(v[f[:, 0]], v[f[:, 1]], v[f[:, 2]], o, d)
@@ -204,11 +217,11 @@ def test_degenerate_triangles_never_hit():
     # Rays through points of the degenerate triangles, from random directions.
     targets = np.concatenate([np.linspace([0, 0, 0], [2, 2, 2], 50), np.linspace([0, 0, 0], [1, 0, 0], 50)])
     dirs = rng.normal(size=targets.shape)
-    o = (targets - 2 * dirs).astype(np.float32)
-    h = closest_hit(g, o, dirs.astype(np.float32))
+    o, d = tiled((targets - 2 * dirs).astype(np.float32), dirs.astype(np.float32))
+    h = closest_hit(g, o, d, config=SMALL)
     assert not np.any((np.asarray(h.tri) >= 0) & (np.asarray(h.tri) < 4))
     assert np.all(np.isfinite(np.asarray(h.b1))) and np.all(np.isfinite(np.asarray(h.normal)))
-    hb = closest_hit_bruteforce(g, o, dirs.astype(np.float32))
+    hb = closest_hit_bruteforce(g, o, d)
     assert not np.any((np.asarray(hb.tri) >= 0) & (np.asarray(hb.tri) < 4))
 
 
@@ -222,23 +235,26 @@ def test_tie_rule_lowest_triangle_index():
     rng = np.random.default_rng(0)
     xy = rng.uniform(0, 0.5, (200, 2))
     o = np.concatenate([xy, np.ones((200, 1))], 1).astype(np.float32)
-    d = np.tile(np.float32([0, 0, -1]), (200, 1))
-    for h in (closest_hit(g, o, d), closest_hit(g, o, d, config=REF), closest_hit_bruteforce(g, o, d)):
+    o, d = tiled(o, np.tile(np.float32([0, 0, -1]), (200, 1)))
+    for h in (closest_hit(g, o, d, config=SMALL), closest_hit(g, o, d, config=REF), closest_hit_bruteforce(g, o, d)):
         assert np.all(np.asarray(h.tri) == 1)
 
 
 def test_status_reports_stack_overflow_and_step_limit(random_rays):
-    v, f = soup(1001, seed=3)
+    v, f = soup(DEEP, seed=3)
     g = geometry(v, f)
-    o, d = random_rays(500, seed=9)
-    h = closest_hit(g, o, d, config=TraceConfig(stack_size=1, lanes=256))
-    assert np.any(np.asarray(h.status) & int(Status.STACK_OVERFLOW))
-    h = closest_hit(g, o, d, config=TraceConfig(max_steps=3, lanes=256))
-    st = np.asarray(h.status)
-    assert np.any(st & int(Status.STEP_LIMIT))
-    assert np.all(np.asarray(h.steps) <= 3)
+    o, d = random_rays(N, seed=9)
+    # One truncated program shows both bits: a stack of one entry overflows (the far child is skipped; a ray that
+    # then finishes still says so), and 7 steps stop the rays that need more (7: not a multiple of 4 below).
+    cut = TraceConfig(stack_size=1, max_steps=7, lanes=256)
+    h = closest_hit(g, o, d, config=cut)
+    st, steps = np.asarray(h.status), np.asarray(h.steps)
+    overflow, limit = (st & int(Status.STACK_OVERFLOW)) != 0, (st & int(Status.STEP_LIMIT)) != 0
+    assert np.any(overflow & ~limit)  # the overflow is reported by traversals that finished, too
+    assert np.any(limit)
+    assert np.all(steps <= 7) and np.all(steps[limit] == 7)
     # several steps per wavefront iteration: the limit holds exactly, and the answers are the same
-    h4 = closest_hit(g, o, d, config=TraceConfig(max_steps=3, lanes=256, steps_per_iteration=4))
+    h4 = closest_hit(g, o, d, config=dataclasses.replace(cut, steps_per_iteration=4))
     for a, b in zip(h, h4, strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     h = closest_hit(g, o, d, config=SMALL)
@@ -252,8 +268,8 @@ def test_jit_equals_no_jit():
     v, f = soup(7, seed=2)
     g = geometry(v, f)
     rng = np.random.default_rng(2)
-    o = rng.uniform(-1, 1, (16, 3)).astype(np.float32)
-    d = rng.normal(size=(16, 3)).astype(np.float32)
+    o = jnp.asarray(rng.uniform(-1, 1, (16, 3)), jnp.float32)  # arrays, as the annotations say (checked)
+    d = jnp.asarray(rng.normal(size=(16, 3)), jnp.float32)
     h = closest_hit(g, o, d, config=SMALL)
     with jax.disable_jit():
         h2 = closest_hit(g, o, d, config=SMALL)
@@ -262,14 +278,13 @@ def test_jit_equals_no_jit():
 
 
 def test_second_scene_of_the_same_size_does_not_recompile(random_rays):
-    o, d = random_rays(300, seed=1)
-    g1 = geometry(*soup(90, seed=1))
-    g2 = geometry(*soup(100, seed=2))  # different triangles, same padded sizes
+    o, d = random_rays(N, seed=1)
+    g1 = geometry(*soup(DEEP, seed=1))
+    g2 = geometry(*soup(DEEP - 41, seed=2))  # different triangles, same padded sizes
     assert jax.tree.map(jnp.shape, g1) == jax.tree.map(jnp.shape, g2)
-    cfg = TraceConfig(lanes=128)
-    closest_hit(g1, o, d, config=cfg)
+    closest_hit(g1, o, d, config=SMALL)
     before = closest_hit._cache_size()
-    h2 = closest_hit(g2, o, d, config=cfg)
+    h2 = closest_hit(g2, o, d, config=SMALL)
     assert closest_hit._cache_size() == before
     assert_same_hits(h2, closest_hit_bruteforce(g2, o, d))
 
