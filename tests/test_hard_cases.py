@@ -463,11 +463,12 @@ def _glass_scene(depth: int) -> Scene:
         f"glass-{depth}",
         Camera(position=(0.0, 0.3, 5.0), look_at=(0.0, 0.0, 0.0), fov_deg=45.0),
         objs,
-        lights=(Light("point", position=(2.0, 4.0, 4.0)),),
+        lights=(),  # glass has no local term and the wall is unlit: a light would only add shadow queries to compile
         max_depth=depth,
     )
 
 
+@pytest.mark.slow(seconds=20)  # a program per depth
 def test_glass_stays_finite_and_non_negative_and_depth_limits_are_black():
     # Rays that exhaust the depth limit contribute black, so a deeper limit can only add light; every colour
     # is finite and non-negative, through nested spheres, touching boxes and total internal reflection.
@@ -512,18 +513,17 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
     assert np.all(four.linear >= two.linear - 1e-6)  # a dropped branch only takes light away
 
 
-def test_deep_glass_truncated_by_its_streams_stays_within_its_dropped_weight_of_the_untruncated_tree():
-    # Depth 3 through nested and touching glass: two streams drop the lighter branches from level 2 on, eight
-    # streams (2**3) hold the whole tree. Here every ray's radiance is at most 1 (the only light a glass path
-    # gathers is the unlit white wall's; glass has no local term), so the light a dropped branch of throughput
-    # w carries is at most w: per pixel the truncated image is never brighter, and over the image the light
-    # lost is at most the recorded dropped weight (summed over pixels, mean over RGB).
+def test_glass_truncated_by_its_streams_stays_within_its_dropped_weight_of_the_untruncated_tree():
+    # Depth 2 through nested and touching glass, at the size of the two tests above (their programs): two streams
+    # drop the lighter branches at level 1, four (2**2) hold the whole tree. Here every ray's radiance is at most
+    # 1 (the only light a glass path gathers is the unlit white wall's; glass has no local term), so the light a
+    # dropped branch of throughput w carries is at most w: per pixel the truncated image is never brighter, and
+    # over the image the light lost is at most the recorded dropped weight (summed over pixels, mean over RGB).
     from jaxss.sampling import render_grid
 
-    # without the point light (glass has no local term, so it only adds shadow queries to compile)
-    prep = prepare(dataclasses.replace(_glass_scene(3), lights=()), 16, 16)
+    prep = prepare(_glass_scene(2), 24, 24)
     cut = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
-    full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=8))
+    full = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=4))
     assert cut.extra["dropped_branches"] > 0 and full.extra["dropped_branches"] == 0
     assert float(full.linear.max()) <= 1.0 + 1e-6  # the premise of the bound
     lost = full.linear - cut.linear

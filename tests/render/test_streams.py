@@ -6,8 +6,6 @@ shared with its stream tests.
 
 from __future__ import annotations
 
-import dataclasses
-
 import pytest
 from test_hard_cases import _glass_scene
 
@@ -30,7 +28,7 @@ def test_references_trace_the_whole_tree_of_a_deep_glass_scene(monkeypatch):
     # tree shows it); a reference is rendered with 2**5 streams, which drop none.
     import jaxss.sampling._reference as refmod
 
-    prep = prepare(dataclasses.replace(_glass_scene(5), lights=()), 16, 16)
+    prep = prepare(_glass_scene(5), 16, 16)
     assert exact_config(prep.effects).max_streams == 32 and ShadeConfig().max_streams == 4
     seen = {}
 

@@ -4,6 +4,8 @@ the quadrant flags of each feature test, and the normal-angle threshold at its e
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -159,7 +161,11 @@ def quad_safe(safe):
 
 @pytest.fixture(scope="module")
 def whitted():
-    scene = get_scene("whitted")  # mirror and glass spheres over a textured checker floor, one point light
+    # mirror and glass spheres over a textured checker floor, one point light; cut to one bounce, as the record
+    # is of the primary hits and their first reflected and refracted rays (the depth-5 program of the whole
+    # tree compiles three times as long)
+    scene = dataclasses.replace(get_scene("whitted"), max_depth=1)
+    assert len({o.material.kind for o in scene.objects} & {"mirror", "glass"}) == 2
     prep = prepare(scene, W, H)
     return pass1(prep), *oracle_record(scene, W, H)
 

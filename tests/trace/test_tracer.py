@@ -257,11 +257,8 @@ def test_status_reports_stack_overflow_and_step_limit(random_rays):
     h4 = closest_hit(g, o, d, config=dataclasses.replace(cut, steps_per_iteration=4))
     for a, b in zip(h, h4, strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    h = closest_hit(g, o, d, config=SMALL)
-    assert np.all(np.asarray(h.status) == 0)
-    h3 = closest_hit(g, o, d, config=dataclasses.replace(SMALL, steps_per_iteration=3))
-    for a, b in zip(h, h3, strict=True):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    # and with enough stack and steps, no bit (the program of the other tests here)
+    assert np.all(np.asarray(closest_hit(g, o, d, config=SMALL).status) == 0)
 
 
 def test_jit_equals_no_jit():
