@@ -15,6 +15,57 @@ import os
 import numpy as np
 import pytest
 
+# The suite's XLA settings: the CPU compiler's legacy elemental emitters and LLVM at -O1, instead of its fusion
+# emitters at the default level, compile the suite's programs in about two thirds of the time (the suite is mostly
+# compiling) and run its small frames at about the same speed (whitted at 64 x 48: 21 s to compile and 0.08 s a
+# frame with JAX's settings, 14 s and 0.10 s with these, measured here; -O0 compiles faster still but breaks the
+# watertight edge tests, so it is not used). Set here, before JAX starts its backend, so the child processes and
+# Ray workers the tests start inherit them; a flag already in ``XLA_FLAGS`` is left as it is. The product's own
+# settings are JAX's defaults: `tests/test_compiler_settings.py` runs the tests that depend most on how the
+# compiler fuses arithmetic (the watertight edge tests) in a child process with them.
+SUITE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=1")
+# set (to 1) in that child process: the suite's settings are not added
+DEFAULT_XLA = "JAXSS_TEST_DEFAULT_XLA"
+
+
+def _with_suite_xla_flags(flags: str) -> str:
+    """`flags` (an ``XLA_FLAGS`` value) with each of `SUITE_XLA_FLAGS` whose name it does not set appended."""
+    have = {f.split("=")[0] for f in flags.split()}
+    return " ".join(flags.split() + [f for f in SUITE_XLA_FLAGS if f.split("=")[0] not in have])
+
+
+def without_suite_xla_flags(flags: str) -> str:
+    """`flags` with `SUITE_XLA_FLAGS` taken out (what the user had set, as far as this suite knows)."""
+    return " ".join(f for f in flags.split() if f not in SUITE_XLA_FLAGS)
+
+
+if os.environ.get(DEFAULT_XLA) != "1":
+    os.environ["XLA_FLAGS"] = _with_suite_xla_flags(os.environ.get("XLA_FLAGS", ""))
+
+
+def pytest_collection_modifyitems(config, items):
+    """The tests marked slow run first, spread over the two halves of the collection that pytest-xdist's
+    ``worksteal`` scheduler gives its two workers at the start: a long test started last would leave the other
+    worker idle while it runs, and one worker with every long test at its front would run them one after another
+    while the other steals only from the end of its queue. A module's slow tests stay in one half (they share its
+    fixtures and programs); the halves are filled by the estimated seconds of each (``slow(seconds=N)``, 30 when
+    not given), the longest first, and then with the other tests in their order."""
+    slow: dict = {}
+    for item in items:
+        mark = item.get_closest_marker("slow")
+        if mark is not None:
+            group = slow.setdefault(item.path, [0.0, []])
+            group[0] += float(mark.kwargs.get("seconds", 30))
+            group[1].append(item)
+    halves, loads = ([], []), [0.0, 0.0]
+    for seconds, group in sorted(slow.values(), key=lambda g: -g[0]):
+        i = int(loads[1] < loads[0])
+        halves[i].extend(group)
+        loads[i] += seconds
+    rest = [item for item in items if item.get_closest_marker("slow") is None]
+    first = max(len(items) // 2 - len(halves[0]), 0)  # worksteal sends the first half to one worker
+    items[:] = halves[0] + rest[:first] + halves[1] + rest[first:]
+
 
 def pytest_configure(config):
     if os.environ.get("JAXSS_DEBUG_NANS") == "1":  # `make test-nans`: the whole suite with NaN checks on

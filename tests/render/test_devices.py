@@ -84,7 +84,7 @@ CLI = ["--no-compile-cache", "render", "fence", "--method", "sas", "--variant", 
 CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4"]
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=90)
 def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     # fence: every stage of the uniform samplers, SAS at one and two levels and its sample cache, several units
     # per device; whitted (shadows, mirror reflections through the BVH, a checker texture) through the
@@ -100,7 +100,9 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     cut = text.replace("\nmax_depth = 5\n", "\nmax_depth = 1\n").replace('kind = "glass"', 'kind = "phong"')
     (tmp_path / "whitted1.toml").write_text(cut)
     scenes = [["fence", 40, ALL], [str(tmp_path / "whitted1.toml"), 40, ["grid"]]]
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    # the suite's own XLA settings (tests/conftest.py) too
+    flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
+    env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
     env["JAXSS_CACHE"] = str(tmp_path / "cache")
     argv = [sys.executable, "-c", CHILD, json.dumps(scenes), str(tmp_path), json.dumps(CLI)]
     proc = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=600)

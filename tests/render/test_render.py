@@ -62,6 +62,7 @@ def test_more_samples_converge_on_an_edge():
     assert e4 < e1
 
 
+@pytest.mark.slow  # six programs
 def test_shadow_ray_status_reaches_the_frame_and_sas_pass_1():
     """A traversal step limit hit by shadow rays alone is reported by the frame, never dropped."""
     from jaxss import scene as primitives

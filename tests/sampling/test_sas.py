@@ -63,6 +63,7 @@ def expected_geometry_flags(obj):
     return out
 
 
+@pytest.mark.slow  # five programs
 def test_all_flagged_is_the_16_spp_grid_and_none_flagged_the_1_spp_grid(shadows_prep):
     g16 = render_grid(shadows_prep, 16)
     g1 = render_grid(shadows_prep, 1)
@@ -282,7 +283,7 @@ def test_time_budget_finds_the_smallest_threshold_whose_run_fits(shadows_prep):
         budget_threshold_time(shadows_prep, 0.0)
 
 
-@pytest.mark.slow
+@pytest.mark.slow(seconds=20)
 def test_time_budget_with_real_runs():
     """Real frames against a budget above every frame and one below every frame.
 

@@ -117,7 +117,11 @@ def check_tour(ns: dict):
 SMOKE_ENV = {"JAXSS_SMOKE": "1", "JAXSS_CONFIGS": str(ROOT / "experiments" / "configs")}
 
 
-@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
+@pytest.mark.parametrize(
+    "path",
+    [pytest.param(p, marks=pytest.mark.slow(seconds=40)) if p.stem == "tour" else p for p in NOTEBOOKS],
+    ids=[p.stem for p in NOTEBOOKS],
+)
 def test_notebook_runs_in_smoke_mode(path, tmp_path, monkeypatch):
     results = tmp_path / "study" / "results.jsonl"  # not in the repository: the smoke sweep writes it
     env = {**SMOKE_ENV, "JAXSS_CACHE": str(tmp_path / "cache"), "JAXSS_RESULTS": str(results)}

@@ -48,7 +48,11 @@ def test_there_are_configs_and_paper_covers_the_study():
     assert len({run_hash(r) for r in runs}) == len(runs)
 
 
-@pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
+# the paper study's smoke run, and its rerun, report and Ray sweep, take about a minute
+SMOKE_RUNS = [pytest.param(p, marks=pytest.mark.slow(seconds=60)) if p.stem == "paper" else p for p in CONFIGS]
+
+
+@pytest.mark.parametrize("path", SMOKE_RUNS, ids=[p.stem for p in CONFIGS])
 def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("JAXSS_CACHE", str(tmp_path / "cache"))
     cfg = load_config(path)
