@@ -16,13 +16,14 @@ import numpy as np
 import pytest
 
 # The suite's XLA settings: the CPU compiler's legacy elemental emitters and LLVM at -O1, instead of its fusion
-# emitters at the default level, compile the suite's programs in about two thirds of the time (the suite is mostly
-# compiling) and run its small frames at about the same speed (whitted at 64 x 48: 21 s to compile and 0.08 s a
-# frame with JAX's settings, 14 s and 0.10 s with these, measured here; -O0 compiles faster still but breaks the
-# watertight edge tests, so it is not used). Set here, before JAX starts its backend, so the child processes and
-# Ray workers the tests start inherit them; a flag already in ``XLA_FLAGS`` is left as it is. The product's own
-# settings are JAX's defaults: `tests/test_compiler_settings.py` runs the tests that depend most on how the
-# compiler fuses arithmetic (the watertight edge tests) in a child process with them.
+# emitters at the default level. The suite is mostly compiling, and these compile its programs in less time:
+# `experiments/bench_compile.py` (results in `experiments/results/bench_compile.txt`) measured 0.77 and 0.66 of
+# the defaults' compile seconds for whitted's and shadows' 1-spp grid at 64 x 48, frames at 1.5x and 0.7x the
+# defaults' time, and images within 1.2e-6 of theirs (not bit for bit). -O0 compiles faster still, but the
+# watertight edge tests fail under it, so it is not used. Set here, before JAX starts its backend, so the child
+# processes and Ray workers the tests start inherit them; a flag already in ``XLA_FLAGS`` is left as it is. The
+# product's own settings are JAX's defaults: `tests/test_compiler_settings.py` runs the tests that depend most on
+# how the compiler fuses arithmetic (the watertight edge tests) in a child process with them.
 SUITE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=1")
 # set (to 1) in that child process: the suite's settings are not added
 DEFAULT_XLA = "JAXSS_TEST_DEFAULT_XLA"
