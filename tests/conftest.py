@@ -17,9 +17,9 @@ import pytest
 
 # The suite's XLA settings: the CPU compiler's legacy elemental emitters and LLVM at -O1, instead of its fusion
 # emitters at the default level. The suite is mostly compiling, and these compile its programs in less time:
-# `experiments/bench_compile.py` (results in `experiments/results/bench_compile.txt`) measured 0.77 and 0.66 of
-# the defaults' compile seconds for whitted's and shadows' 1-spp grid at 64 x 48, frames at 1.5x and 0.7x the
-# defaults' time, and images within 1.2e-6 of theirs (not bit for bit). -O0 compiles faster still, but the
+# `experiments/bench_compile.py` (results in `experiments/results/bench_compile.txt`) measured 0.78 and 0.61 of
+# the defaults' compile seconds for whitted's and shadows' 1-spp grid at 64 x 48, frames at 1.27x and 0.69x the
+# defaults' time (medians), and images within 1.2e-6 of theirs (not bit for bit). -O0 compiles faster still, but the
 # watertight edge tests fail under it, so it is not used. Set here, before JAX starts its backend, so the child
 # processes and Ray workers the tests start inherit them; a flag already in ``XLA_FLAGS`` is left as it is. The
 # product's own settings are JAX's defaults: `tests/test_compiler_settings.py` runs the tests that depend most on
