@@ -24,8 +24,7 @@ from jaxss.cli._errors import UsageError
 from jaxss.cli._warn import warn_status
 from jaxss.io import atomic, samples_progress
 from jaxss.render import block_mesh, prepare, to_uint8
-from jaxss.sampling import ParamError, get_method, reference, render_method
-from jaxss.sampling.sas import SASSetting, budget_threshold, budget_threshold_time
+from jaxss.sampling import METHODS, Param, ParamError, get_method, reference, render_method
 from jaxss.scene import BUILTIN_SCENES, export_mitsuba, get_scene, list_builtins
 from jaxss.study import (
     FAILED,
@@ -58,114 +57,175 @@ def _positive_int(name):
     return parse
 
 
-# Method parameters whose command-line option is not `--` + the name with dashes.
-_DEST = {"normal_angle_deg": "normal_angle"}
-
-
 def flag(param: str) -> str:
-    """The command-line option of a method parameter (``normal_angle_deg`` -> ``--normal-angle``)."""
-    return "--" + _DEST.get(param, param).replace("_", "-")
+    """The command-line option of a method parameter (``normal_angle_deg`` -> ``--normal-angle-deg``)."""
+    return "--" + param.replace("_", "-")
 
 
-def method_params(args) -> tuple[str, dict]:
-    """The sampling method and its parameters from the command line, checked against the method's schema.
+def _option_type(p: Param):
+    """The text-to-value converter of a parameter's option: the schema's kind; lists are comma-separated."""
+    name = flag(p.name)
 
-    Every parameter of the method's schema that has an option is taken from the options; the schema checks
-    them before any rendering.
+    def convert(text: str, kind=p.kind, each=p.each):
+        if kind in (tuple, list):
+            parts = [t.strip() for t in text.split(",") if t.strip()]
+            if kind is list and each is not None:
+                return [convert(t, each.kind, each.each) for t in parts]
+            return parts
+        if kind is int:
+            try:
+                return int(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{name} expects an integer, got {text!r}") from None
+        if kind is float:
+            try:
+                return float(text)
+            except ValueError:
+                raise argparse.ArgumentTypeError(f"{name} expects a number, got {text!r}") from None
+        return text
+
+    return convert
+
+
+def _describe_param(p: Param) -> str:
+    bits = [p.doc]
+    if p.choices is not None:
+        bits.append("one of " if p.kind is not tuple else "comma-separated, from ")
+        bits[-1] += ", ".join(map(str, p.choices))
+    if p.low is not None or p.high is not None:
+        lo = "-inf" if p.low is None else f"{p.low:g}"
+        hi = "inf" if p.high is None else f"{p.high:g}"
+        bits.append(f"range {lo} to {hi}")
+    bits.append(f"default {p.default}")
+    return "; ".join(bits)
+
+
+def add_method_options(parser) -> None:
+    """Add an option for every parameter of every registered method, from the schemas.
+
+    A parameter several methods share (``spp``, ``seed``) is one option whose help names each method's meaning,
+    range and default. Options default to None, so `method_params` knows which were given: a given option the
+    chosen method does not take is an error naming that method's options.
+    """
+    by: dict[str, list] = {}
+    for m in METHODS.values():
+        for p in m.params:
+            by.setdefault(p.name, []).append((m, p))
+    group = parser.add_argument_group("method parameters (from each method's schema; see --method)")
+    for name, entries in by.items():
+        first = entries[0][1]
+        text = " | ".join(f"{', '.join(mm.name for mm, q in entries if q == p)}: {_describe_param(p)}"
+                          for p in dict.fromkeys(q for _, q in entries))  # fmt: skip
+        if first.kind is bool:
+            group.add_argument(flag(name), action=argparse.BooleanOptionalAction, default=None, help=text)
+        else:
+            group.add_argument(flag(name), type=_option_type(first), default=None, metavar=name.upper(), help=text)
+
+
+def method_params(args) -> tuple[str, dict, dict]:
+    """The sampling method, its parameters and its budget from the command line, checked before any work.
+
+    The options of the method's schema that were given are its parameters (the rest take the schema's
+    defaults); a given option of another method's schema is an error naming the method's own options.
 
     Args:
         args: the parsed ``jaxss render`` options.
 
     Returns:
-        (method name, its parameters).
+        (method name, the parameters given, the budget: ``{"rays_per_pixel": v}``, ``{"time_per_frame": v}`` or
+        ``{}``).
 
     Raises:
-        ValueError: a bad option; the message starts with the option (``--spp: ...``).
+        UsageError: a bad option; the message starts with the option (``--spp: ...``).
     """
     method = get_method(args.method)
-    params = {p: getattr(args, _DEST.get(p, p)) for p in method.param_names if hasattr(args, _DEST.get(p, p))}
+    given = {}
+    for m in METHODS.values():
+        for p in m.params:
+            v = getattr(args, p.name, None)
+            if v is not None:
+                given[p.name] = v
+    foreign = [k for k in given if k not in method.param_names]
+    if foreign:
+        own = ", ".join(flag(k) for k in method.param_names) or "none"
+        raise UsageError(f"{flag(foreign[0])}: method {method.name!r} takes no such option (its options: {own})")
     try:
-        method.parse(params)
+        method.parse(given)
     except ParamError as exc:
         raise UsageError(f"{flag(exc.param)}: {exc.problem}") from None
-    if args.method != "sas":
-        return args.method, params
-    chosen = [
-        n
-        for n, v in (
-            ("--tau", args.tau),
-            ("--rays-per-pixel", args.rays_per_pixel),
-            ("--time-per-frame", args.time_per_frame),
-        )
-        if v is not None
-    ]
+    budget = {k: v for k, v in (("rays_per_pixel", args.rays_per_pixel), ("time_per_frame", args.time_per_frame))
+              if v is not None}  # fmt: skip
+    if budget and method.budget is None:
+        takes = ", ".join(m.name for m in METHODS.values() if m.budget is not None) or "none"
+        first = flag(next(iter(budget)))
+        raise UsageError(f"{first}: method {method.name!r} takes no budget (methods that do: {takes})")
+    chosen = [flag(k) for k in method.budget_picks if k in given] + [flag(k) for k in budget] if budget else []
     if len(chosen) > 1:
-        raise UsageError(f"{' and '.join(chosen)}: give one of them")
-    if args.time_per_frame is not None and not args.time_per_frame > 0:
+        raise UsageError(f"{' and '.join(chosen)}: give one of them (a budget picks {', '.join(method.budget_picks)})")
+    if "time_per_frame" in budget and not budget["time_per_frame"] > 0:
         raise UsageError(
-            f"--time-per-frame: the budget must be a positive number of seconds, got {args.time_per_frame}"
+            f"--time-per-frame: the budget must be a positive number of seconds, got {budget['time_per_frame']}"
         )
-    if args.rays_per_pixel is not None and not args.rays_per_pixel >= 1:
-        raise UsageError(f"--rays-per-pixel: the budget must be at least 1, got {args.rays_per_pixel}")
-    return "sas", params
+    if "rays_per_pixel" in budget and not budget["rays_per_pixel"] >= 1:
+        raise UsageError(f"--rays-per-pixel: the budget must be at least 1, got {budget['rays_per_pixel']}")
+    return method.name, given, budget
 
 
 def cmd_render(args) -> int:
-    """``jaxss render``: one image, its record (.json), arrays (.npz) and, for SAS, flag and density maps."""
+    """``jaxss render``: one image, its record (.json), arrays (.npz) and, for an adaptive method such as SAS,
+    flag and density maps; a failing render leaves none of them behind."""
     if args.list:
         for name in list_builtins():
             print(f"{name:10s} {BUILTIN_SCENES[name]}")
         return 0
     if args.scene is None:
         raise UsageError("render: name a scene (a built-in, see --list, or a .toml file)")
-    method, params = method_params(args)  # validates before any work
+    name, params, asked = method_params(args)  # validates before any work
+    method = get_method(name)
     out = Path(args.out)
     if out.suffix.lower() != ".png":
         raise UsageError(f"--out: expected a .png path, got {args.out!r}")
     scene = get_scene(args.scene)
     prep = prepare(scene, args.width, args.height, mesh=_device_mesh(args.devices), unit_blocks=args.unit_blocks)
     budget = None
-    if method == "sas" and args.rays_per_pixel is not None:
-        rb = budget_threshold(prep, args.rays_per_pixel, SASSetting.parse(params))
-        if not rb.reachable:
-            raise UsageError(
-                f"--rays-per-pixel: {args.rays_per_pixel} is below what the {params['variant']} variant needs at any "
-                f"threshold ({rb.floor:.3f})"
-            )
-        params["tau"] = rb.tau
-        # rays_per_pixel: what the chosen threshold traces; rays_per_pixel_budget: what was asked for
-        budget = {"rays_per_pixel_budget": args.rays_per_pixel, **rb._asdict()}
-        budget["status"] = status_names(rb.status)
-    if method == "sas" and args.time_per_frame is not None:
-        tb = budget_threshold_time(
-            prep, args.time_per_frame, SASSetting.parse(params), repeats=max(args.repeats, 1), progress=True
-        )
-        if not tb.reachable:
-            raise UsageError(
-                f"--time-per-frame: {args.time_per_frame} s is below what the {params['variant']} variant takes at "
-                f"any threshold ({tb.seconds:.3f} s per frame here)"
-            )
-        params["tau"] = tb.tau
-        budget = {"seconds_per_frame": args.time_per_frame, **{k: v for k, v in tb._asdict().items() if k != "runs"}}
-        budget["status"] = status_names(tb.status)
-        budget["calibration_runs"] = [list(r) for r in tb.runs]  # every real run: [tau, blocks, seconds]
-    result = render_method(prep, method, repeats=args.repeats, **params)
+    if asked:
+        try:
+            params, budget = method.budget(prep, params, repeats=args.repeats, **asked)
+        except ParamError as exc:
+            raise UsageError(f"{flag(exc.param)}: {exc.problem}") from None
+    result = render_method(prep, name, repeats=args.repeats, **params)
     scored = _score(prep, result, args.ref_spp) if args.score else None
     eq_text = " | not scored (--score scores it)"
     if scored is not None:
         eq = scored["equal_quality"]["equivalent_spp"]
         eq_text = " | equivalent spp " + ", ".join(f"{m} {v[1]}" for m, v in eq.items())
         eq_text += f" | vs {'cached ' if scored['reference_cached'] else ''}reference {Path(scored['reference']).name}"
-    atomic.write_png(out, to_uint8(result.image))
-    atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
-    maps = [p.name for p in write_maps(out, result)] if method == "sas" else None
-    rec = write_render_report(out.with_suffix(".json"), args.scene, prep, result, args.devices, budget, scored, maps)
+    written = []
+    try:
+        atomic.write_png(out, to_uint8(result.image))
+        written.append(out)
+        npz = out.with_suffix(".npz")
+        atomic.write_npz(npz, image=result.image.astype(np.float32), density=result.density)
+        written.append(npz)
+        maps = None
+        if result.flags is not None:
+            maps_written = write_maps(out, result)
+            written += maps_written
+            maps = [p.name for p in maps_written]
+        record = out.with_suffix(".json")
+        rec = write_render_report(record, args.scene, prep, result, args.devices, budget, scored, maps)
+        written.append(record)
+        describe = method.label({"method": name, **method.canonical_params(params)})
+    except BaseException:
+        for p in written:  # nothing of a failed render is left behind
+            Path(p).unlink(missing_ok=True)
+        raise
     r = result.rays
     n_dropped = result.extra.get("dropped_branches", 0)
     w = result.extra.get("dropped_weight_per_ray", 0.0)
     dropped = f" (dropped at the stream limit: {n_dropped}, throughput {w:.2e} per camera ray)" if n_dropped else ""
     print(
-        f"{out}: {prep.width}x{prep.height} {_describe(result.method)} | {result.rays_per_pixel:.2f} rays/pixel | "
+        f"{out}: {prep.width}x{prep.height} {describe} | {result.rays_per_pixel:.2f} rays/pixel | "
         f"rays primary {r['primary']} shadow {r['shadow']} reflection {r['reflection']} refraction "
         f"{r['refraction']}{dropped} | compile {result.compile_seconds:.2f} s, run {result.run_seconds:.3f} s | "
         f"status {', '.join(result.status_names) or 'ok'}{eq_text} | {rec['device']}"
@@ -200,13 +260,6 @@ def _score(prep, result, ref_spp: int) -> dict:
         "equal_quality": equal_quality(row, measured["curves"]),
         "uniform_curves": {"cache": measured["cache"], "cached": measured["cached"], "commit": measured["commit"]},
     }
-
-
-def _describe(method: dict) -> str:
-    if method["name"] == "sas":
-        levels = " 2 levels" if method.get("levels", 1) == 2 else ""
-        return f"sas {method['variant']} tau {method['tau']:g} ({method['measure']}){levels}"
-    return f"{method['name']} {method['spp']} spp"
 
 
 def _read_scored(path: Path) -> np.ndarray:

@@ -17,19 +17,21 @@ from jaxss.render import prepare, to_uint8
 from jaxss.sampling import method_frames, reference, render_method
 from jaxss.scene import DEFAULT_SCENE, get_scene
 from jaxss.study import (
-    CURVE_SPP,
     FRAMES,
     MATCH_RATIO,
     DemoRival,
     DemoRun,
     DemoStudy,
+    curve_text,
     interleaved,
     measured_curves,
+    run_params,
     sweep,
     write_demo_report,
     write_maps,
     write_report,
 )
+from jaxss.study import label as setting_label
 
 PAPER_STUDY = Path(__file__).resolve().parents[2] / "experiments" / "configs" / "paper.toml"
 
@@ -62,11 +64,11 @@ def run_demo(
     out = Path(out)
     if study is not None and not Path(study).exists():
         raise UsageError(f"{study}: the study config is missing (the demo runs its smoke mode)")
-    runs = [
-        ("grid 1 spp", "grid", {"spp": 1}),
-        ("grid 16 spp", "grid", {"spp": 16}),
-        ("SAS both (default tau)", "sas", {"variant": "both"}),
-        ("SAS features (default tau)", "sas", {"variant": "features"}),
+    runs = [  # (label, method, parameters, file stem)
+        ("grid 1 spp", "grid", {"spp": 1}, "grid1"),
+        ("grid 16 spp", "grid", {"spp": 16}, "grid16"),
+        ("SAS both (default tau)", "sas", {"variant": "both"}, "sas_both"),
+        ("SAS features (default tau)", "sas", {"variant": "features"}, "sas_features"),
     ]
     steps = 4 + len(runs) + (study is not None)
 
@@ -87,7 +89,7 @@ def run_demo(
     ref = reference(prep, spp=ref_spp, progress=ref_progress)
     say(2, f"reference: jittered {ref_spp} spp, {'read from' if ref.cached else 'written to'} {ref.path}")
     rows = []
-    for k, (label, method, params) in enumerate(runs):
+    for k, (label, method, params, stem) in enumerate(runs):
         say(3 + k, f"{label}: compiling, then {repeats} timed frames", end="")
         res = render_method(prep, method, repeats=repeats, **params)
         say(
@@ -96,14 +98,13 @@ def run_demo(
             f"{', '.join(res.status_names) or 'ok'}",
         )
         warn_status(label, res.status)
-        stem = f"{scene_name}_{method}" + (f"{params['spp']}" if method == "grid" else f"_{params['variant']}")
-        path = out / f"{stem}.png"
+        path = out / f"{scene_name}_{stem}.png"
         atomic.write_png(path, to_uint8(res.image))
-        maps = [p.name for p in write_maps(path, res)] if method == "sas" else []
+        maps = [p.name for p in write_maps(path, res)] if res.flags is not None else []
         score = metrics.score(res.image, ref.image, ref.obj)
         rows.append(DemoRun(label, res, path.name, maps, score))
     k = 3 + len(runs)
-    say(k, f"uniform curves: grid and jittered at {', '.join(map(str, CURVE_SPP))} spp", end="")
+    say(k, f"uniform curves: {curve_text()}", end="")
     measured = measured_curves(prep, ref, ref_spp, repeats=1, progress=False)  # 1 timed frame per setting
     curves = measured["curves"]
     say(k, f"uniform curves: {'read from' if measured['cached'] else 'measured and written to'} {measured['cache']}")
@@ -114,10 +115,10 @@ def run_demo(
     best = min(ok, key=lambda r: r["run_seconds"]) if ok else None
     rival = None
     if best is not None:
-        rname = f"{best['run']['method']} {best['run']['spp']} spp"
+        rname = setting_label(best["run"])
         say(k + 1, f"timing SAS both against {rname}, interleaved, {FRAMES} frames each", end="")
         fns = {"SAS both": method_frames(prep, "sas", variant="both")}
-        fns[rname] = method_frames(prep, best["run"]["method"], spp=best["run"]["spp"])
+        fns[rname] = method_frames(prep, best["run"]["method"], **run_params(best["run"]))
         t = interleaved(fns, FRAMES)
         rival = DemoRival(rname, best, t["SAS both"], t[rname])
         say(

@@ -12,6 +12,7 @@ import sys
 
 from jaxss.cli._commands import (
     _positive_int,
+    add_method_options,
     cmd_compare,
     cmd_demo,
     cmd_export_mitsuba,
@@ -22,7 +23,6 @@ from jaxss.cli._commands import (
 from jaxss.io import InputError
 from jaxss.render import UNIT_BLOCKS
 from jaxss.sampling import METHODS
-from jaxss.sampling.sas import COLOR_MEASURES, DEFAULT_FOOTPRINT, DEFAULT_NORMAL_ANGLE_DEG, LEVELS, VARIANTS
 from jaxss.scene import DEFAULT_SCENE
 
 
@@ -39,37 +39,26 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="render a scene to a PNG (and a JSON record beside it)")
     r.add_argument("scene", nargs="?", help="a built-in scene name or a scene .toml file")
     r.add_argument("--list", action="store_true", help="list the built-in scenes and exit")
-    r.add_argument("--method", choices=list(METHODS), default="grid", help="sampling method")
-    r.add_argument("--spp", type=_positive_int("--spp"), default=1, help="samples per pixel (a perfect square)")
-    r.add_argument("--seed", type=int, default=0, help="jitter seed (jittered; sas with --jitter)")
-    r.add_argument("--variant", default="both", help=f"sas: {', '.join(VARIANTS)}")
-    r.add_argument("--tau", type=float, default=None, help="sas: colour threshold (default: the measure's)")
-    r.add_argument("--measure", default="max_channel", choices=list(COLOR_MEASURES), help="sas: colour measure")
     r.add_argument(
-        "--normal-angle", type=float, default=DEFAULT_NORMAL_ANGLE_DEG, help="sas features: normal test angle, degrees"
+        "--method",
+        choices=list(METHODS),
+        default="grid",
+        help="sampling method: " + "; ".join(f"{m.name}: {m.doc}" for m in METHODS.values()),
     )
-    r.add_argument("--jitter", action="store_true", help="sas: jitter the extra rays within their cells")
+    add_method_options(r)
     r.add_argument(
-        "--footprint",
+        "--rays-per-pixel",
         type=float,
-        default=DEFAULT_FOOTPRINT,
-        help="sas footprint test: flag texture steps of more than this many checker squares or texels",
-    )
-    r.add_argument(
-        "--levels",
-        type=int,
-        default=1,
-        choices=LEVELS,
-        help="sas: adaptive levels: 1 (the paper) or 2 (failing 1/4-pixel cells get four more rays, up to 64 spp)",
-    )
-    r.add_argument(
-        "--rays-per-pixel", type=float, default=None, help="sas: pick the smallest tau within this budget (no tracing)"
+        default=None,
+        help="a method with a budget (sas): pick its parameter within this many camera rays per pixel (sas: the "
+        "smallest tau, no tracing)",
     )
     r.add_argument(
         "--time-per-frame",
         type=float,
         default=None,
-        help="sas: pick the smallest tau whose measured frame time fits this many seconds (real timed runs)",
+        help="a method with a budget (sas): pick its parameter whose measured frame time fits this many seconds "
+        "(sas: the smallest tau, real timed runs)",
     )
     r.add_argument("--width", type=_positive_int("--width"), default=256)
     r.add_argument("--height", type=_positive_int("--height"), default=256)

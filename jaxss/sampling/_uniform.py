@@ -9,9 +9,8 @@ from __future__ import annotations
 
 import dataclasses
 
-import jax
-
 from jaxss.render import Prepared, RenderResult, ShadeConfig, render_samples, sample_frames
+from jaxss.sampling._frames import warm_frames
 from jaxss.sampling._params import Param
 from jaxss.sampling._patterns import check_grid_spp, check_jittered_spp, grid_offsets, jittered_offsets
 
@@ -124,14 +123,6 @@ def render_jittered(
     return dataclasses.replace(r, method={"name": "jittered", "spp": spp, "seed": seed})
 
 
-def _warm(frames):
-    def frame():
-        return jax.block_until_ready(frames.frame())
-
-    frame()
-    return frame
-
-
 def grid_frames(prep: Prepared, spp: int = 1):
     """A warm function that renders one frame of the `spp` grid (binning included) and waits for it.
 
@@ -139,7 +130,7 @@ def grid_frames(prep: Prepared, spp: int = 1):
         prep: the prepared scene.
         spp: samples per pixel, a perfect square from 1 to 64.
     """
-    return _warm(sample_frames(prep, grid_offsets(spp)))
+    return warm_frames(sample_frames(prep, grid_offsets(spp)))
 
 
 def jittered_frames(prep: Prepared, spp: int = 16, seed: int = 0):
@@ -151,7 +142,7 @@ def jittered_frames(prep: Prepared, spp: int = 16, seed: int = 0):
         seed: the jitter seed.
     """
     fn = jittered_offsets(prep.width, prep.height, spp, seed)
-    return _warm(sample_frames(prep, fn, n_samples=spp, samples_per_call=4))
+    return warm_frames(sample_frames(prep, fn, n_samples=spp, samples_per_call=4))
 
 
 def filtered_frames(prep: Prepared, spp: int = 1):
@@ -161,4 +152,4 @@ def filtered_frames(prep: Prepared, spp: int = 1):
         prep: the prepared scene.
         spp: samples per pixel, a perfect square from 1 to 64.
     """
-    return _warm(sample_frames(prep, grid_offsets(spp), config=_filtered_config(prep, spp)))
+    return warm_frames(sample_frames(prep, grid_offsets(spp), config=_filtered_config(prep, spp)))

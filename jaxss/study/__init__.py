@@ -21,13 +21,11 @@ from jaxss.study._config import (
     load_config,
     method_keys,
     run_hash,
-    uses_tau,
 )
-from jaxss.study._curves import CURVE_SPP, measured_curves
+from jaxss.study._curves import curve_settings, curve_text, measured_curves
 from jaxss.study._equal import (
-    BASELINES,
+    BASELINE_ROLES,
     TARGET_SPP,
-    UNIFORM,
     Curve,
     annotate,
     cheapest_match,
@@ -46,15 +44,18 @@ from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_trade
 from jaxss.study._readme import render_readme_maps, update_readme
 from jaxss.study._report import headline_pairs, write_report
 from jaxss.study._retime import TIMINGS, read_timings_file, run_params, time_settings, timings_current
+from jaxss.study._roles import TARGET_METHOD, cost_param, cost_value, of_role, role
 from jaxss.study._rows import (
     MATCH_RATIO,
-    VARIANT_ORDER,
     ReportError,
     cheapest_matches,
+    default_rows,
     default_setting,
+    find_setting,
     label,
     pareto,
     row_status,
+    series_name,
 )
 from jaxss.study._single import (
     DemoRival,
@@ -88,13 +89,21 @@ __all__ = [
     "scene_state",
     "time_settings",
     "cheapest_match",
-    "CURVE_SPP",
+    "curve_settings",
+    "curve_text",
     "measured_curves",
     "FRAMES",
     "MATCH_RATIO",
-    "BASELINES",
+    "BASELINE_ROLES",
     "TARGET_SPP",
-    "UNIFORM",
+    "TARGET_METHOD",
+    "cost_param",
+    "cost_value",
+    "default_rows",
+    "find_setting",
+    "of_role",
+    "role",
+    "series_name",
     "Curve",
     "Timing",
     "annotate",
@@ -106,7 +115,6 @@ __all__ = [
     "interpolate_cost",
     "scene_curves",
     "timing",
-    "VARIANT_ORDER",
     "ConfigError",
     "ReportError",
     "cheapest_matches",
@@ -131,7 +139,6 @@ __all__ = [
     "render_readme_maps",
     "run_hash",
     "sweep",
-    "uses_tau",
     "write_maps",
     "render_record",
     "write_demo_report",

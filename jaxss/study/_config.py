@@ -19,7 +19,6 @@ from pathlib import Path
 
 from jaxss.io import InputError, provenance
 from jaxss.sampling import METHODS, Param, ParamError, check_jittered_spp
-from jaxss.sampling.sas import VARIANTS
 from jaxss.scene import BUILTIN_SCENES, scene_digest
 
 _TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
@@ -47,16 +46,16 @@ FIXED_PARAMS = (
     Param("seeds", list, (0,), "seeds, crossed with every method that has a seed", each=METHODS["sas"].param("seed")),
     METHODS["sas"].param("measure"),
 )
-# What `[smoke]` may hold: replacements of the fixed values, of the scenes, and of the methods' value lists
-# (each value is checked by the schema of each method of the study that sweeps the key, see `_validate`).
+# What `[smoke]` may hold: replacements of the fixed values and of the scenes; beside them, any parameter that a
+# method of the study sweeps, whose value list replaces that method's (each value checked and normalised by the
+# schema of each method of the study that sweeps the key, see `_validate` and `expand`).
 SMOKE_PARAMS = FIXED_PARAMS + (
     Param("scenes", list, None, "scenes that replace the study's", each=Param("scene", str, None, "a scene")),
-    Param("tau", list, None, "colour thresholds that replace each SAS method's"),
-    Param("spp", list, None, "samples per pixel that replace each uniform method's"),
-    Param("footprint", list, None, "footprint thresholds that replace each SAS method's"),
 )
 _FIXED_KEYS = tuple(p.name for p in FIXED_PARAMS)
+_FIXED = {p.name: p for p in FIXED_PARAMS}
 _FIXED_DEFAULT = {p.name: p.default for p in FIXED_PARAMS}
+_SMOKE_OWN = tuple(p.name for p in SMOKE_PARAMS)
 # Seeds come from `fixed.seeds` (crossed with every method that has a seed), not from a method's own table.
 _NOT_SWEPT = {"seed"}
 
@@ -124,7 +123,11 @@ def _validate(cfg: dict, path: Path):
         if k not in cfg:
             raise err(k, "missing")
     _check_table(err, "fixed", cfg["fixed"], FIXED_PARAMS)
-    _check_table(err, "smoke", cfg.get("smoke", {}), SMOKE_PARAMS)
+    smoke = cfg.get("smoke", {})
+    if not isinstance(smoke, dict):
+        raise err("smoke", f"expected a table, got {smoke!r}")
+    own = {p.name for p in SMOKE_PARAMS}
+    _check_table(err, "smoke", {k: v for k, v in smoke.items() if k in own}, SMOKE_PARAMS)
     study = cfg["study"]
     scenes = study.get("scenes")
     if not isinstance(scenes, list) or not scenes:
@@ -152,11 +155,16 @@ def _validate(cfg: dict, path: Path):
                     METHODS[name].param(k).parse(x)
                 except ParamError as exc:
                     raise err(f"study.methods[{i}].{k}", exc.problem) from None
-    # the values that replace a method's axes are checked by the schema of each method that sweeps them
-    for key in ("tau", "spp", "footprint"):
-        values = cfg.get("smoke", {}).get(key)
-        if values is None:
+    # `[smoke]` beside the fixed keys and the scenes: any other key replaces the value list of each method of the
+    # study that sweeps it, and is checked by that method's schema
+    swept = {k for m in methods for k in m if k != "name"}
+    for key, values in smoke.items():
+        if key in own:
             continue
+        if key not in swept:
+            known = ", ".join(sorted(own | swept))
+            raise err(f"smoke.{key}", f"unknown key: neither a fixed key nor a parameter the study's methods sweep "
+                      f"(known: {known})")  # fmt: skip
         for m in methods:
             if key in m:
                 each = Param(key, list, None, f"values of {m['name']}'s {key}", each=METHODS[m["name"]].param(key))
@@ -192,16 +200,18 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
     study = cfg["study"]
     over = cfg.get("smoke", {}) if smoke else {}
     fixed.update({k: v for k, v in over.items() if k in _FIXED_KEYS})
+    fixed = {k: _FIXED[k].parse(v) for k, v in fixed.items()}  # normalised as the schema reads them
     scenes = scenes or over.get("scenes", study["scenes"])
     runs = []
     for scene in scenes:
         for m in study["methods"]:
+            method = METHODS[m["name"]]
             axes = {k: v for k, v in m.items() if k != "name"}
-            if smoke and "tau" in axes and "tau" in over:
-                axes["tau"] = over["tau"]
-            for k in ("spp", "footprint"):
-                if smoke and k in axes and k in over:
+            for k in axes:
+                if smoke and k in over and k not in _SMOKE_OWN:
                     axes[k] = over[k]
+            # every value normalised by its schema (10 and 10.0 of a float are one setting, hashed once)
+            axes = {k: [method.param(k).parse(x) for x in v] for k, v in axes.items()}
             keys = sorted(axes)
             for seed in fixed.get("seeds", _FIXED_DEFAULT["seeds"]):
                 for values in itertools.product(*(axes[k] for k in keys)):
@@ -211,15 +221,9 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
                         "method": m["name"],
                         **dict(zip(keys, values, strict=True)),
                     }
-                    if m["name"] == "sas":
-                        run.setdefault("variant", METHODS["sas"].param("variant").default)
-                        run.setdefault("measure", fixed.get("measure", _FIXED_DEFAULT["measure"]))
-                        if "tau" in run and not uses_tau(run):
-                            run["tau"] = None  # the threshold does nothing here: one run, not one per tau
-                            run.pop("measure")
-                        if "footprint" in run and not _uses(run, "footprint"):
-                            run.pop("footprint")  # likewise the footprint threshold without the footprint test
-                    if "seed" in METHODS[m["name"]].param_names:
+                    if method.expand_run is not None:  # what plays no part dropped: the setting runs once
+                        run = method.expand_run(run, fixed)
+                    if "seed" in method.param_names:
                         run["seed"] = seed
                     run.update({k: fixed[k] for k in ("width", "height", "repeats", "ref_spp") if k in fixed})
                     run["smoke"] = smoke
@@ -234,16 +238,6 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
     return out
 
 
-def uses_tau(run: dict) -> bool:
-    """Whether an SAS run's colour threshold plays a part: its tests (or its variant's) include the colour test."""
-    return _uses(run, "color")
-
-
-def _uses(run: dict, test: str) -> bool:
-    tests = run.get("tests") or VARIANTS.get(run.get("variant", "both"), ("color",))
-    return test in tests
-
-
 def run_hash(run: dict) -> str:
     """A run's key: 16 hex digits of the SHA-256 of its sorted JSON, its scene's content and the run code's digest.
 
@@ -253,7 +247,11 @@ def run_hash(run: dict) -> str:
     A sweep resumes by these keys and keeps only the rows of its current runs, so a row is redone after any
     change that could change it: the scene's file or its meshes and images (`jaxss.scene.scene_digest`), the
     image-making sources, the metrics, the code that runs and scores a row, or the version of a package that
-    decodes the scene's inputs (`jaxss.io.provenance.run_digest`).
+    decodes the scene's inputs (`jaxss.io.provenance.run_digest`); for a method registered from outside jaxss,
+    the module that defines it (`jaxss.sampling.Method.source_digest`).
     """
     key = {"run": run, "code": provenance.run_digest(), "scene": scene_digest(run["scene"])}
+    method = METHODS.get(run["method"])
+    if method is not None and method.source_digest():  # a method registered from outside jaxss: its module too
+        key["method_code"] = method.source_digest()
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]

@@ -5,8 +5,10 @@ A uniform sampler's error (1 - SSIM against the reference) falls with its sample
 interpolated in log spp (`equivalent_spp`); the time and rays the uniform sampler needs for that error are
 interpolated the same way, in log-log (`interpolate_cost`), and `equal_quality` sets them against the
 setting's own: a time ratio above 1 means the setting is cheaper than the cheapest uniform sampler of its
-quality. `headline` picks, at the quality of a uniform grid, the cheapest SAS setting and the cheapest uniform
-setting that match it: the pair whose ratio a report leads with (and a sweep times again, interleaved).
+quality. `headline` picks, at the quality of a uniform grid, the cheapest setting of a method under study (role
+``adaptive``: SAS) and the cheapest baseline setting (role ``uniform`` or ``baseline``) that match it: the pair
+whose ratio a report leads with (and a sweep times again, interleaved). Which methods are which, and the
+parameter a curve runs along, come from the registry (`jaxss.sampling.Method.role`, `Method.cost`).
 """
 
 from __future__ import annotations
@@ -16,13 +18,14 @@ from typing import NamedTuple
 import numpy as np
 
 from jaxss.study._jsonl import row_status_names
+from jaxss.study._roles import cost_value, methods_in, of_role, target_rows
 
 # A setting matches a target (a grid) when its error 1 - SSIM is at most this many times the target's.
 MATCH_RATIO = 1.1
-UNIFORM = ("grid", "jittered")  # the uniform samplers a curve is drawn for
 TARGET_SPP = (9, 16, 64)  # the grids whose quality the headline ratios are taken at (64: SAS with two levels)
-# The baselines a headline setting is set against: the uniform samplers, and the grid that filters its textures
-BASELINES = UNIFORM + ("filtered",)
+# The roles of the baselines a headline setting is set against: the uniform samplers (grid, jittered), and the
+# other samplers (the grid that filters its textures, and any method registered with that role)
+BASELINE_ROLES = ("uniform", "baseline")
 
 
 def match_threshold(target_ssim: float, ratio: float = MATCH_RATIO) -> float:
@@ -37,10 +40,11 @@ def cheapest_match(rows: list[dict], target_ssim: float, ratio: float = MATCH_RA
 
 
 class Curve(NamedTuple):
-    """The error curve of one uniform sampler in one scene: arrays [K] in ascending spp.
+    """The error curve of one uniform sampler in one scene: arrays [K] in ascending cost.
 
     Attributes:
-        spp: samples per pixel.
+        spp: the values of the sampler's cost parameter (`jaxss.sampling.Method.cost`; samples per pixel for
+            the grid and the jittered sampler).
         error: 1 - SSIM against the reference.
         seconds: time per frame (the sweep's median).
         rays: camera rays per pixel.
@@ -64,9 +68,9 @@ def all_rays_per_pixel(row: dict) -> float:
 
 
 def uniform_curve(rows: list[dict], method: str = "grid") -> Curve:
-    """The error curve of uniform sampler `method` in `rows` (one scene and size).
+    """The error curve of uniform sampler `method` in `rows` (one scene and size), along its cost parameter.
 
-    Rows of one spp that differ only in their seed (a jittered sampler over several seeds) are averaged: error,
+    Rows of one cost value that differ only in their seed (a jittered sampler over several seeds) are averaged: error,
     time and rays are their means.
 
     Args:
@@ -78,11 +82,12 @@ def uniform_curve(rows: list[dict], method: str = "grid") -> Curve:
     """
     pts: dict[int, list[dict]] = {}
     for r in rows:
-        if r["run"]["method"] == method and r["run"].get("spp") is not None:
+        v = cost_value(r) if r["run"]["method"] == method else None
+        if v is not None:
             for k in ("ssim", "run_seconds"):
                 if not isinstance(r.get(k), (int, float)) or not np.isfinite(r[k]):
-                    raise ValueError(f"row {r.get('hash')} ({method} {r['run']['spp']} spp): {k} is {r.get(k)!r}")
-            pts.setdefault(int(r["run"]["spp"]), []).append(r)
+                    raise ValueError(f"row {r.get('hash')} ({method} at {v}): {k} is {r.get(k)!r}")
+            pts.setdefault(v, []).append(r)
     ks = sorted(pts)
 
     def col(f):
@@ -209,8 +214,8 @@ def equal_quality(row: dict, curves: list[Curve]) -> dict:
 
 
 def scene_curves(rows: list[dict]) -> list[Curve]:
-    """The uniform curves (`UNIFORM`) found in `rows` of one scene and size."""
-    return [c for c in (uniform_curve(rows, m) for m in UNIFORM) if len(c.spp)]
+    """The curves of the uniform methods (role ``uniform``) found in `rows` of one scene and size."""
+    return [c for c in (uniform_curve(rows, m) for m in methods_in(rows, "uniform")) if len(c.spp)]
 
 
 def annotate(rows: list[dict]) -> None:
@@ -231,10 +236,12 @@ def annotate(rows: list[dict]) -> None:
 
 
 def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
-    """At the quality of the `spp` grid: the cheapest matching SAS setting and the cheapest matching baseline.
+    """At the quality of the `spp` grid: the cheapest matching setting of a method under study and the cheapest
+    matching baseline.
 
     A setting matches when its 1 - SSIM is at most `ratio` times the grid's; cheapest is least sweep time. The
-    baselines (`BASELINES`) are the uniform samplers and the grid with filtered textures. Rows
+    candidates are the settings of the methods of role ``adaptive`` (SAS); the baselines those of the roles in
+    `BASELINE_ROLES` (the uniform samplers, the grid with filtered textures, any other registered sampler). Rows
     whose status has a bit set (`row_status_names`) are no candidates, nor the target.
 
     Args:
@@ -243,18 +250,18 @@ def headline(rows: list[dict], ratio: float, spp: int) -> dict | None:
         spp: the grid whose quality is the target.
 
     Returns:
-        ``{"target": grid row, "error": the largest matching error, "sas": row or None, "uniform": the cheapest
-        matching baseline row}``, or
-        None without that grid row.
+        ``{"target": grid row, "error": the largest matching error, "adaptive": the cheapest matching row of a
+        method under study or None, "baseline": the cheapest matching baseline row or None}``, or None without
+        that grid row.
     """
     rows = [r for r in rows if not row_status_names(r)]  # a run with a status bit set is no candidate
-    grid = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
+    grid = target_rows(rows, spp)
     if not grid:
         return None
     target = grid[0]["ssim"]
     return {
         "target": grid[0],
         "error": 1.0 - match_threshold(target, ratio),
-        "sas": cheapest_match([r for r in rows if r["run"]["method"] == "sas"], target, ratio),
-        "uniform": cheapest_match([r for r in rows if r["run"]["method"] in BASELINES], target, ratio),
+        "adaptive": cheapest_match(of_role(rows, "adaptive"), target, ratio),
+        "baseline": cheapest_match(of_role(rows, *BASELINE_ROLES), target, ratio),
     }

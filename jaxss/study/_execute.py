@@ -13,19 +13,20 @@ import numpy as np
 from jaxss import metrics
 from jaxss.io import atomic, checkpoint, provenance, samples_progress
 from jaxss.render import prepare, to_uint8
-from jaxss.sampling import reference, render_method
-from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
+from jaxss.sampling import get_method, reference, render_method
 from jaxss.scene import get_scene
 from jaxss.study._config import run_hash
 from jaxss.study._maps import write_maps
 from jaxss.study._retime import run_params
+from jaxss.study._roles import method_meta
 from jaxss.study._rows import scene_stem
 from jaxss.study._timing import timing
 from jaxss.trace import status_names
 
 
 class CacheMismatch(RuntimeError):
-    """An SAS run's sample-cache image differs from the real run's: the quality numbers would not be the run's.
+    """The image a run's quality numbers come from (SAS: its sample cache, `jaxss.sampling.Method.quality`)
+    differs from the real run's: the quality numbers would not be the run's.
 
     This is a fault of the code, not of one run: a sweep stops on it (here or on Ray) with the setting named.
     """
@@ -94,26 +95,16 @@ def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
     if after_render is not None:
         after_render()
     image, extra = res.image, {}
-    if run["method"] == "sas":
-        setting = SASSetting.parse(params)
-        seed = setting.seed if setting.jitter else 0  # without jitter the seed moves no sample: one cache serves all
-        key = ("samples", setting.jitter, seed, setting.levels)
-        if key not in cache:
-            cache[key] = SampleCache(prep, SASConfig(jitter=setting.jitter, seed=seed, levels=setting.levels))
-        samples = cache[key]
-        cached = samples.render(setting)
+    method = get_method(run["method"])
+    if method.quality is not None:  # quality numbers from the method's own source (SAS: its sample cache)
+        cached, extra = method.quality(prep, params, cache)
         image = cached.image
         same = bool(np.array_equal(cached.image, res.image) and np.array_equal(cached.flags, res.flags))
         if not same:  # the quality numbers would not be the real run's: never a silent mismatch
             raise CacheMismatch(
-                f"run {run_hash(run)} ({run['scene']}, sas {params}): the sample cache's image differs from the real "
-                "run's; its quality numbers cannot stand for the run"
+                f"run {run_hash(run)} ({run['scene']}, {run['method']} {params}): the image its quality numbers "
+                f"come from ({extra.get('quality_from')}) differs from the real run's; they cannot stand for the run"
             )
-        extra = {
-            "quality_from": "sample_cache",  # bit-equal to the real run's image and flags (else CacheMismatch)
-            "cache_build_seconds": samples.build_seconds,
-            "cache_status": status_names(samples.status),
-        }
     for name, a in (("image", res.image), ("linear image", res.linear)):
         if not np.all(np.isfinite(a)):
             raise metrics.NonFiniteError(
@@ -122,7 +113,7 @@ def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
     sc = metrics.score(image, ref.image, ref.obj)
     img = out_dir / "images" / f"{run_hash(run)}.png"
     atomic.write_png(img, to_uint8(image))
-    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if run["method"] == "sas" else []
+    maps = [str(p.relative_to(out_dir)) for p in write_maps(img, res)] if res.flags is not None else []
     return {
         "compile_seconds": res.compile_seconds,
         "run_seconds": res.run_seconds,
@@ -149,5 +140,6 @@ def execute(run: dict, out_dir: Path, cache: dict, after_render=None) -> dict:
         "reference_status": None if ref.status is None else status_names(ref.status),
         "density_mean": float(np.mean(res.density)),
         "timed_on": provenance.where(),
+        "method_meta": method_meta(method),
         **extra,
     }

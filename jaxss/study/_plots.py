@@ -9,36 +9,61 @@ import numpy as np
 
 from jaxss.io import atomic
 from jaxss.study._equal import MATCH_RATIO, match_threshold
-from jaxss.study._rows import _variant_key, label, pareto, series_name
+from jaxss.study._roles import TARGET_METHOD, cost_param, cost_value, methods_in, of_role, role, target_rows
+from jaxss.study._rows import label, pareto, series_key, series_name
+
+# Styles of the built-in methods' series (presentation only); any other series takes the next colour of the cycle.
+_BASELINE_STYLES = {
+    "grid": dict(color="k", marker="s", ls="-"),
+    "jittered": dict(color="0.5", marker="D", ls="--"),
+    "filtered": dict(color="tab:purple", marker="*", ls=":", ms=9),
+}
+_VARIANT_COLOURS = {
+    "geometry": "tab:blue",
+    "color": "tab:orange",
+    "both": "tab:green",
+    "features": "tab:red",
+    "footprint": "tab:brown",
+}
+_FRONT_COLOURS = {"grid": "k", "jittered": "0.5", "filtered": "tab:purple", "sas": "tab:green"}
+
+
+def _sas_style(run: dict) -> dict:
+    two = run.get("levels", 1) == 2  # the second adaptive level: triangles, dashed
+    colour = _VARIANT_COLOURS.get(run.get("variant"))
+    return dict(color=colour, marker="^" if two else "o", ls="--" if two else "-", ms=4)
+
+
+def _style(run: dict, i: int) -> dict:
+    if run["method"] in _BASELINE_STYLES:
+        return _BASELINE_STYLES[run["method"]]
+    if run["method"] in _STYLE_FNS:
+        return _STYLE_FNS[run["method"]](run)
+    return dict(color=f"C{i % 10}", marker="o", ls="-", ms=4)
+
+
+_STYLE_FNS = {"sas": _sas_style}
 
 
 def _series(rows):
-    """Plot series: (name, rows sorted by rays per pixel, style)."""
+    """Plot series: (name, rows sorted by cost, style): one per baseline method and one per series of each method
+    under study (`series_name`), in `series_key` order; a baseline's rows along its cost, others' along rays."""
+    first: dict[str, dict] = {}
+    for r in rows:
+        first.setdefault(series_name(r["run"]), r)
+    baseline = [n for n in first if role(first[n]) != "adaptive"]
+    under = [n for n in first if role(first[n]) == "adaptive"]
     out = []
-    for m, what, style in (
-        ("grid", "uniform", dict(color="k", marker="s", ls="-")),
-        ("jittered", "uniform", dict(color="0.5", marker="D", ls="--")),
-        ("filtered", "textures filtered", dict(color="tab:purple", marker="*", ls=":", ms=9)),
-    ):
-        rs = sorted((r for r in rows if r["run"]["method"] == m), key=lambda r: r["run"]["spp"])
-        if rs:
-            out.append((f"{m} ({what})", rs, style))
-    sas = [r for r in rows if r["run"]["method"] == "sas"]
-    colours = {
-        "geometry": "tab:blue",
-        "color": "tab:orange",
-        "both": "tab:green",
-        "features": "tab:red",
-        "footprint": "tab:brown",
-    }
-    groups = sorted(
-        {(r["run"]["variant"], series_name(r["run"])) for r in sas}, key=lambda g: (_variant_key(g[0]), g[1])
-    )
-    for v, name in groups:
-        rs = sorted((r for r in sas if series_name(r["run"]) == name), key=lambda r: r["rays_per_pixel"])
-        two = rs[0]["run"].get("levels", 1) == 2  # the second adaptive level: triangles, dashed
-        style = dict(color=colours.get(v), marker="^" if two else "o", ls="--" if two else "-", ms=4)
-        out.append((name, rs, style))
+    for i, name in enumerate(sorted(baseline, key=lambda n: (series_key(first[n]["run"]), n))):
+        rs = [r for r in rows if series_name(r["run"]) == name]
+        if cost_param(first[name]) is not None:
+            rs = sorted(rs, key=lambda r: (cost_value(r) is None, cost_value(r) or 0, r["rays_per_pixel"]))
+        else:
+            rs = sorted(rs, key=lambda r: r["rays_per_pixel"])
+        out.append((name, rs, _style(first[name]["run"], i)))
+    for i, name in enumerate(sorted(under, key=lambda n: (series_key(first[n]["run"]), n))):
+        rs = sorted((r for r in rows if series_name(r["run"]) == name), key=lambda r: r["rays_per_pixel"])
+        out.append((name, rs, _style(first[name]["run"], len(baseline) + i)))
     return out
 
 
@@ -89,7 +114,7 @@ def plot_tradeoff(rows: list[dict], title: str, path: Path | None = None):
             label="Pareto front",
             zorder=5,
         )
-        g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
+        g16 = target_rows(rows, 16)
         if g16:
             ax.axhline(
                 match_threshold(g16[0]["ssim"]),
@@ -140,8 +165,9 @@ def error_map(image: np.ndarray, ref: np.ndarray, gain: float = 4.0) -> np.ndarr
 def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path | None = None):
     """Plot the reference, the chosen SAS image with its flag and density maps, and error maps, in one row.
 
-    The SAS image is `match['best']`, or else the SAS row of highest SSIM; the error maps (gain 4) are of it
-    and of the 1- and 16-spp grids against the reference. Panels whose images are missing are left out.
+    The image is `match['best']`, or else the row of a method under study (SAS) of highest SSIM; the error
+    maps (gain 4) are of it and of the 1- and 16-spp grids against the reference. Panels whose images are
+    missing are left out.
 
     Args:
         base: the folder the rows' image paths are relative to.
@@ -154,7 +180,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
         The matplotlib figure (closed once written to `path`), or None when there is no panel to draw.
     """
 
-    sas = match["best"] or max((r for r in rows if r["run"]["method"] == "sas"), key=lambda r: r["ssim"], default=None)
+    sas = match["best"] or max(of_role(rows, "adaptive"), key=lambda r: r["ssim"], default=None)
     ref_rel = next((r.get("reference_image") for r in rows if r.get("reference_image")), None)
     panels = []
     ref = _read_png(base / ref_rel) if ref_rel and (base / ref_rel).exists() else None
@@ -163,7 +189,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
     if sas is not None and sas.get("image") and (base / sas["image"]).exists():
         img = _read_png(base / sas["image"])
         panels.append((label(sas["run"]), img))
-        top = 81 if sas["run"].get("levels", 1) == 2 else 17
+        top = 81 if any(m.endswith("_density_level2.png") for m in sas.get("maps", [])) else 17
         names = {
             "_flags.png": "flagged quadrants",
             "_density.png": f"rays per pixel (1-{top})",
@@ -177,7 +203,7 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
         if ref is not None:
             panels.append((f"error x4: {label(sas['run'])}", error_map(img, ref)))
     for spp in (1, 16):
-        g = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == spp]
+        g = target_rows(rows, spp)
         if g and ref is not None and g[0].get("image") and (base / g[0]["image"]).exists():
             panels.append((f"error x4: grid {spp} spp", error_map(_read_png(base / g[0]["image"]), ref)))
     if not panels:
@@ -195,11 +221,12 @@ def plot_maps(base: Path, rows: list[dict], match: dict, title: str, path: Path 
 
 
 def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
-    """Error (1 - SSIM) against time per frame, log-log: the SAS front against the uniform front.
+    """Error (1 - SSIM) against time per frame, log-log: each method's front.
 
-    Every setting is a faint point; each front (no other setting of its kind is both faster and better) is a
-    step line: SAS settings in green, uniform settings (grid and jittered) in black. Where the SAS front lies
-    below and left of the uniform one, SAS reaches that error in less time.
+    Every setting is a faint point; each method's front (no other setting of the method is both faster and
+    better) is a step line: SAS in green, the grid in black, the jittered sampler in grey, the filtered-texture
+    grid in purple, any other method in a colour of its own. Where the SAS front lies below and left of the
+    baselines', SAS reaches that error in less time.
 
     Args:
         rows: result rows of one scene and resolution (at least one).
@@ -212,13 +239,10 @@ def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
     fig = _figure((6.2, 4.4))
     ax = fig.subplots()
     floor = 1e-6  # a perfect score is drawn at this error, not dropped from the log axis
-    for name, pick, colour in (
-        ("uniform (grid, jittered)", lambda r: r["run"]["method"] != "sas", "k"),
-        ("SAS (every variant and threshold)", lambda r: r["run"]["method"] == "sas", "tab:green"),
-    ):
-        rs = [r for r in rows if pick(r)]
-        if not rs:
-            continue
+    names = methods_in(rows, "uniform", "baseline") + methods_in(rows, "adaptive")
+    for i, name in enumerate(names):
+        rs = [r for r in rows if r["run"]["method"] == name]
+        colour = _FRONT_COLOURS.get(name, f"C{i % 10}")
         pts = [(r["run_seconds"], r["ssim"]) for r in rs]
         err = [max(1.0 - q, floor) for _, q in pts]
         ax.scatter([p[0] for p in pts], err, s=10, color=colour, alpha=0.3)
@@ -233,8 +257,8 @@ def plot_error_time(rows: list[dict], title: str, path: Path | None = None):
             label=f"{name}: front",
         )
     for r in rows:
-        if r["run"]["method"] == "grid":
-            ax.annotate(f"{r['run']['spp']}", (r["run_seconds"], max(1.0 - r["ssim"], floor)), fontsize=6)
+        if r["run"]["method"] == TARGET_METHOD and cost_value(r) is not None:
+            ax.annotate(f"{cost_value(r)}", (r["run_seconds"], max(1.0 - r["ssim"], floor)), fontsize=6)
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("time per frame (s, median of the sweep's frames, log scale)")

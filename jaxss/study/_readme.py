@@ -67,7 +67,7 @@ def _maps_row(folder: Path, scene: str, ratio: float = MATCH_RATIO) -> dict | No
     every, _ = _rows(Path(folder) / "results.jsonl")
     rows = [r for r in split_status(every)[0] if r["run"]["scene"] == scene]
     h = headline(rows, ratio, 16) if rows else None
-    return h["sas"] if h else None
+    return h["adaptive"] if h else None
 
 
 def maps_figure(folder: Path, scene: str | None = None) -> Path | None:
@@ -108,7 +108,8 @@ def render_readme_maps(folder, scene: str | None = None) -> Path | None:
     if row is None:
         return None
     run = row["run"]
-    res = render_method(prepare(get_scene(scene), run["width"], run["height"]), "sas", repeats=0, **run_params(run))
+    prep = prepare(get_scene(scene), run["width"], run["height"])
+    res = render_method(prep, run["method"], repeats=0, **run_params(run))
     with tempfile.TemporaryDirectory() as tmp:
         img = Path(tmp) / "sas.png"
         atomic.write_png(img, to_uint8(res.image))
@@ -144,7 +145,7 @@ def figures_block(folder: Path, base: Path | None = None) -> str:
         if scene not in sizes:
             continue
         stem = f"{scene_stem(scene)}_{sizes[scene][0]}x{sizes[scene][1]}"
-        lines.append(f"![{scene_stem(scene)}: error against time, the SAS front and the uniform front]"
+        lines.append(f"![{scene_stem(scene)}: error against time, each method's front]"
                      f"({link(folder / 'report' / (stem + '_fronts.png'))})")  # fmt: skip
         if not (folder / "report" / f"{stem}_fronts.png").exists():
             raise ReportError(f"{folder}/report/{stem}_fronts.png: missing; `make readme` draws it")

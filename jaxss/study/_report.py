@@ -1,12 +1,14 @@
 """What accuracy costs in time: figures and a Markdown report drawn from a sweep's result rows.
 
 `write_report(results)` reads `results.jsonl` (see `jaxss.study`) and writes, per scene:
-  - SSIM against time per frame and against rays per pixel, with the uniform baselines (grid, jittered),
-    every SAS variant over its thresholds and the Pareto front (no other run is both faster and better);
-  - the reference, the cheapest SAS image that matches the 16-spp grid, its flag and density maps, and
-    error maps against the reference for it and for the 1- and 16-spp grids;
-  - a table of the cheapest setting of each SAS variant that matches the 16-spp grid (its 1 - SSIM at most
-    `ratio` (1.1) times the grid's), with its rays, time and speed-up.
+  - SSIM against time per frame and against rays per pixel, with a series per method (each baseline, and each
+    SAS variant over its thresholds) and the Pareto front (no other run is both faster and better);
+  - the reference, the cheapest image of a method under study (SAS) that matches the 16-spp grid, its flag
+    and density maps, and error maps against the reference for it and for the 1- and 16-spp grids;
+  - a table of the cheapest setting of each series of the methods under study that matches the 16-spp grid
+    (its 1 - SSIM at most `ratio` (1.1) times the grid's), with its rays, time and speed-up.
+What a method is (a uniform baseline that makes a curve, another baseline, a method under study) comes from
+its registry entry (`jaxss.sampling.Method.role`), never from its name.
 All numbers come from the rows; nothing is rendered. Figures and the report are written atomically.
 """
 
@@ -16,11 +18,11 @@ import json
 from pathlib import Path
 
 from jaxss.io import atomic
-from jaxss.sampling.sas import COLOR_MEASURES
 from jaxss.study._equal import TARGET_SPP, annotate, headline
 from jaxss.study._jsonl import FAILED, STALE, count_stale, read_failures
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._retime import TIMINGS
+from jaxss.study._roles import cost_value, methods_in, of_role
 from jaxss.study._rows import (
     MATCH_RATIO,
     _rows,
@@ -30,6 +32,7 @@ from jaxss.study._rows import (
     pareto,
     row_status,
     scene_stem,
+    series_key,
     split_status,
 )
 
@@ -125,7 +128,7 @@ def read_timings(base: Path) -> tuple[dict, list[str]]:
 
 
 def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
-    """Per target grid (`TARGET_SPP`): the cheapest matching SAS and uniform settings and their ratios.
+    """Per target grid (`TARGET_SPP`): the cheapest matching settings under study and baseline, and their ratios.
 
     The times are the interleaved retiming's (`timings`, keyed by scene and row hash) where one was made for
     both rows, else the sweep's (and the record says so).
@@ -136,8 +139,9 @@ def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
         timings: this scene's entry of ``timings.json`` ({row hash: `Timing` record}), or {}.
 
     Returns:
-        One dict per target: ``spp``, ``target``, ``sas``, ``uniform`` (rows or None), and when both exist
-        ``sas_time``, ``uniform_time`` (`Timing` records), ``time_ratio`` (uniform median over SAS median),
+        One dict per target: ``spp``, ``target``, ``adaptive``, ``baseline`` (rows or None), and when both
+        exist ``adaptive_time``, ``baseline_time`` (`Timing` records), ``time_ratio`` (baseline median over the
+        method's median),
         ``time_range`` (q25 / q75 ratio bounds), ``ray_ratio``, ``all_ray_ratio`` and ``timed``.
     """
     out = []
@@ -146,7 +150,7 @@ def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
         if h is None:
             continue
         item = {"spp": spp, **h}
-        s, u = h["sas"], h["uniform"]
+        s, u = h["adaptive"], h["baseline"]
         if s is not None and u is not None:
             ts, tu = timings.get(s["hash"]), timings.get(u["hash"])
             if ts is None or tu is None:
@@ -155,7 +159,7 @@ def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
                 item["timed"] = "sweep medians (not retimed)"
             else:
                 item["timed"] = ts["how"]
-            item.update(sas_time=ts, uniform_time=tu)
+            item.update(adaptive_time=ts, baseline_time=tu)
             item["time_ratio"] = tu["median"] / ts["median"]
             item["time_range"] = (tu["q25"] / ts["q75"], tu["q75"] / ts["q25"])
             item["ray_ratio"] = u["rays_per_pixel"] / s["rays_per_pixel"]
@@ -165,15 +169,15 @@ def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
 
 
 def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
-    """The report's leading tables: SAS's equivalent spp at its default setting, and the equal-quality ratios."""
-    tau = COLOR_MEASURES["max_channel"].default_tau
+    """The report's leading tables: the equivalent spp of each method's highlighted settings
+    (`jaxss.sampling.Method.highlights`: SAS at its default setting first), and the equal-quality ratios."""
     lines = [
         "## Summary",
         "",
-        f"SAS at its default setting (both tests, tau = {tau:g}): the uniform spp of equal 1 - SSIM, "
-        "interpolated in log spp along each uniform curve. Beside it, where the rows have them, the settings beyond "
-        "the paper at their defaults: the footprint test (variant `footprint`), two adaptive levels, and the grid "
-        "that filters its textures at 1 spp.",
+        "SAS at its default setting (the paper's: both tests, the max-channel measure's default tau): the uniform "
+        "spp of equal 1 - SSIM, interpolated in log spp along each uniform curve. Beside it, where the rows have "
+        "them, the other settings the methods highlight: for SAS the footprint test (variant `footprint`) and two "
+        "adaptive levels at their defaults, and the grid that filters its textures at 1 spp.",
         "",
         "| scene | size | setting | 1 - SSIM | camera rays/px | grid-equivalent spp | jittered-equivalent spp |",
         "|---|---|---|---|---|---|---|",
@@ -202,16 +206,16 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
     for (scene, w, h), rs in by_scene.items():
         for item in headline_pairs(rs, ratio, timings.get(f"{scene} {w}x{h}", {}).get("settings", {})):
             what = f"grid {item['spp']} spp"
-            if item["sas"] is None:
-                uni = label(item["uniform"]["run"]) if item["uniform"] else "-"
+            if item["adaptive"] is None:
+                uni = label(item["baseline"]["run"]) if item["baseline"] else "-"
                 lines.append(f"| {scene_stem(scene)} | {w}x{h} | {what} | none matches | {uni} | | | | | | |")
                 continue
             ar = item["all_ray_ratio"]
             lo, hi = item["time_range"]
             lines.append(
-                f"| {scene_stem(scene)} | {w}x{h} | {what} | {label(item['sas']['run'])} "
-                f"| {label(item['uniform']['run'])} "
-                f"| {item['sas_time']['median']:.4f} | {item['uniform_time']['median']:.4f} "
+                f"| {scene_stem(scene)} | {w}x{h} | {what} | {label(item['adaptive']['run'])} "
+                f"| {label(item['baseline']['run'])} "
+                f"| {item['adaptive_time']['median']:.4f} | {item['baseline_time']['median']:.4f} "
                 f"| {item['time_ratio']:.2f}x ({lo:.2f}-{hi:.2f}) | {item['ray_ratio']:.2f}x "
                 f"| {'-' if ar is None else f'{ar:.2f}x'} | {item['timed']} |"
             )
@@ -268,7 +272,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         "times are the ones the headline ratios use. SAS quality numbers come from blends of cached sub-pixel "
         "samples, each checked bit-equal to its real run when it was made (a mismatch stops the sweep; "
         f"{sum(r.get('quality_from') == 'sample_cache' for r in rows)} of "
-        f"{sum(r['run']['method'] == 'sas' for r in rows)} SAS rows). Rays: camera rays, and all rays (camera, "
+        f"{len(of_role(rows, 'adaptive'))} SAS rows). Rays: camera rays, and all rays (camera, "
         "shadow, reflection, refraction) per pixel.",
         "",
     ]
@@ -306,7 +310,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         plot_error_time(rs, title, out / f"{stem}_fronts.png")
         h16 = headline(rs, ratio, 16)
         match = cheapest_matches(rs, ratio)
-        chosen = {"best": h16["sas"] if h16 else None}
+        chosen = {"best": h16["adaptive"] if h16 else None}
         what = "cheapest SAS setting matching the 16-spp grid" if chosen["best"] else "best SAS setting"
         maps = plot_maps(base, rs, chosen, f"{title}: {what}, its maps and error maps", out / f"{stem}_maps.png")
         body += [
@@ -320,17 +324,15 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         if maps is not None:
             body += [f"![maps]({stem}_maps.png)", ""]
         body += [
-            "Uniform curves (the baselines every equivalent spp and ratio below is read from):",
+            "Baselines: the uniform curves every equivalent spp and ratio below is read from, and the other samplers:",
             "",
             *_table_head(),
         ]
-        uni = sorted(
-            (r for r in rs if r["run"]["method"] != "sas"), key=lambda r: (r["run"]["method"], r["run"]["spp"])
-        )
+        uni = sorted(of_role(rs, "uniform", "baseline"), key=lambda r: (series_key(r["run"]), cost_value(r) or 0))
         body += [_table_row(r) for r in uni]
         body += [
             "",
-            "The uniform curves in the other metrics (PSNR in dB, SSIM and PSNR on edge pixels, FLIP where installed):",
+            "The baselines in the other metrics (PSNR in dB, SSIM and PSNR on edge pixels, FLIP where installed):",
             "",
             "| setting | 1 - SSIM | PSNR | edge SSIM | edge PSNR | FLIP |",
             "|---|---|---|---|---|---|",
@@ -346,17 +348,17 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
                 *_table_head(),
             ]
             body += [
-                _table_row(r) if r else f"| SAS {v}: none matches | | | | | | | | | | | |"
+                _table_row(r) if r else f"| {v}: none matches | | | | | | | | | | | |"
                 for v, r in match["variants"].items()
             ]
-        sas = [r for r in rs if r["run"]["method"] == "sas"]
-        if sas:
+        for name in methods_in(rs, "adaptive"):
+            sas = [r for r in rs if r["run"]["method"] == name]
             front = pareto([(r["run_seconds"], r["ssim"]) for r in sas])
             body += [
                 "",
-                "The SAS front in time (no SAS setting is both faster and better), each against the cheapest "
-                "uniform sampler of its quality (interpolated along the curves above; '>' where SAS is better than "
-                "the curves' dearest point, so the ratio is a lower bound):",
+                f"The `{name}` front in time (no `{name}` setting is both faster and better), "
+                "each against the cheapest uniform sampler of its quality (interpolated along the curves above; '>' "
+                "where it is better than the curves' dearest point, so the ratio is a lower bound):",
                 "",
                 *_table_head(),
                 *[_table_row(sas[i]) for i in front],

@@ -33,7 +33,7 @@ def run_params(run: dict) -> dict:
     Returns:
         {parameter: value} for `jaxss.sampling.render_method` and `method_frames`.
     """
-    return {k: run[k] for k in get_method(run["method"]).param_names if run.get(k) is not None}
+    return get_method(run["method"]).run_params(run)
 
 
 TIMING_SOURCES = ("study/_timing.py", "study/_retime.py")  # the code that times a setting (rows' hashes hold the rest)
@@ -82,14 +82,15 @@ def read_timings_file(path: Path) -> dict:
 
 
 def chosen_rows(rows: list[dict], ratio: float = MATCH_RATIO) -> list[dict]:
-    """The distinct rows the headline ratios of one scene compare, in target order (SAS, then uniform).
+    """The distinct rows the headline ratios of one scene compare, in target order (the method under study, then
+    the baseline).
 
-    A target where no SAS setting (or no uniform one) matches has no ratio, so nothing of it is retimed.
+    A target where no setting under study (or no baseline) matches has no ratio, so nothing of it is retimed.
     """
     out = []
     for spp in TARGET_SPP:
         h = headline(rows, ratio, spp)
-        pair = (h["sas"], h["uniform"]) if h and h["sas"] is not None and h["uniform"] is not None else ()
+        pair = (h["adaptive"], h["baseline"]) if h and h["adaptive"] is not None and h["baseline"] is not None else ()
         for r in pair:
             if r is not None and all(r["hash"] != c["hash"] for c in out):
                 out.append(r)
@@ -165,7 +166,7 @@ def retime(
             continue
         if not chosen:
             data[name] = {"hashes": [], **prov, **_key(), "frames": frames, "settings": {}}
-            data[name]["note"] = "no target grid has both a matching SAS setting and a matching uniform one"
+            data[name]["note"] = "no target grid has both a matching setting under study and a matching baseline"
             atomic.write_json(path, data)
             continue
         jobs.append((key, chosen))

@@ -7,12 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from jaxss.io import InputError
-from jaxss.sampling import METHODS
-from jaxss.sampling.sas import COLOR_MEASURES
+from jaxss.sampling import METHODS, methods_of
 from jaxss.study._equal import MATCH_RATIO, cheapest_match
 from jaxss.study._jsonl import read_rows, row_status_names
-
-VARIANT_ORDER = ("geometry", "color", "both", "features")
+from jaxss.study._roles import method_of, of_role, target_rows
 
 
 class ReportError(InputError):
@@ -55,69 +53,53 @@ def split_status(rows: list[dict]) -> tuple[list[dict], list[dict]]:
     return [r for r in rows if not row_status_names(r)], flagged
 
 
-# Parameters the labels name anyway (or that do not change a setting's curve: seeds are crossed, not plotted).
-_NAMED = ("spp", "variant", "tau", "measure", "seed")
-
-
 def scene_stem(scene: str) -> str:
     """A scene's name for file names: a built-in's name, or a scene file's stem (``scenes/a.toml`` -> ``a``)."""
     return Path(scene).stem if str(scene).endswith(".toml") else str(scene)
 
 
-def setting_extras(run: dict) -> str:
-    """The run's other method parameters that differ from their defaults, as `` [jitter, normal_angle_deg 20]``.
+def _other_params(run: dict) -> str:
+    from jaxss.sampling import RUN_KEYS
 
-    Args:
-        run: a row's ``run`` record.
-
-    Returns:
-        ``""`` when every other parameter has its default (or the method is unknown).
-    """
-    method = METHODS.get(run["method"])
-    if method is None:
-        return ""
-    parts = []
-    for p in method.params:
-        v = run.get(p.name)
-        if p.name in _NAMED or v is None or v == p.default:
-            continue
-        if p.kind is bool:
-            parts.append(p.name if v else f"no {p.name}")
-        elif p.kind is tuple:
-            parts.append(f"{p.name} {'+'.join(v)}")
-        else:
-            parts.append(f"{p.name} {v:g}" if isinstance(v, (int, float)) else f"{p.name} {v}")
+    parts = [f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in sorted(run.items()) if k not in RUN_KEYS]
     return f" [{', '.join(parts)}]" if parts else ""
 
 
+def setting_extras(run: dict) -> str:
+    """The run's method parameters off their defaults that its label does not name (`Method.extras`), as
+    `` [jitter, normal_angle_deg 20]``; ``""`` when every other parameter has its default."""
+    m = method_of(run)
+    return m.extras(run) if m is not None else _other_params(run)
+
+
 def series_name(run: dict) -> str:
-    """The name of the curve a run belongs to: its method, SAS variant and measure, and `setting_extras`."""
-    if run["method"] == "sas":
-        meas = run.get("measure") or "max_channel"
-        return f"SAS {run['variant']}" + (f" ({meas})" if meas != "max_channel" else "") + setting_extras(run)
-    return f"{run['method']} (uniform)"
+    """The name of the curve a run belongs to (`Method.series`): ``grid (uniform)``, ``SAS both``, ..."""
+    m = method_of(run)
+    return m.series(run) if m is not None else run["method"] + _other_params(run)
 
 
 def label(run: dict) -> str:
-    """A short name of a run's setting: ``grid 16 spp``, ``SAS both tau=0.1``, ``SAS geometry``.
+    """A short name of a run's setting (`Method.label`): ``grid 16 spp``, ``SAS both tau=0.1``, ``SAS geometry``.
 
     Args:
-        run: a row's ``run`` record: ``method``, and ``spp`` for uniform methods or ``variant`` (with ``tau``
-            and ``measure`` where set) for SAS.
+        run: a row's ``run`` record: ``method`` and its parameters.
 
     Returns:
-        The name; a SAS variant without the colour test (``tau`` None) has no threshold in it, and a colour
-        measure other than ``max_channel`` is named in parentheses.
+        The name; a method not registered here is named with every parameter of the record.
     """
-    if run["method"] == "sas":
-        if run.get("tau") is None:  # a variant without the colour test: the threshold plays no part
-            return f"SAS {run['variant']}" + setting_extras(run)
-        return (
-            f"SAS {run['variant']} tau={run['tau']:g}"
-            + (f" ({run['measure']})" if run.get("measure", "max_channel") != "max_channel" else "")
-            + setting_extras(run)
-        )
-    return f"{run['method']} {run['spp']} spp" + setting_extras(run)
+    m = method_of(run)
+    return m.label(run) if m is not None else run["method"] + _other_params(run)
+
+
+def series_key(run: dict) -> tuple:
+    """A sort key of settings and series: the method's place in the registry, then its `Method.order`."""
+    from jaxss.sampling import METHODS as methods
+
+    names = list(methods)
+    m = method_of(run)
+    if m is None:
+        return (len(names), run["method"], ())
+    return (names.index(m.name), m.name, m.order(run))
 
 
 def pareto(points: list[tuple[float, float]]) -> list[int]:
@@ -142,7 +124,8 @@ def pareto(points: list[tuple[float, float]]) -> list[int]:
 
 
 def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
-    """Per SAS variant, the fastest run whose error matches the 16-spp grid's (or None).
+    """Per series of the methods under study (role ``adaptive``), the fastest run whose error matches the
+    16-spp grid's (or None).
 
     A run matches when its 1 - SSIM is at most `ratio` times the grid's (`match_threshold`): a relative rule,
     as tight at SSIM 0.9999 as at 0.99. Rows whose status has a bit set are left out.
@@ -152,81 +135,85 @@ def cheapest_matches(rows: list[dict], ratio: float = MATCH_RATIO) -> dict:
         ratio: how many times the 16-spp grid's 1 - SSIM a match may have.
 
     Returns:
-        {'grid16': row or None, 'variants': {variant: row or None}, 'best': row or None}: the (first) 16-spp
-        grid row; per SAS variant (with its `setting_extras`), in `VARIANT_ORDER`, its fastest matching row
-        (least ``run_seconds``); and the fastest of those. Without a 16-spp grid row, 'variants' is empty and
-        'best' None.
+        {'grid16': row or None, 'variants': {series: row or None}, 'best': row or None}: the (first) 16-spp
+        grid row; per series of an adaptive method (`series_name`: an SAS variant with its measure and its
+        other parameters off their defaults), in `series_key` order, its fastest matching row (least
+        ``run_seconds``); and the fastest of those. Without a 16-spp grid row, 'variants' is empty and 'best'
+        None.
     """
     rows = [r for r in rows if not row_status_names(r)]  # a run with a status bit set matches nothing
-    g16 = [r for r in rows if r["run"]["method"] == "grid" and r["run"].get("spp") == 16]
+    g16 = target_rows(rows, 16)
     grid16 = g16[0] if g16 else None
     out = {"grid16": grid16, "variants": {}, "best": None}
     if grid16 is None:
         return out
-    sas = [r for r in rows if r["run"]["method"] == "sas"]
-    # a variant with other parameters off their defaults (normal angle, jitter, tests) is a variant of its own
-    for v in sorted({_variant_name(r["run"]) for r in sas}, key=_variant_key):
-        out["variants"][v] = cheapest_match([r for r in sas if _variant_name(r["run"]) == v], grid16["ssim"], ratio)
+    under = of_role(rows, "adaptive")
+    first: dict[str, dict] = {}
+    for r in under:
+        first.setdefault(series_name(r["run"]), r["run"])
+    for name in sorted(first, key=lambda n: (series_key(first[n]), n)):
+        pick = [r for r in under if series_name(r["run"]) == name]
+        out["variants"][name] = cheapest_match(pick, grid16["ssim"], ratio)
     found = [r for r in out["variants"].values() if r is not None]
     out["best"] = min(found, key=lambda r: r["run_seconds"]) if found else None
     return out
 
 
-def _variant_name(run: dict) -> str:
-    return run["variant"] + setting_extras(run)
+def find_setting(rows: list[dict], method: str, params: dict) -> dict | None:
+    """The first row among `rows` of `method` at the setting `params` (every other parameter at its default).
 
-
-def _variant_key(v):
-    base = v.split(" [")[0]
-    return (VARIANT_ORDER.index(base) if base in VARIANT_ORDER else len(VARIANT_ORDER), v)
-
-
-def default_setting(rows: list[dict], variant: str = "both", levels: int = 1) -> dict | None:
-    """The SAS row among `rows` of a variant at its default setting: the default tau, all else default.
+    Rows and `params` are compared by the parameters as they decide the image (`Method.canonical_params`: for
+    SAS a threshold of None is the measure's default), seeds aside.
 
     Args:
         rows: result rows of one scene and size.
-        variant: the SAS variant (``both``: the paper's default setting).
-        levels: the adaptive levels (2: the only parameter off its default).
+        method: a registered method's name.
+        params: the setting's parameters off their defaults.
 
     Returns:
-        The first such row, or None.
+        The row, or None.
     """
-    tau = COLOR_MEASURES["max_channel"].default_tau
-    extras = "" if levels == 1 else f" [levels {levels}]"
+    m = METHODS.get(method)
+    if m is None:
+        return None
+    want = m.canonical_params({"method": method, **params})
     for r in rows:
-        run = r["run"]
-        if (
-            run["method"] == "sas"
-            and run["variant"] == variant
-            and run.get("measure", "max_channel") == "max_channel"
-            and run.get("tau") in (None, tau)  # None: the measure's default
-            and setting_extras(run) == extras
-        ):
+        if r["run"]["method"] == method and m.canonical_params(r["run"]) == want:
             return r
     return None
 
 
-# Beside the paper's default setting, the summary lists the settings beyond the paper where the rows hold them.
-_BEYOND = (("footprint", 1), ("both", 2), ("footprint", 2))
+def default_setting(rows: list[dict], **params) -> dict | None:
+    """The row of the first method under study (role ``adaptive``: SAS) at its default setting, or at a setting.
+
+    Args:
+        rows: result rows of one scene and size.
+        **params: the setting's parameters off their defaults (say ``variant="footprint", levels=2``).
+
+    Returns:
+        The first such row (`find_setting`), or None.
+    """
+    under = methods_of("adaptive")
+    return find_setting(rows, under[0].name, params) if under else None
 
 
 def default_rows(rows: list[dict]) -> list[tuple[str, dict | None]]:
-    """(label, row) of the paper's default setting (row None when absent) and of each default beyond it.
+    """(label, row) of each method's highlighted settings (`jaxss.sampling.Method.highlights`).
 
     Args:
         rows: result rows of one scene and size.
 
     Returns:
-        The paper's default SAS setting, then where present the footprint variant and two levels at their
-        defaults and the 1-spp filtered-texture grid.
+        The first highlight of the first method under study (SAS: the paper's default setting; its row None
+        when absent), then where rows hold them the other highlights of the methods under study, then those of
+        the other methods (the filtered-texture grid at 1 spp).
     """
-    out = [("SAS both (the paper)", default_setting(rows))]
-    for variant, levels in _BEYOND:
-        r = default_setting(rows, variant, levels)
-        if r is not None:
-            out.append((f"SAS {variant}" + (", 2 levels" if levels == 2 else ""), r))
-    filtered = [r for r in rows if r["run"]["method"] == "filtered" and r["run"].get("spp") == 1]
-    if filtered:
-        out.append(("filtered textures, 1 spp", filtered[0]))
+    under = methods_of("adaptive")
+    ordered = list(under) + [m for m in METHODS.values() if m.role != "adaptive"]
+    out = []
+    for m in ordered:
+        for i, (text, params) in enumerate(m.highlights):
+            r = find_setting(rows, m.name, params)
+            if r is not None or (m is ordered[0] and i == 0 and under):
+                out.append((text, r))
     return out

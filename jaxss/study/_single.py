@@ -13,7 +13,7 @@ from typing import NamedTuple
 
 from jaxss.io import atomic, provenance
 from jaxss.render import Prepared
-from jaxss.study._curves import CURVE_SPP
+from jaxss.study._curves import curve_text
 from jaxss.study._equal import MATCH_RATIO, equal_quality
 from jaxss.study._timing import FRAMES, Timing, timing
 
@@ -207,8 +207,8 @@ def write_demo_report(
         f"- 1 - SSIM {1 - sas.score['ssim']:.5f} with {sas.result.rays_per_pixel:.2f} camera rays per pixel: "
         "**equivalent spp "
         + ", ".join(f"{m} {v[1]}" for m, v in eq["equivalent_spp"].items())
-        + "** (the uniform spp of the same error, interpolated in log spp along curves measured at "
-        + f"{', '.join(map(str, CURVE_SPP))} spp).",
+        + "** (the uniform spp of the same error, interpolated in log spp along curves measured "
+        + f"{curve_text()}).",
         (
             f"- Interpolated along those curves, the cheapest uniform sampler of that error is {eq['best']} at "
             f"{best['spp']:.1f} spp, {best['seconds']:.4f} s per frame: time ratio "
@@ -240,7 +240,7 @@ def write_demo_report(
         )
     lines += ["", "SAS stage times (s, median):", ""]
     for label, res, _, maps, _ in runs:
-        if res.method["name"] == "sas":
+        if res.flags is not None:  # an adaptive method's stages and flags
             st = ", ".join(f"{k} {v:.4f}" for k, v in res.stage_seconds.items())
             lines.append(
                 f"- {label}: {st}; flagged quadrants {res.extra['flagged_fraction'] * 100:.1f}%; maps: "

@@ -18,7 +18,8 @@ from pathlib import Path
 
 from jaxss.io import Progress, atomic, checkpoint, provenance
 from jaxss.metrics import NonFiniteError
-from jaxss.study._cluster import RayOptions, ray_session
+from jaxss.sampling import BUILTIN_METHODS
+from jaxss.study._cluster import ClusterError, RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
 from jaxss.study._execute import execute, scene_state
@@ -106,12 +107,20 @@ def sweep(
 
     Raises:
         ConfigError: an invalid config or scene name.
-        ClusterError: `ray` is asked for and Ray is missing, or the cluster cannot time runs.
+        ClusterError: `ray` is asked for and Ray is missing, or the cluster cannot time runs, or a method of the
+            study was registered in this process (`jaxss.sampling.register_method`: Ray workers lack it).
     """
     cfg = load_config(config_path)
     if scenes:
         check_scenes(scenes, "scenes")
     runs = expand(cfg, smoke, scenes)
+    if ray is not None:  # Ray workers import jaxss afresh: they know the built-in methods only
+        added = sorted({r["method"] for r in runs} - set(BUILTIN_METHODS))
+        if added:
+            raise ClusterError(
+                f"{config_path}: method(s) {', '.join(added)} were registered in this process (register_method); "
+                "Ray workers import jaxss afresh without them: run this sweep in this process (no --ray)"
+            )
     out = Path(out_dir or Path("out") / "studies" / (cfg["name"] + ("-smoke" if smoke else "")))
     results = out / "results.jsonl"
     clean_partial(out)

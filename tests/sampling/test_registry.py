@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxss.render import RenderResult, prepare
-from jaxss.sampling import METHODS, Param, ParamError, get_method, render_method
+from jaxss.sampling import BUILTIN_METHODS, METHODS, ROLES, Param, ParamError, get_method, render_method
 from jaxss.sampling.sas import COLOR_MEASURES, TESTS, VARIANTS, SampleCache, SASSetting
 from jaxss.scene import get_scene
 
@@ -19,9 +19,11 @@ def fence16():
 
 
 def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_schema():
-    assert set(METHODS) == {"grid", "jittered", "filtered", "sas"}
+    assert set(BUILTIN_METHODS) <= set(METHODS)
     for name, m in METHODS.items():
-        assert m.name == name and m.doc and m.params
+        assert m.name == name and m.doc and m.params and m.role in ROLES
+        if m.role == "uniform":  # a curve runs along its cost parameter, at values its schema takes
+            assert m.cost in m.param_names and all(m.param(m.cost).parse(v) == v for v in m.curve)
         assert len(set(m.param_names)) == len(m.param_names)
         defaults = m.parse({})
         assert list(defaults) == list(m.param_names)

@@ -50,7 +50,8 @@ def test_an_unreadable_cached_reference_is_reported_rendered_anew_and_replaced(f
 def test_an_unreadable_cached_curve_is_reported_measured_anew_and_replaced(fence, capsys, monkeypatch):
     import jaxss.study._curves as curves
 
-    monkeypatch.setattr(curves, "CURVE_SPP", (1, 4))  # two points per curve: four renders a measurement
+    two = [(m, cost, v) for m, cost, v in curves.curve_settings() if v in (1, 4)]
+    monkeypatch.setattr(curves, "curve_settings", lambda: two)  # two points per curve: four renders a measurement
     ref = reference(fence, spp=4)
     first = measured_curves(fence, ref, 4, progress=False)
     path = Path(first["cache"])
@@ -76,7 +77,7 @@ def test_an_unreadable_cached_curve_is_reported_measured_anew_and_replaced(fence
         assert f"jaxss: warning: {path}: unreadable cached curve; measuring it anew" in capsys.readouterr().err
         assert not again["cached"] and quality(again) == quality(first)
         stored = json.loads(path.read_text())  # replaced by a whole file
-        assert stored["spp"] == [1, 4] and stored["rows"] == again["rows"]
+        assert stored["settings"] == [list(t) for t in two] and stored["rows"] == again["rows"]
         read = measured_curves(fence, ref, 4, progress=False)
         assert read["cached"] and read["rows"] == again["rows"] and "warning" not in capsys.readouterr().err
         for a, b in zip(read["curves"], again["curves"], strict=True):

@@ -332,15 +332,16 @@ def test_compare_scores_the_file_it_is_given(tmp_path, monkeypatch, capsys):
 
 
 def test_a_cached_curve_is_reused_only_by_the_same_code_host_and_device(tmp_path, capsys):
-    from jaxss.study._curves import CURVE_SOURCES, CURVE_SPP, cached_curve_rows
+    from jaxss.study._curves import CURVE_SOURCES, _settings_record, cached_curve_rows
 
     code, here = provenance.source_digest(CURVE_SOURCES), provenance.where()
     path = tmp_path / "curve.json"
     rows = [{"run": {"method": "grid", "spp": 1}, "ssim": 0.9, "run_seconds": 0.1}]
-    entry = {"code": code, "spp": list(CURVE_SPP), "rows": rows, "host": here["host"], "device": here["device"]}
+    settings = _settings_record()
+    entry = {"code": code, "settings": settings, "rows": rows, "host": here["host"], "device": here["device"]}
     atomic.write_json(path, entry)
     assert cached_curve_rows(path, code, here) == rows
-    for change in ({"host": "elsewhere"}, {"device": "gpu:H100"}, {"code": "0" * 16}, {"spp": [1, 4]}):
+    for change in ({"host": "elsewhere"}, {"device": "gpu:H100"}, {"code": "0" * 16}, {"settings": settings[:2]}):
         atomic.write_json(path, {**entry, **change})
         assert cached_curve_rows(path, code, here) is None, change
     assert "study/_timing.py" in CURVE_SOURCES and "metrics.py" in CURVE_SOURCES

@@ -211,7 +211,7 @@ def test_a_match_is_relative_to_the_grids_error():
     ]
     m = cheapest_matches([grid, *sas])
     assert m["grid16"] is grid
-    assert m["variants"]["color"] is sas[1] and m["variants"]["geometry"] is None
+    assert m["variants"]["SAS color"] is sas[1] and m["variants"]["SAS geometry"] is None
     assert m["best"] is sas[1]
     assert cheapest_matches([grid, *sas], ratio=2.5)["best"] is sas[3]  # configurable
 
@@ -282,9 +282,9 @@ def test_headline_pairs_the_cheapest_sas_and_uniform_settings_at_a_grids_quality
     ]
     h = headline(rows + sas, 1.1, 16)
     assert h["target"] is rows[2] and h["error"] == pytest.approx(0.022)
-    assert h["uniform"] is rows[3] and h["sas"] is sas[2]  # cheapest of the two matching SAS settings
+    assert h["baseline"] is rows[3] and h["adaptive"] is sas[2]  # cheapest of the two matching SAS settings
     assert headline(rows + sas, 1.1, 4) is None  # no 4-spp grid row
-    assert headline(rows, 1.1, 9)["sas"] is None
+    assert headline(rows, 1.1, 9)["adaptive"] is None
 
 
 def test_interleaved_timer_alternates_and_reports_the_spread():
@@ -396,7 +396,7 @@ def test_rows_with_a_status_bit_are_left_out_of_curves_fronts_and_matches_and_li
     # a row that dropped ray-tree branches at the stream limit (made before the status bit: none in its word)
     lossy = {**row("s3", "sas", 0.996, 0.02, variant="both", tau=0.2), "dropped_branches": 12}
     rows += [fast, slow, lossy]
-    assert headline(rows, 1.1, 16)["sas"] is slow and cheapest_matches(rows)["best"] is slow
+    assert headline(rows, 1.1, 16)["adaptive"] is slow and cheapest_matches(rows)["best"] is slow
     (tmp_path / "results.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
     # a run that failed on Ray (twice) has no row: the report lists it with its error
     lost = {"run": {"scene": "fence", "method": "grid", "spp": 4}, "error": "worker died: boom", "attempts": 2}
