@@ -12,8 +12,10 @@ Outputs are written to a temporary name and renamed, so nothing is left half-wri
 from __future__ import annotations
 
 import argparse
+import glob
 import json
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -114,8 +116,12 @@ def add_method_options(parser) -> None:
     group = parser.add_argument_group("method parameters (from each method's schema; see --method)")
     for name, entries in by.items():
         first = entries[0][1]
-        text = " | ".join(f"{', '.join(mm.name for mm, q in entries if q == p)}: {_describe_param(p)}"
-                          for p in dict.fromkeys(q for _, q in entries))  # fmt: skip
+        distinct = []  # the distinct entries (by identity: a shared entry is one text)
+        for _, q in entries:
+            if not any(q is d for d in distinct):
+                distinct.append(q)
+        text = " | ".join(f"{', '.join(mm.name for mm, q in entries if q is p)}: {_describe_param(p)}"
+                          for p in distinct)  # fmt: skip
         if first.kind is bool:
             group.add_argument(flag(name), action=argparse.BooleanOptionalAction, default=None, help=text)
         else:
@@ -200,25 +206,24 @@ def cmd_render(args) -> int:
         eq = scored["equal_quality"]["equivalent_spp"]
         eq_text = " | equivalent spp " + ", ".join(f"{m} {v[1]}" for m, v in eq.items())
         eq_text += f" | vs {'cached ' if scored['reference_cached'] else ''}reference {Path(scored['reference']).name}"
-    written = []
+    describe = method.label({"method": name, **method.canonical_params(params)})
+    started = time.time()
     try:
         atomic.write_png(out, to_uint8(result.image))
-        written.append(out)
-        npz = out.with_suffix(".npz")
-        atomic.write_npz(npz, image=result.image.astype(np.float32), density=result.density)
-        written.append(npz)
-        maps = None
-        if result.flags is not None:
-            maps_written = write_maps(out, result)
-            written += maps_written
-            maps = [p.name for p in maps_written]
-        record = out.with_suffix(".json")
-        rec = write_render_report(record, args.scene, prep, result, args.devices, budget, scored, maps)
-        written.append(record)
-        describe = method.label({"method": name, **method.canonical_params(params)})
-    except BaseException:
-        for p in written:  # nothing of a failed render is left behind
-            Path(p).unlink(missing_ok=True)
+        atomic.write_npz(out.with_suffix(".npz"), image=result.image.astype(np.float32), density=result.density)
+        maps = [p.name for p in write_maps(out, result)] if result.flags is not None else None
+        rec = write_render_report(
+            out.with_suffix(".json"), args.scene, prep, result, args.devices, budget, scored, maps
+        )
+    except BaseException:  # nothing of a failed render is left behind: what this command wrote is removed
+        for p in [
+            out,
+            out.with_suffix(".npz"),
+            out.with_suffix(".json"),
+            *out.parent.glob(glob.escape(out.stem) + "_*.png"),
+        ]:
+            if p.exists() and p.stat().st_mtime >= started - 1.0:
+                p.unlink()
         raise
     r = result.rays
     n_dropped = result.extra.get("dropped_branches", 0)

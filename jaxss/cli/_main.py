@@ -22,7 +22,7 @@ from jaxss.cli._commands import (
 )
 from jaxss.io import InputError
 from jaxss.render import UNIT_BLOCKS
-from jaxss.sampling import METHODS
+from jaxss.sampling import METHODS, load_methods
 from jaxss.scene import DEFAULT_SCENE
 
 
@@ -179,7 +179,19 @@ def enable_compile_cache(enabled: bool = True) -> str | None:
 
 
 def main(argv=None) -> int:
-    """Run ``jaxss`` with `argv` (default: the process's arguments); returns the exit status (2: bad input)."""
+    """Run ``jaxss`` with `argv` (default: the process's arguments); returns the exit status (2: bad input).
+
+    The modules named in ``JAXSS_METHODS`` (comma-separated module names or ``.py`` files) are imported first,
+    so the methods they register (`jaxss.sampling.register_method`) have their options, configs and reports.
+
+    Args:
+        argv: the arguments after ``jaxss`` (None: ``sys.argv[1:]``).
+    """
+    try:
+        load_methods()
+    except InputError as exc:
+        print(f"jaxss: error: {exc}", file=sys.stderr)
+        return 2
     parser = build_parser()
     args = parser.parse_args(argv)
     enable_compile_cache(not args.no_compile_cache)

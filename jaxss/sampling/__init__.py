@@ -14,6 +14,7 @@ from jaxss.sampling._patterns import (
     hash_uniform_device,
     jittered_offsets,
 )
+from jaxss.sampling._plugins import load_methods, loaded_methods
 from jaxss.sampling._reference import (
     REFERENCE_SEED,
     REFERENCE_SPP,
@@ -69,6 +70,8 @@ __all__ = [
     "hash_uniform",
     "hash_uniform_device",
     "jittered_offsets",
+    "load_methods",
+    "loaded_methods",
     "method_frames",
     "methods_of",
     "parse_params",

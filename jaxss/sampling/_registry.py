@@ -55,6 +55,8 @@ RESERVED_PARAMS = RUN_KEYS + (
     "time_per_frame",
     "help",
     "no_compile_cache",
+    "command",
+    "func",
 )
 
 
@@ -231,8 +233,10 @@ class Method:
             return ""
         try:
             text = inspect.getsource(module)
-        except (OSError, TypeError):
-            text = repr(self)
+        except (OSError, TypeError):  # no source to read (an interactive session): what names the code instead
+            fns = (self.render, self.frames)
+            text = repr([(module.__name__, getattr(f, "__qualname__", repr(f))) for f in fns])
+            text += repr([p.record() for p in self.params])
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

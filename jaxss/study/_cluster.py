@@ -34,7 +34,7 @@ from pathlib import Path
 
 from jaxss.io import InputError, atomic, provenance
 from jaxss.render import prepare
-from jaxss.sampling import reference
+from jaxss.sampling import load_methods, reference
 from jaxss.scene import get_scene
 from jaxss.study._config import run_hash
 from jaxss.study._execute import CacheMismatch, execute, scene_key, scene_state
@@ -108,6 +108,7 @@ def _use_compile_cache(cache: tuple | None):
 def _reference(key: tuple, cache=None):
     """Task: a scene's reference (cached on the worker's disk), for the runs of its scene to share."""
     _use_compile_cache(cache)
+    load_methods()
     scene, w, h, ref_spp = key
     return reference(prepare(get_scene(scene), w, h), spp=ref_spp)
 
@@ -116,6 +117,7 @@ def _reference(key: tuple, cache=None):
 def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
     """Streaming task: `execute` each run in turn; yields each row with its files, or the run's error."""
     _use_compile_cache(cache)
+    load_methods()  # the methods JAXSS_METHODS registers, as in the driver
     tmp = Path(tempfile.mkdtemp(prefix="jaxss-ray-"))
     cache: dict = {}
     try:
@@ -144,6 +146,7 @@ def _runs(runs: list[dict], ref, timers, kill: list[str], cache=None):
 def _retime_job(job, frames: int, timers, cache=None):
     """Task: one scene's headline settings timed interleaved on this worker (`time_settings`)."""
     _use_compile_cache(cache)
+    load_methods()
     (scene, w, h, _), chosen = job
     entry = time_settings(prepare(get_scene(scene), w, h), chosen, frames, progress=False)
     return {**entry, "timed_on": _where(timers)}
@@ -292,9 +295,10 @@ def ray_session(options: RayOptions):
                         log_to_driver=False,
                         configure_logging=False,
                     )
-                else:  # a cluster's workers do not inherit this process's environment: pass the NaN checks on
-                    nans = os.environ.get("JAXSS_DEBUG_NANS")
-                    env = {"runtime_env": {"env_vars": {"JAXSS_DEBUG_NANS": nans}}} if nans else {}
+                else:  # a cluster's workers do not inherit this process's environment: pass the NaN checks and
+                    # the method modules on
+                    pass_on = {k: os.environ[k] for k in ("JAXSS_DEBUG_NANS", "JAXSS_METHODS") if os.environ.get(k)}
+                    env = {"runtime_env": {"env_vars": pass_on}} if pass_on else {}
                     ray.init(address=options.address, log_to_driver=False, **env)
         except (ConnectionError, RuntimeError) as exc:
             raise ClusterError(f"--ray {options.address or ''}: cannot start or reach Ray ({exc})".strip()) from None

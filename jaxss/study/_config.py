@@ -46,9 +46,9 @@ FIXED_PARAMS = (
     Param("seeds", list, (0,), "seeds, crossed with every method that has a seed", each=METHODS["sas"].param("seed")),
     METHODS["sas"].param("measure"),
 )
-# What `[smoke]` may hold: replacements of the fixed values and of the scenes; beside them, any parameter that a
-# method of the study sweeps, whose value list replaces that method's (each value checked and normalised by the
-# schema of each method of the study that sweeps the key, see `_validate` and `expand`).
+# What `[smoke]` may hold: replacements of the fixed values and of the scenes; beside them, any parameter of a
+# method of the study, whose value list replaces that method's (swept or at its default; each value checked and
+# normalised by the schema of each method of the study that takes the key, see `_validate` and `expand`).
 SMOKE_PARAMS = FIXED_PARAMS + (
     Param("scenes", list, None, "scenes that replace the study's", each=Param("scene", str, None, "a scene")),
 )
@@ -155,18 +155,19 @@ def _validate(cfg: dict, path: Path):
                     METHODS[name].param(k).parse(x)
                 except ParamError as exc:
                     raise err(f"study.methods[{i}].{k}", exc.problem) from None
-    # `[smoke]` beside the fixed keys and the scenes: any other key replaces the value list of each method of the
-    # study that sweeps it, and is checked by that method's schema
-    swept = {k for m in methods for k in m if k != "name"}
+    # `[smoke]` beside the fixed keys and the scenes: any parameter of a method of the study (seeds aside) replaces
+    # that method's values (its swept list, or its default), checked by that method's schema
+    takes = {k for m in methods for k in METHODS[m["name"]].param_names if k not in _NOT_SWEPT}
     for key, values in smoke.items():
         if key in own:
             continue
-        if key not in swept:
-            known = ", ".join(sorted(own | swept))
-            raise err(f"smoke.{key}", f"unknown key: neither a fixed key nor a parameter the study's methods sweep "
-                      f"(known: {known})")  # fmt: skip
+        if key not in takes:
+            known = ", ".join(sorted(own | takes))
+            hint = "; seeds come from fixed.seeds" if key in _NOT_SWEPT else ""
+            raise err(f"smoke.{key}", f"unknown key: neither a fixed key nor a parameter of the study's methods "
+                      f"(known: {known}){hint}")  # fmt: skip
         for m in methods:
-            if key in m:
+            if key in METHODS[m["name"]].param_names:
                 each = Param(key, list, None, f"values of {m['name']}'s {key}", each=METHODS[m["name"]].param(key))
                 _check_table(err, "smoke", {key: values}, (each,))
 
@@ -207,7 +208,7 @@ def expand(cfg: dict, smoke: bool = False, scenes: list[str] | None = None) -> l
         for m in study["methods"]:
             method = METHODS[m["name"]]
             axes = {k: v for k, v in m.items() if k != "name"}
-            for k in axes:
+            for k in method.param_names:  # a smoke value list replaces the method's (its swept list or default)
                 if smoke and k in over and k not in _SMOKE_OWN:
                     axes[k] = over[k]
             # every value normalised by its schema (10 and 10.0 of a float are one setting, hashed once)

@@ -41,7 +41,15 @@ CURVE_SOURCES = provenance.RUN_SOURCES + ("study/_timing.py", "study/_curves.py"
 
 
 def _settings_record() -> list:
-    return [[m, cost, v] for m, cost, v in curve_settings()]
+    """The curve settings as the cache records them; a uniform method registered from outside jaxss adds the
+    digest of its module (`jaxss.sampling.Method.source_digest`), so a cached curve of older code is not read."""
+    from jaxss.sampling import METHODS
+
+    out = []
+    for m, cost, v in curve_settings():
+        digest = METHODS[m].source_digest() if m in METHODS else ""
+        out.append([m, cost, v, digest] if digest else [m, cost, v])
+    return out
 
 
 def cached_curve_rows(path, code: str, where: dict) -> list[dict] | None:

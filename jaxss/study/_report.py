@@ -18,6 +18,7 @@ import json
 from pathlib import Path
 
 from jaxss.io import atomic
+from jaxss.sampling import METHODS
 from jaxss.study._equal import TARGET_SPP, annotate, headline
 from jaxss.study._jsonl import FAILED, STALE, count_stale, read_failures
 from jaxss.study._plots import plot_error_time, plot_maps, plot_tradeoff
@@ -48,12 +49,23 @@ def _ratio_text(eq, key):
     return {">": "> ", "<": "< "}.get(eq.get("bound"), "") + f"{v:.2f}x"
 
 
-def _table_head():
+def _eq_head(curves, what: str) -> str:
+    """The equivalent-value columns: one per uniform method with a curve (``grid-eq. spp | jittered-eq. spp``)."""
+    return "".join(f" {m}-{what} {_cost_name(m)} |" for m in curves)
+
+
+def _cost_name(method: str) -> str:
+    m = METHODS.get(method)
+    return m.cost if m is not None and m.cost else "spp"
+
+
+def _table_head(curves):
+    cols = 10 + len(curves)
     return [
-        "| setting | camera rays/px | all rays/px | s/frame | 1 - SSIM | SSIM | grid-eq. spp | jittered-eq. spp "
-        "| cheapest uniform of equal quality | time ratio | camera-ray ratio | all-ray ratio |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
+        "| setting | camera rays/px | all rays/px | s/frame | 1 - SSIM | SSIM |" + _eq_head(curves, "eq.")
+        + " cheapest uniform of equal quality | time ratio | camera-ray ratio | all-ray ratio |",
+        "|" + "---|" * cols,
+    ]  # fmt: skip
 
 
 def _metrics_row(r):
@@ -67,17 +79,18 @@ def _metrics_row(r):
     )
 
 
-def _table_row(r):
+def _table_row(r, curves):
     eq = r["equal_quality"]
     spp = eq["equivalent_spp"]
     best = eq.get("best")
     u = eq["uniform"].get(best) if best else None
-    uni = f"{best} at {u['spp']:.1f} spp, {u['seconds']:.4f} s" if u else "-"
+    uni = f"{best} at {u['spp']:.1f} {_cost_name(best)}, {u['seconds']:.4f} s" if u else "-"
     tot = r.get("rays", {}).get("total")
     allr = f"{tot / _n_pixels(r):.2f}" if tot is not None else "-"
+    eqs = "".join(f" {spp.get(m, [None, '-'])[1]} |" for m in curves)
     return (
         f"| {label(r['run'])} | {r['rays_per_pixel']:.2f} | {allr} | {r['run_seconds']:.4f} | {1 - r['ssim']:.5f} "
-        f"| {r['ssim']:.4f} | {spp.get('grid', [None, '-'])[1]} | {spp.get('jittered', [None, '-'])[1]} | {uni} "
+        f"| {r['ssim']:.4f} |{eqs} {uni} "
         f"| {_ratio_text(eq, 'time_ratio')} | {_ratio_text(eq, 'ray_ratio')} | {_ratio_text(eq, 'all_ray_ratio')} |"
     )
 
@@ -171,6 +184,7 @@ def headline_pairs(rows: list[dict], ratio: float, timings: dict) -> list[dict]:
 def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
     """The report's leading tables: the equivalent spp of each method's highlighted settings
     (`jaxss.sampling.Method.highlights`: SAS at its default setting first), and the equal-quality ratios."""
+    curves = methods_in([r for rs in by_scene.values() for r in rs], "uniform")
     lines = [
         "## Summary",
         "",
@@ -179,18 +193,19 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
         "them, the other settings the methods highlight: for SAS the footprint test (variant `footprint`) and two "
         "adaptive levels at their defaults, and the grid that filters its textures at 1 spp.",
         "",
-        "| scene | size | setting | 1 - SSIM | camera rays/px | grid-equivalent spp | jittered-equivalent spp |",
-        "|---|---|---|---|---|---|---|",
+        "| scene | size | setting | 1 - SSIM | camera rays/px |" + _eq_head(curves, "equivalent"),
+        "|" + "---|" * (5 + len(curves)),
     ]
     for (scene, w, h), rs in by_scene.items():
         for name, d in default_rows(rs):
             if d is None:
-                lines.append(f"| {scene_stem(scene)} | {w}x{h} | {name}: no default-setting run | | | | |")
+                empty = " |" * (2 + len(curves))
+                lines.append(f"| {scene_stem(scene)} | {w}x{h} | {name}: no default-setting run |{empty}")
                 continue
             eq = d["equal_quality"]["equivalent_spp"]
             lines.append(
-                f"| {scene_stem(scene)} | {w}x{h} | {name} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} | "
-                f"{eq.get('grid', [None, '-'])[1]} | {eq.get('jittered', [None, '-'])[1]} |"
+                f"| {scene_stem(scene)} | {w}x{h} | {name} | {1 - d['ssim']:.5f} | {d['rays_per_pixel']:.2f} |"
+                + "".join(f" {eq.get(m, [None, '-'])[1]} |" for m in curves)
             )
     lines += [
         "",
@@ -304,6 +319,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
     summary = summary_lines(by_scene, ratio, timings)
     body = []
     for (scene, w, h), rs in by_scene.items():
+        curves = methods_in(rs, "uniform")
         stem = f"{scene_stem(scene)}_{w}x{h}"
         title = f"{scene_stem(scene)} {w}x{h}"
         plot_tradeoff(rs, title, out / f"{stem}_tradeoff.png")
@@ -316,7 +332,7 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         body += [
             f"## {scene_stem(scene)} ({w}x{h})",
             "",
-            f"![error against time: SAS front and uniform front]({stem}_fronts.png)",
+            f"![error against time: each method's front]({stem}_fronts.png)",
             "",
             f"![SSIM against time and rays]({stem}_tradeoff.png)",
             "",
@@ -326,10 +342,10 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         body += [
             "Baselines: the uniform curves every equivalent spp and ratio below is read from, and the other samplers:",
             "",
-            *_table_head(),
+            *_table_head(curves),
         ]
         uni = sorted(of_role(rs, "uniform", "baseline"), key=lambda r: (series_key(r["run"]), cost_value(r) or 0))
-        body += [_table_row(r) for r in uni]
+        body += [_table_row(r, curves) for r in uni]
         body += [
             "",
             "The baselines in the other metrics (PSNR in dB, SSIM and PSNR on edge pixels, FLIP where installed):",
@@ -345,10 +361,10 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
                 f"Cheapest setting of each SAS variant that matches the 16-spp grid (1 - SSIM at most {ratio}x "
                 f"{1 - g16['ssim']:.5f}):",
                 "",
-                *_table_head(),
+                *_table_head(curves),
             ]
             body += [
-                _table_row(r) if r else f"| {v}: none matches | | | | | | | | | | | |"
+                _table_row(r, curves) if r else f"| {v}: none matches |" + " |" * (9 + len(curves))
                 for v, r in match["variants"].items()
             ]
         for name in methods_in(rs, "adaptive"):
@@ -360,8 +376,8 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
                 "each against the cheapest uniform sampler of its quality (interpolated along the curves above; '>' "
                 "where it is better than the curves' dearest point, so the ratio is a lower bound):",
                 "",
-                *_table_head(),
-                *[_table_row(sas[i]) for i in front],
+                *_table_head(curves),
+                *[_table_row(sas[i], curves) for i in front],
             ]
         body += ["", *lane_lines(rs), ""]
     report = out / "report.md"

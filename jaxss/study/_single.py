@@ -242,10 +242,9 @@ def write_demo_report(
     for label, res, _, maps, _ in runs:
         if res.flags is not None:  # an adaptive method's stages and flags
             st = ", ".join(f"{k} {v:.4f}" for k, v in res.stage_seconds.items())
-            lines.append(
-                f"- {label}: {st}; flagged quadrants {res.extra['flagged_fraction'] * 100:.1f}%; maps: "
-                + ", ".join(f"![]({m})" for m in maps)
-            )
+            f = res.extra.get("flagged_fraction")
+            flagged = f"{f * 100:.1f}%" if f is not None else "not recorded"
+            lines.append(f"- {label}: {st}; flagged quadrants {flagged}; maps: " + ", ".join(f"![]({m})" for m in maps))
     if study is not None:
         out = path.parent
         name = Path(study.config).stem

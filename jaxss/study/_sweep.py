@@ -18,7 +18,7 @@ from pathlib import Path
 
 from jaxss.io import Progress, atomic, checkpoint, provenance
 from jaxss.metrics import NonFiniteError
-from jaxss.sampling import BUILTIN_METHODS
+from jaxss.sampling import BUILTIN_METHODS, loaded_methods
 from jaxss.study._cluster import ClusterError, RayOptions, ray_session
 from jaxss.study._config import check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
@@ -108,18 +108,19 @@ def sweep(
     Raises:
         ConfigError: an invalid config or scene name.
         ClusterError: `ray` is asked for and Ray is missing, or the cluster cannot time runs, or a method of the
-            study was registered in this process (`jaxss.sampling.register_method`: Ray workers lack it).
+            study was registered in this process and not by a module of ``JAXSS_METHODS`` (Ray workers lack it).
     """
     cfg = load_config(config_path)
     if scenes:
         check_scenes(scenes, "scenes")
     runs = expand(cfg, smoke, scenes)
-    if ray is not None:  # Ray workers import jaxss afresh: they know the built-in methods only
-        added = sorted({r["method"] for r in runs} - set(BUILTIN_METHODS))
+    if ray is not None:  # Ray workers import jaxss afresh: the built-ins, and the methods JAXSS_METHODS registers
+        added = sorted({r["method"] for r in runs} - set(BUILTIN_METHODS) - set(loaded_methods()))
         if added:
             raise ClusterError(
                 f"{config_path}: method(s) {', '.join(added)} were registered in this process (register_method); "
-                "Ray workers import jaxss afresh without them: run this sweep in this process (no --ray)"
+                "Ray workers import jaxss afresh without them: name the module that registers them in "
+                "JAXSS_METHODS, or run this sweep in this process (no --ray)"
             )
     out = Path(out_dir or Path("out") / "studies" / (cfg["name"] + ("-smoke" if smoke else "")))
     results = out / "results.jsonl"

@@ -204,3 +204,109 @@ def test_a_registered_method_sweeps_and_reports_like_a_built_in(rgss, tmp_path, 
         assert "| rgss [angle_deg 10] | 4.00 |" in again
     finally:
         register_method(RGSS)
+
+
+def test_smoke_replaces_any_parameter_of_the_studys_methods_and_names_what_it_may_hold(rgss, tmp_path):
+    from jaxss.study import ConfigError, expand, load_config
+
+    unswept = STUDY.replace("angle_deg = [0.0, 26.565]\n", "").replace("angle_deg = [10]", "angle_deg = [5]")
+    (cfg := tmp_path / "unswept.toml").write_text(unswept)
+    assert [r["angle_deg"] for r in expand(load_config(cfg), smoke=True) if r["method"] == "rgss"] == [5.0]
+    assert all("angle_deg" not in r for r in expand(load_config(cfg)) if r["method"] == "rgss")  # its default
+    (bad := tmp_path / "bad.toml").write_text(STUDY + "tau = [0.1]\n")  # no method of this study takes tau
+    with pytest.raises(ConfigError, match=r"bad.toml: smoke.tau: unknown key: .*\(known: .*angle_deg.*spp"):
+        load_config(bad)
+    (bad := tmp_path / "bad2.toml").write_text(STUDY.replace("angle_deg = [10]", "angle_deg = [100]"))
+    with pytest.raises(ConfigError, match="smoke.angle_deg: must be <= 90"):
+        load_config(bad)
+
+
+def _toy(name, role, cost=None, curve=()):
+    params = (Param("k", int, 1, "samples", low=1),) if cost else RGSS_PARAMS
+    return Method(name, render_rgss, params, f"a toy {role}", rgss_frames, role=role, cost=cost, curve=curve)
+
+
+def test_a_registered_uniform_method_makes_a_curve_and_an_adaptive_one_is_set_against_the_baselines(tmp_path):
+    """Rows alone (no rendering): the roles decide curves, headline candidates, matches and plot series."""
+    from jaxss.study import annotate, cheapest_matches, default_rows, headline, scene_curves
+    from jaxss.study._plots import _series
+
+    def row(method, ssim, secs, rpp, **run):
+        run = {"method": method, "scene": "fence", "width": 32, "height": 32, **run}
+        return {"run": run, "ssim": ssim, "run_seconds": secs, "rays_per_pixel": rpp, "status": []}
+
+    uni, ada = _toy("toyuni", "uniform", cost="k", curve=(1, 4)), _toy("toyada", "adaptive")
+    register_method(uni)
+    register_method(ada)
+    try:
+        grid = [row("grid", 1 - e, t, s, spp=s) for s, e, t in ((1, 1e-2, 0.1), (16, 1e-3, 1.0))]
+        toyuni = [row("toyuni", 1 - e, t, k, k=k) for k, e, t in ((1, 2e-2, 0.1), (4, 1e-3, 0.4))]
+        sas = row("sas", 1 - 1.05e-3, 0.5, 3.0, variant="both", tau=0.1)
+        toyada = row("toyada", 1 - 1.0e-3, 0.2, 2.0, angle_deg=10.0)
+        rows = grid + toyuni + [sas, toyada]
+        assert [c.method for c in scene_curves(rows)] == ["grid", "toyuni"]
+        annotate(rows)
+        assert toyada["equal_quality"]["equivalent_spp"]["toyuni"][0] == pytest.approx(4.0)
+        assert toyada["equal_quality"]["best"] == "toyuni"  # 0.4 s on its curve against the grid's 1.0 s
+        h = headline(rows, 1.1, 16)
+        assert h["adaptive"] is toyada and h["baseline"] is toyuni[1]  # the cheapest of each role that matches
+        m = cheapest_matches(rows)
+        assert m["variants"] == {"SAS both": sas, "toyada [angle_deg 10]": toyada} and m["best"] is toyada
+        names = [n for n, _, _ in _series(rows)]
+        assert names == ["grid (uniform)", "toyuni (uniform)", "SAS both", "toyada [angle_deg 10]"]
+        assert [label for label, _ in default_rows(rows)] == ["SAS both (the paper)"]
+        # the report: a column of equivalent values per curve, each method its rows and its front
+        from jaxss.study import write_report
+
+        (tmp_path / "results.jsonl").write_text(
+            "".join(json.dumps({"hash": str(i), **r}) + "\n" for i, r in enumerate(rows))
+        )
+        report = write_report(tmp_path).read_text()
+        assert "| grid-equivalent spp | toyuni-equivalent k |" in report and "| toyuni-eq. k |" in report
+        assert "| toyuni 4 k | 4.00 |" in report and "| toyada [angle_deg 10] | 2.00 |" in report
+        assert "The `toyada` front in time" in report and "The `sas` front in time" in report
+    finally:
+        unregister_method("toyuni")
+        unregister_method("toyada")
+
+
+PLUGIN = """
+import dataclasses
+import numpy as np
+from jaxss.render import render_samples, sample_frames
+from jaxss.sampling import Method, Param, register_method, warm_frames
+
+OFFSETS = np.array([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]], np.float32)
+
+def render(prep, repeats=5, scale=1.0):
+    r = render_samples(prep, 0.5 + scale * (OFFSETS - 0.5), repeats=repeats)
+    return dataclasses.replace(r, method={"name": "plugged", "scale": scale})
+
+def frames(prep, scale=1.0):
+    return warm_frames(sample_frames(prep, 0.5 + scale * (OFFSETS - 0.5)))
+
+register_method(Method("plugged", render, (Param("scale", float, 1.0, "grid scale", low=0.0, high=1.0),),
+                       "a 2 x 2 grid scaled about the centre", frames))
+"""
+
+
+def test_the_command_line_loads_the_methods_that_jaxss_methods_names(tmp_path, monkeypatch, capsys):
+    import jaxss.sampling._plugins as registry
+
+    plugin = tmp_path / "plugin.py"
+    plugin.write_text(PLUGIN)
+    monkeypatch.setattr(registry, "_LOADED", {})  # this process has imported none of them yet
+    monkeypatch.setenv("JAXSS_METHODS", str(plugin))
+    out = tmp_path / "plugged.png"
+    argv = ["render", "fence", "--method", "plugged", "--scale", "1", "--width", "32", "--height", "32"]
+    try:
+        assert main([*argv, "--out", str(out)]) == 0
+        assert json.loads(out.with_suffix(".json").read_text())["method"] == {"name": "plugged", "scale": 1.0}
+        assert registry.loaded_methods() == ("plugged",)
+    finally:
+        unregister_method("plugged")
+    monkeypatch.setenv("JAXSS_METHODS", str(tmp_path / "missing.py"))
+    monkeypatch.setattr(registry, "_LOADED", {})
+    capsys.readouterr()
+    assert main(["render", "--list"]) == 2
+    assert capsys.readouterr().err.startswith("jaxss: error: JAXSS_METHODS: cannot import")

@@ -94,7 +94,7 @@ def test_every_config_runs_in_smoke_mode(path, tmp_path, monkeypatch, capsys):
         for spp in (9, 16):
             assert f"| fence | 32x32 | grid {spp} spp |" in printed
         report = (tmp_path / "out" / "report" / "report.md").read_text()
-        assert "![error against time: SAS front and uniform front](fence_32x32_fronts.png)" in report
+        assert "![error against time: each method's front](fence_32x32_fronts.png)" in report
         assert (tmp_path / "out" / "report" / "fence_32x32_fronts.png").exists()
         # Interrupted mid-row: cut the last line in half. The rerun reports it, keeps the good rows and
         # runs only the lost one.
