@@ -8,7 +8,8 @@ blocks by cell, and every (block, item) pair tests all its triangles against all
 This module owns the projection-free parts, as jitted stages with fixed shapes:
   - `bin_ranges`: triangles, given the rectangle of cells each covers, into per-cell item lists (expansion into
     (cell, triangle) entries, one sort of packed keys, segment offsets). The entry capacity is static; a query
-    that needs more sets `Status.BIN_OVERFLOW` and is not to be used (`count_entries` plans it exactly).
+    that needs more sets `Status.BIN_OVERFLOW` and is not to be used (`count_entries` plans it exactly). The
+    entries are sorted at a capacity rounded in fine steps; the item table is sized for a power of two.
   - `bin_rays`: rays, given their cell, sorted by cell and cut into blocks of R consecutive rays.
   - `pair_loop`: the (block, item) pairs in chunks of a static size, in a `while_loop` whose trip count is the
     number of chunks the query needs, so no pair capacity has to be planned and only the last chunk is padded.
@@ -83,7 +84,7 @@ def sort_packed(cell: Int[Array, " N"], payload: Int[Array, " N"], n_cells: int,
     return c, p
 
 
-@partial(jax.jit, static_argnames=("n_cells", "n_tris", "capacity", "order"))
+@partial(jax.jit, static_argnames=("n_cells", "n_tris", "capacity", "item_capacity", "order"))
 def bin_ranges(
     base: Int[Array, " Q"],
     x0: Int[Array, " Q"],
@@ -97,6 +98,7 @@ def bin_ranges(
     grid_w: int | Int[Array, ""],
     n_tris: int,
     capacity: int,
+    item_capacity: int | None = None,
     order: str = "rows",
 ) -> Bins:
     """Bin triangles into cells: range q lists triangle `owner[q]` in cells base + y * grid_w + x of its rectangle.
@@ -109,7 +111,11 @@ def bin_ranges(
         n_cells: static number of cells.
         grid_w: the grid width (traced: one program serves grids of any width).
         n_tris: static bound on the triangle rows; row `n_tris` is the dummy row of empty slots.
-        capacity: static (cell, triangle) entry capacity (`count_entries`, rounded up).
+        capacity: static (cell, triangle) entry capacity (`count_entries`, rounded up): the expansion and the
+            sort run over this many entries, so it is best rounded up in fine steps (`jaxss.trace._pad.fine_bucket`).
+        item_capacity: static entry capacity the item table is sized for (`item_tris` has item_capacity / ITEM +
+            n_cells rows; None: `capacity`): a coarser bucket, so that the programs that read the table are
+            shared by more scenes and cameras than the binning is.
         order: static: "rows" numbers a grid's cells row by row (base + y * grid_w + x), "morton" in Z-order
             (base + morton(x, y); grid_w a power of two).
 
@@ -121,7 +127,9 @@ def bin_ranges(
     ends = jnp.cumsum(cnt, dtype=jnp.int32)
     total = ends[-1]
     e = jnp.arange(capacity, dtype=jnp.int32)
-    q = jnp.minimum(jnp.searchsorted(ends, e, side="right"), cnt.shape[0] - 1).astype(jnp.int32)
+    # entry e belongs to range q: each range's index repeated by its count (the tail past `total` repeats the last
+    # range and is masked below); a cumulative scatter, where a search of every entry in `ends` took twice as long
+    q = jnp.repeat(jnp.arange(cnt.shape[0], dtype=jnp.int32), cnt, total_repeat_length=capacity)
     k = e - (ends[q] - cnt[q])
     cx, cy = x0[q] + k % wx[q], y0[q] + k // wx[q]
     cell = base[q] + (morton(cx, cy) if order == "morton" else cy * grid_w + cx)
@@ -133,7 +141,7 @@ def bin_ranges(
     per_cell = first[1:] - first[:-1]
     items = (per_cell + ITEM - 1) // ITEM
     cell_start = jnp.concatenate([jnp.zeros((1,), jnp.int32), jnp.cumsum(items, dtype=jnp.int32)])
-    i_cap = capacity // ITEM + n_cells
+    i_cap = max(capacity, item_capacity or 0) // ITEM + n_cells
     sc = jnp.minimum(cell, n_cells - 1)
     rank = e - first[sc]
     item = jnp.where(cell < n_cells, cell_start[sc] + rank // ITEM, i_cap)

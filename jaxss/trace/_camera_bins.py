@@ -15,7 +15,7 @@ import numpy as np
 from jaxss.trace._bundle import bin_ranges, canonical_edge_normal, count_entries
 from jaxss.trace._camera import CameraFrame
 from jaxss.trace._geometry import Geometry, Hit
-from jaxss.trace._pad import bucket
+from jaxss.trace._pad import bucket, fine_bucket
 from jaxss.trace._status import status_names
 from jaxss.trace._tiles import (
     _MARGIN_PX,
@@ -58,6 +58,7 @@ def _camera_ranges(tri_verts, frame: CameraFrame):
     # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
     k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
     k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
+
     z = rel @ frame.forward
     zs = jnp.where(z > 0, z, 1.0)
     x = ((rel @ frame.right) / (zs * k2r) + 1.0) * 0.5 * width
@@ -89,7 +90,8 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     The same lists as `build_camera_tiles` (the host reference: each triangle, in ascending order, in every
     8 x 8-pixel tile its screen bounding box touches, cut into items of 16), computed as jitted stages: edge
     planes and screen boxes, the (tile, triangle) count (read back once to size the entry capacity, rounded up
-    to a power of two so similar cameras share programs), then expansion, one sort of packed keys and segment
+    in fine steps for the sort, and the item table to a power of two so similar cameras share the programs that
+    read it), then expansion, one sort of packed keys and segment
     offsets (`jaxss.trace._bundle.bin_ranges`). Edge planes are computed in the working precision on the
     device, once per edge and negated for its twin, so the test stays watertight.
 
@@ -112,7 +114,9 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     t = geom.tri_verts.shape[0]
     # Cells padded to a bucket (the extra ones stay empty), so images of similar size share the program.
     n_cells = bucket(ntx * nty, minimum=16)
-    bins = bin_ranges(*ranges, n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=bucket(max(need, 1)))
+    need = max(need, 1)
+    cap, items = fine_bucket(need), bucket(need)
+    bins = bin_ranges(*ranges, n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=cap, item_capacity=items)
     tiles = CameraTiles(planes=planes, item_tris=bins.item_tris, tile_start=bins.cell_start, origin=frame.origin)
     if int(bins.status):  # planned from an exact count, so this is a bug, never a quietly incomplete list
         raise RuntimeError(f"camera binning: status {status_names(int(bins.status))} with a planned capacity")

@@ -39,7 +39,7 @@ from jaxss.trace._bundle import (
     count_entries,
     morton,
 )
-from jaxss.trace._pad import bucket
+from jaxss.trace._pad import bucket, fine_bucket
 
 EPS_LIGHT = 1e-5  # relative: crossings this close to the light are ignored (as the BVH shader's t_max does)
 EPS_SURFACE = 1e-5  # relative: crossings this close to the shadow ray's origin are ties
@@ -182,7 +182,8 @@ def build_light_tiles(tri_verts, light, grid: int | None = None) -> LightTiles:
     records, ok, lost = _records(tv, lp)
     ranges = _light_ranges(tv, ok, lp, g)
     need = int(count_entries(*ranges[1:5], ranges[6]))
-    bins = bin_ranges(*ranges, n_cells=6 * g * g, grid_w=g, n_tris=t, capacity=bucket(max(need, 1)), order="morton")
+    cap, items = fine_bucket(max(need, 1)), bucket(max(need, 1))
+    bins = bin_ranges(*ranges, n_cells=6 * g * g, grid_w=g, n_tris=t, capacity=cap, item_capacity=items, order="morton")
     return LightTiles(lp, records, bins, lost)
 
 

@@ -31,7 +31,7 @@ from jaxtyping import Array, Bool, Float, Int
 
 from jaxss.trace._bundle import Bins, bin_ranges, bundle_occluded, count_entries, lexicographic_lower, morton
 from jaxss.trace._light_tiles import light_grid
-from jaxss.trace._pad import bucket
+from jaxss.trace._pad import bucket, fine_bucket
 
 TIE_ULPS = 16  # crossings closer to the origin than this many ulps of the coordinates are ties
 _MARGIN = 1e-6  # relative margin of the grid's bounds and of every triangle's cell range
@@ -145,7 +145,8 @@ def build_sun_tiles(tri_verts, to_light, grid: int | None = None) -> SunTiles:
     g = light_grid(t) if grid is None else int(grid)
     frame, centre, lo, inv_cell, records, ranges, lost = _build(tv, l_dir, g)
     need = int(count_entries(*ranges[1:5], ranges[6]))
-    bins = bin_ranges(*ranges, n_cells=g * g, grid_w=g, n_tris=t, capacity=bucket(max(need, 1)), order="morton")
+    cap, items = fine_bucket(max(need, 1)), bucket(max(need, 1))
+    bins = bin_ranges(*ranges, n_cells=g * g, grid_w=g, n_tris=t, capacity=cap, item_capacity=items, order="morton")
     return SunTiles(frame, centre, lo, inv_cell, records, bins, lost)
 
 
