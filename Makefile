@@ -41,14 +41,17 @@ lint: setup
 
 # Tracer throughput by ray kind and whole frames, beside embreex and Mitsuba 3 (its LLVM variant where Debian's
 # libllvm19 is installed, else its scalar variant; exits non-zero when any hit agreement is below 99.9%), and the
-# refinement's cost per ray against the 16-spp grid's. Each writes its JSON and its printed output (the .txt the
-# README includes) to experiments/results/.
+# refinement's cost per ray against the 16-spp grid's, the camera binning lever by lever, and the whitted frame's
+# rays by kind with its mirror and glass rays beside embreex. Each writes its JSON and its printed output (the .txt
+# the README includes) to experiments/results/.
 RESULTS := experiments/results
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
 	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
 	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt
+	$(BIN)/python experiments/bench_binning.py --json $(RESULTS)/bench_binning.json --out $(RESULTS)/bench_binning.txt
+	$(BIN)/python experiments/bench_whitted.py --json $(RESULTS)/bench_whitted.json --out $(RESULTS)/bench_whitted.txt
 
 # The README's result tables and benchmark blocks, regenerated from the committed files in experiments/results/
 # (the studies' rows and timings, the benchmarks' output); a test fails when the README differs from them.
