@@ -5,17 +5,19 @@ Usage:  python experiments/bench_binning.py [--scene bunny] [--size 512] [--fram
                                             [--out experiments/results/bench_binning.txt]
 
 Every variant bins the same camera into the same 8 x 8-pixel tiles and is checked to give the same lists
-(`cell_start` and `item_tris` equal to the current code's, bit for bit); each of the middle three changes one
+(`cell_start` and `item_tris` equal to the current code's, bit for bit); each of the middle four changes one
 lever of ``before``:
   - ``before``: the previous binning: entries found by a search of every slot in the ranges' ends, the entry
     capacity (the expansion's and the sort's length) a power of two (kept here as the baseline);
   - ``repeat``: entries expanded by `jnp.repeat` (a cumulative scatter) instead of the search;
   - ``fine capacity``: the expansion and the sort over a capacity in eighth-octave steps
     (`jaxss.trace._pad.fine_bucket`), the item table still a power of two;
+  - ``real rows only``: the triangle setup over the scene's triangles (their count rounded up in fine steps)
+    instead of every padded row (the triangle arrays are padded to a power of two);
   - ``written-out setup``: the triangle setup's [T, 3, 3] @ [3] products and size-3 min/max reductions written
     out per vertex (not kept: it did not pay);
-  - ``now``: repeat and fine capacity, as `jaxss.trace.camera_tiles` bins (what `jaxss.render.bin_camera` runs
-    every frame), and that call itself.
+  - ``now``: repeat, fine capacity and real rows, as `jaxss.trace.camera_tiles` bins (what
+    `jaxss.render.bin_camera` runs every frame), and that call itself.
 Each is the whole binning as a frame runs it (setup, the count read back, the binning, the stats read back),
 timed interleaved in one process (A B C ... A B C ...), `--frames` times each: median and quartiles in ms, and
 the ratio of medians against ``before``. Performance claims are ratios from one run on one machine; the header
@@ -136,16 +138,19 @@ def _bin_before(base, x0, x1, y0, y1, owner, keep, *, n_cells, grid_w, n_tris, c
 
 
 def variant(prep, setup: str, expand: str, capacity: str):
-    """One frame's binning with the levers as named: ``setup`` now/written, ``expand`` search/repeat, ``capacity``
-    pow2/fine. Returns a frame function that returns its bins."""
+    """One frame's binning with the levers as named: ``setup`` all/rows/written, ``expand`` search/repeat,
+    ``capacity`` pow2/fine. Returns a frame function that returns its bins."""
     geom, frame, w, h = prep.dev.geom, prep.frame, prep.width, prep.height
     ntx, nty = -(-w // TILE), -(-h // TILE)
     t = geom.tri_verts.shape[0]
     n_cells = bucket(ntx * nty, minimum=16)
-    ranges_fn = _ranges_written if setup == "written" else cam._camera_ranges
+    rows = min(fine_bucket(int(geom.n_triangles)), t) if setup == "rows" else None
 
     def run():
-        planes, ranges, lost = ranges_fn(geom.tri_verts, frame)
+        if setup == "written":
+            planes, ranges, lost = _ranges_written(geom.tri_verts, frame)
+        else:
+            planes, ranges, lost = cam._camera_ranges(geom.tri_verts, frame, rows)
         need = max(int(count_entries(*ranges[1:5], ranges[6])), 1)
         cap = fine_bucket(need) if capacity == "fine" else bucket(need)
         kw = dict(n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=cap)
@@ -161,11 +166,12 @@ def variant(prep, setup: str, expand: str, capacity: str):
 
 
 VARIANTS = {
-    "before": ("now", "search", "pow2"),
-    "repeat": ("now", "repeat", "pow2"),
-    "fine capacity": ("now", "search", "fine"),
+    "before": ("all", "search", "pow2"),
+    "repeat": ("all", "repeat", "pow2"),
+    "fine capacity": ("all", "search", "fine"),
+    "real rows only": ("rows", "search", "pow2"),
     "written-out setup": ("written", "search", "pow2"),
-    "now: repeat + fine capacity": ("now", "repeat", "fine"),
+    "now: repeat + fine capacity + real rows": ("rows", "repeat", "fine"),
 }
 
 

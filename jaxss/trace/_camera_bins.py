@@ -8,6 +8,8 @@ public call that traces a camera's rays (every pixel, any sub-pixel offsets) thr
 
 from __future__ import annotations
 
+from functools import partial
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -28,13 +30,16 @@ from jaxss.trace._tiles import (
 )
 
 
-@jax.jit
-def _camera_ranges(tri_verts, frame: CameraFrame):
-    # The image size is traced (frame.size): one program serves every resolution.
+@partial(jax.jit, static_argnames=("n_rows",))
+def _camera_ranges(tri_verts, frame: CameraFrame, n_rows: int | None = None):
+    # The image size is traced (frame.size): one program serves every resolution. Only the first `n_rows`
+    # triangle rows are set up and binned (None: all): the rest are padding, degenerate, never listed, and their
+    # planes are zero rows.
     width, height = frame.size[0], frame.size[1]
     ntx = jnp.ceil(width / TILE).astype(jnp.int32)
     nty = jnp.ceil(height / TILE).astype(jnp.int32)
-    v = tri_verts  # [T, 3, 3] world space
+    n_all = tri_verts.shape[0]
+    v = tri_verts if n_rows is None else tri_verts[:n_rows]  # [T, 3, 3] world space
     rel = v - frame.origin
     a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
     wa, wb, wc = v[:, 0], v[:, 1], v[:, 2]
@@ -54,7 +59,7 @@ def _camera_ranges(tri_verts, frame: CameraFrame):
     bad = ~jnp.isfinite(inv) | (inv == 0) | ~jnp.all(jnp.isfinite(jnp.concatenate([n_bc, n_ca, n_ab], -1)), -1)
     planes = jnp.concatenate([n_bc, n_ca, n_ab, inv[:, None]], -1)
     planes = jnp.where(bad[:, None], 0.0, planes)
-    planes = jnp.concatenate([planes, jnp.zeros((1, 10), planes.dtype)], 0)
+    planes = jnp.concatenate([planes, jnp.zeros((n_all - v.shape[0] + 1, 10), planes.dtype)], 0)
     # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
     k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
     k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
@@ -77,7 +82,7 @@ def _camera_ranges(tri_verts, frame: CameraFrame):
     cell = lambda u, n: jnp.clip(jnp.floor(u / TILE), 0, n - 1).astype(jnp.int32)  # noqa: E731
     x0, x1 = cell(xmin - _MARGIN_PX, ntx), cell(xmax + _MARGIN_PX, ntx)
     y0, y1 = cell(ymin - _MARGIN_PX, nty), cell(ymax + _MARGIN_PX, nty)
-    t = tri_verts.shape[0]
+    t = v.shape[0]
     # dropped although the camera does not lie in its plane (vol = 0 exactly: seen edge-on, never hit): its float32
     # planes or 1/V overflow or underflow, so this path cannot test it
     lost = jnp.sum(bad & (vol != 0), dtype=jnp.int32)
@@ -108,7 +113,9 @@ def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) ->
     import time
 
     t0 = time.perf_counter()
-    planes, ranges, lost = _camera_ranges(geom.tri_verts, frame)
+    # the real triangles only (their count read back once), in fine steps so similar scenes share the program
+    rows = min(fine_bucket(int(geom.n_triangles)), geom.tri_verts.shape[0])
+    planes, ranges, lost = _camera_ranges(geom.tri_verts, frame, rows)
     need = int(count_entries(*ranges[1:5], ranges[6]))
     ntx, nty = -(-width // TILE), -(-height // TILE)
     t = geom.tri_verts.shape[0]
