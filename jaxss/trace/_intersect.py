@@ -112,22 +112,8 @@ def precompute(o: jax.Array, d: jax.Array) -> RayPre:
     )
 
 
-def triangle(pre: RayPre, v0, v1, v2, t_max):
-    """Watertight ray-triangle test (Woop et al. 2013).
-
-    Edges shared by two triangles are evaluated with the same operands in both, so a ray through an edge or
-    vertex hits at least one of them. Triangles with a repeated vertex never hit; `jaxss.trace.build_geometry`
-    collapses every other zero-area triangle onto one vertex.
-
-    Args:
-        pre: the rays' constants, from `precompute`.
-        v0, v1, v2: [..., 3] triangle vertices (broadcast against the rays).
-        t_max: the largest accepted t, in units of the ray direction (may be inf).
-
-    Returns:
-        (hit, t, b1, b2), each [...]: `hit` bool; `t` in (0, t_max] where hit, `inf` elsewhere; (b1, b2) the
-        barycentric weights of v1 and v2 (0 where missed).
-    """
+def _edges(pre: RayPre, v0, v1, v2):
+    """The watertight test's edge functions (u, v, w) and the sheared vertex depths (not yet scaled by sz)."""
     ax_ = v0[..., 0] - pre.ox
     ay_ = v0[..., 1] - pre.oy
     az_ = v0[..., 2] - pre.oz
@@ -149,6 +135,26 @@ def triangle(pre: RayPre, v0, v1, v2, t_max):
     u = _antisym_diff(c_x, b_y, c_y, b_x)
     v = _antisym_diff(a_x, c_y, a_y, c_x)
     w = _antisym_diff(b_x, a_y, b_y, a_x)
+    return u, v, w, a_z, b_z, c_z
+
+
+def triangle(pre: RayPre, v0, v1, v2, t_max):
+    """Watertight ray-triangle test (Woop et al. 2013).
+
+    Edges shared by two triangles are evaluated with the same operands in both, so a ray through an edge or
+    vertex hits at least one of them. Triangles with a repeated vertex never hit; `jaxss.trace.build_geometry`
+    collapses every other zero-area triangle onto one vertex.
+
+    Args:
+        pre: the rays' constants, from `precompute`.
+        v0, v1, v2: [..., 3] triangle vertices (broadcast against the rays).
+        t_max: the largest accepted t, in units of the ray direction (may be inf).
+
+    Returns:
+        (hit, t, b1, b2), each [...]: `hit` bool; `t` in (0, t_max] where hit, `inf` elsewhere; (b1, b2) the
+        barycentric weights of v1 and v2 (0 where missed).
+    """
+    u, v, w, a_z, b_z, c_z = _edges(pre, v0, v1, v2)
     inside = ~(((u < 0) | (v < 0) | (w < 0)) & ((u > 0) | (v > 0) | (w > 0)))
     det = u + v + w
     tt = u * (pre.sz * a_z) + v * (pre.sz * b_z) + w * (pre.sz * c_z)
@@ -163,6 +169,25 @@ def triangle(pre: RayPre, v0, v1, v2, t_max):
     b1 = jnp.where(hit, v * inv_det, 0.0)
     b2 = jnp.where(hit, w * inv_det, 0.0)
     return hit, t, b1, b2
+
+
+def triangle_weights(pre: RayPre, v0, v1, v2):
+    """The barycentric weights (b1, b2) of v1 and v2 where each ray meets its triangle's plane.
+
+    The same arithmetic as `triangle` without the inside and depth tests, so on a triangle that `triangle`
+    reported hit it gives the same weights; 0 where the determinant is 0.
+
+    Args:
+        pre: the rays' constants, from `precompute`.
+        v0, v1, v2: [..., 3] triangle vertices (broadcast against the rays).
+
+    Returns:
+        (b1, b2), each [...].
+    """
+    u, v, w, _, _, _ = _edges(pre, v0, v1, v2)
+    det = u + v + w
+    inv_det = 1.0 / jnp.where(det != 0, det, 1.0)
+    return jnp.where(det != 0, v * inv_det, 0.0), jnp.where(det != 0, w * inv_det, 0.0)
 
 
 def slab(pre: RayPre, lo, hi, t_max):

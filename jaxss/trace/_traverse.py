@@ -31,8 +31,6 @@ class _Lane(NamedTuple):
     best_t: jax.Array  # closest accepted t so far (starts at t_max)
     best_slot: jax.Array  # slot of the closest hit, -1 = none
     best_tri: jax.Array  # its triangle index, for the tie rule
-    b1: jax.Array
-    b2: jax.Array
     status: jax.Array  # `Status` bits
     steps: jax.Array
 
@@ -48,8 +46,6 @@ def _lane_start(geom: Geometry, pre: ix.RayPre, t_max, config: TraceConfig, acti
         best_t=jnp.asarray(t_max, dt),
         best_slot=jnp.int32(-1),
         best_tri=jnp.int32(0x7FFFFFFF),
-        b1=jnp.zeros((), dt),
-        b2=jnp.zeros((), dt),
         status=jnp.int32(0),
         steps=jnp.int32(0),
     )
@@ -73,13 +69,15 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     first = row[14].astype(jnp.int32)
     count = jnp.where(is_leaf & active, row[15].astype(jnp.int32), 0)
     block = jax.lax.dynamic_slice_in_dim(geom.tris, first, config.max_leaf, axis=0)
-    # All of the leaf's triangles at once, then one reduction. The barrier makes XLA materialise the test
-    # results once; without it the fuser copies the whole triangle test into every consumer.
+    # All of the leaf's triangles at once, then one reduction. Only t is kept: the barycentrics of the one
+    # triangle a ray ends on are computed once after the loop (`_barycentrics`), since XLA copies the whole
+    # triangle test into each consumer of its outputs and carrying b1, b2 here doubled the cost of a step.
+    # The barrier makes XLA materialise the test results once.
     ks = jnp.arange(config.max_leaf)
-    hit, t, b1, b2 = ix.triangle(pre, block[:, 0:3], block[:, 3:6], block[:, 6:9], c.best_t)
+    hit, t, _, _ = ix.triangle(pre, block[:, 0:3], block[:, 3:6], block[:, 6:9], c.best_t)
     tri = block[:, 9].astype(jnp.int32)
     t = jnp.where(hit & (ks < count), t, jnp.inf)
-    t, tri, b1, b2 = jax.lax.optimization_barrier((t, tri, b1, b2))
+    t, tri = jax.lax.optimization_barrier((t, tri))
     t_leaf = jnp.min(t)
     tri_leaf = jnp.min(jnp.where(t == t_leaf, tri, 0x7FFFFFFF))
     pick = (t == t_leaf) & (tri == tri_leaf)
@@ -87,8 +85,6 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     best_t = jnp.where(better, t_leaf, c.best_t)
     best_tri = jnp.where(better, tri_leaf, c.best_tri)
     best_slot = jnp.where(better, first + jnp.argmax(pick).astype(jnp.int32), c.best_slot)
-    bb1 = jnp.where(better, jnp.sum(jnp.where(pick, b1, 0.0)), c.b1)
-    bb2 = jnp.where(better, jnp.sum(jnp.where(pick, b2, 0.0)), c.b2)
     inner = ~is_leaf & active
     lc, rc = left, right
     hl, tl = ix.slab(pre, row[0:3], row[3:6], best_t)
@@ -113,19 +109,19 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     nxt = jnp.where(active, nxt, c.node)
     sp = jnp.where(active, sp, c.sp)
     status = c.status | jnp.where(overflow, int(Status.STACK_OVERFLOW), 0)
-    return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, bb1, bb2, status, c.steps + active)
+    return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, status, c.steps + active)
 
 
 def _lane_result(c: _Lane, config: TraceConfig):
     status = c.status | jnp.where(c.node >= 0, int(Status.STEP_LIMIT), 0)
     t = jnp.where(c.best_slot >= 0, c.best_t, jnp.inf)
-    return t, c.best_slot, c.b1, c.b2, status, c.steps
+    return t, c.best_slot, status, c.steps
 
 
 def _traverse_one(geom: Geometry, o, d, t_max, active, config: TraceConfig, any_hit: bool):
     """One ray through the BVH with its own loop: the plain per-ray reference kernel (vmapped outward).
 
-    Returns (t, slot, b1, b2, status, steps); slot = -1 on a miss.
+    Returns (t, slot, status, steps); slot = -1 on a miss.
     """
     pre = ix.precompute(o, d)
     lane = _lane_start(geom, pre, t_max, config, active)
@@ -171,8 +167,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     lanes0 = start(*unpack(rows0))
     ray0 = jnp.where(ray0 < n_act, ray0, -1)
     lanes0 = lanes0._replace(node=jnp.where(ray0 >= 0, lanes0.node, -1))
-    # Results packed the same way: t, slot, b1, b2, status, steps (ints exact in float32 below 2**24).
-    outs0 = jnp.zeros((n + 1, 6), dt).at[:, 0].set(jnp.inf).at[:, 1].set(-1)
+    # Results packed the same way: t, slot, status, steps (ints exact in float32 below 2**24).
+    outs0 = jnp.zeros((n + 1, 4), dt).at[:, 0].set(jnp.inf).at[:, 1].set(-1)
 
     def cond(carry):
         return jnp.any(carry[0] >= 0)
@@ -220,17 +216,36 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     outs = outs[:n]
     outs = jnp.zeros_like(outs).at[perm].set(outs)
     i32 = jnp.int32
-    return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2], outs[:, 3], outs[:, 4].astype(i32), outs[:, 5].astype(i32)
+    return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2].astype(i32), outs[:, 3].astype(i32)
 
 
 def _bcast(mask, like):
     return mask.reshape(mask.shape + (1,) * (like.ndim - mask.ndim))
 
 
+def _barycentrics(geom: Geometry, o, d, slot):
+    """(b1, b2) of each ray on the triangle in its `slot` (0 where slot = -1), from the same watertight test.
+
+    The traversal keeps only t and the slot; this is the one triangle test per ray that gives the weights.
+    """
+    rows = geom.tris[jnp.maximum(slot, 0)]
+    pre = ix.precompute(o, d)
+    b1, b2 = ix.triangle_weights(pre, rows[:, 0:3], rows[:, 3:6], rows[:, 6:9])
+    found = slot >= 0
+    return jnp.where(found, b1, 0.0), jnp.where(found, b2, 0.0)
+
+
 def _traverse(geom, o, d, t_max, active, config: TraceConfig, any_hit: bool):
+    """All rays through the BVH: (t, slot, b1, b2, status, steps), each [N]; slot = -1 on a miss."""
     if active is None:
         active = jnp.ones(o.shape[:1], bool)
     if config.reference or o.shape[0] == 0:
         run = jax.vmap(lambda oo, dd, mm, aa: _traverse_one(geom, oo, dd, mm, aa, config, any_hit))
-        return run(o, d, t_max, active)
-    return _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)
+        t, slot, status, steps = run(o, d, t_max, active)
+    else:
+        t, slot, status, steps = _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)
+    if any_hit:
+        zero = jnp.zeros_like(t)
+        return t, slot, zero, zero, status, steps
+    b1, b2 = _barycentrics(geom, o, d, slot)
+    return t, slot, b1, b2, status, steps

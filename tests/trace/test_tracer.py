@@ -37,13 +37,15 @@ def tiled(*rays, n=N):
     return tuple(np.asarray(r)[k] for r in rays)
 
 
-def assert_same_hits(h, hb, rtol=1e-5):
+def assert_same_hits(h, hb, rtol=1e-5, atol=1e-7):
+    """Same triangles and objects, and t to `rtol` plus `atol`: t's rounding error is absolute (ulps of the
+    unit-scale coordinates, which the compiler may round differently in the two programs), not relative to t."""
     tri, trib = np.asarray(h.tri), np.asarray(hb.tri)
     np.testing.assert_array_equal(tri, trib)
     t, tb = np.asarray(h.t), np.asarray(hb.t)
     hit = trib >= 0
     assert np.all(np.isinf(t[~hit]))
-    np.testing.assert_allclose(t[hit], tb[hit], rtol=rtol)
+    np.testing.assert_allclose(t[hit], tb[hit], rtol=rtol, atol=atol)
     np.testing.assert_array_equal(np.asarray(h.obj), np.asarray(hb.obj))
 
 
