@@ -260,7 +260,7 @@ def build_bvh(v0: np.ndarray, v1: np.ndarray, v2: np.ndarray, max_leaf: int = 4)
         area = _area(lo, hi)
         separable = np.isfinite(cost)
         leaf_better = cost * INTERSECT_COST + TRAVERSAL_COST * area >= INTERSECT_COST * n * area
-        split = (n > 1) & separable & ~((n <= max_leaf) & leaf_better)
+        split = (n > max_leaf) & separable
         # All centroids coincide: split in the middle of the node's list.
         halve = (n > max_leaf) & ~separable
         split |= halve
