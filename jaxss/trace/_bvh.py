@@ -19,8 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 
 N_BINS = 16
-TRAVERSAL_COST = 1.0
-INTERSECT_COST = 1.0
 
 
 @dataclass(frozen=True)
@@ -222,13 +220,13 @@ def build_bvh(v0: np.ndarray, v1: np.ndarray, v2: np.ndarray, max_leaf: int = 4)
     empty leaf, so traversal has the same shapes as for any other scene.
 
     The tree is built one level at a time, every node of a level at once, then renumbered depth-first.
-    A node with one triangle is a leaf; a node with at most `max_leaf` triangles is a leaf unless the best
-    split is cheaper under SAH; a larger node takes its best split, or is halved in list order when all its
+    A node with at most `max_leaf` triangles is a leaf (a traversal step tests a whole leaf at once, so a
+    split would only add steps); a larger node takes its best SAH split, or is halved in list order when all its
     centroids coincide. Children keep their parent's triangle order.
 
     Args:
         v0, v1, v2: [T, 3] the triangles' vertices, float64 world space.
-        max_leaf: the largest triangle count a leaf may keep when splitting it is not cheaper under SAH.
+        max_leaf: the largest triangle count of a leaf.
 
     Returns:
         The `BVH`; its bounds are rounded outward to float32.
@@ -257,9 +255,7 @@ def build_bvh(v0: np.ndarray, v1: np.ndarray, v2: np.ndarray, max_leaf: int = 4)
         lo = np.minimum.reduceat(lo_t, start, axis=0)
         hi = np.maximum.reduceat(hi_t, start, axis=0)
         cost, go_left = _best_splits(lo_t, hi_t, cen[tri], start, n, lab)
-        area = _area(lo, hi)
         separable = np.isfinite(cost)
-        leaf_better = cost * INTERSECT_COST + TRAVERSAL_COST * area >= INTERSECT_COST * n * area
         split = (n > max_leaf) & separable
         # All centroids coincide: split in the middle of the node's list.
         halve = (n > max_leaf) & ~separable

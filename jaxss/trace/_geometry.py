@@ -28,6 +28,7 @@ class TraceConfig:
     max_leaf: int = 4
     lanes: int = 8192  # rays in flight per wavefront iteration
     steps_per_iteration: int = 1  # traversal steps between the wavefront's refills (fewer loop round trips)
+    leaf_share: int = 8  # the wavefront tests leaves for at most lanes // leaf_share lanes per step
     reference: bool = False  # True: the plain vmapped per-ray loop instead of the wavefront scheduler
     light_grid: int | None = None  # cells per cube-face edge around a point light; None: `light_grid(T)`
     light_block: int = 32  # shadow rays per block on that path
@@ -73,7 +74,7 @@ class Hit(NamedTuple):
     b2: Float[Array, " N"]  # barycentric weight of v2
     normal: Float[Array, "N 3"]
     status: Int[Array, " N"]  # `Status` bits
-    steps: Int[Array, " N"]  # traversal iterations
+    steps: Int[Array, " N"]  # traversal steps (nodes and leaves visited)
 
 
 def build_geometry(

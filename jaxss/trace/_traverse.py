@@ -1,9 +1,10 @@
 """BVH traversal of ray batches: the one-ray loop (the reference) and the wavefront scheduler.
 
 This module owns how rays walk the flattened BVH of `jaxss.trace._geometry`: ordered traversal with a fixed
-stack and a step limit whose overflows are reported as `Status` bits, one step function shared by the plain
-vmapped per-ray loop (`TraceConfig(reference=True)`) and the default wavefront scheduler that refills a pool of
-lanes as rays finish. The public queries are in `jaxss.trace._queries`. It knows nothing of materials, cameras
+stack and a step limit whose overflows are reported as `Status` bits, one leaf test and one advance shared by
+the plain vmapped per-ray loop (`TraceConfig(reference=True)`, `_lane_step`) and the default wavefront
+scheduler that refills a pool of lanes as rays finish and tests leaves only for the lanes on one
+(`_pool_step`). The public queries are in `jaxss.trace._queries`. It knows nothing of materials, cameras
 or supersampling.
 """
 
@@ -51,6 +52,26 @@ def _lane_start(geom: Geometry, pre: ix.RayPre, t_max, config: TraceConfig, acti
     )
 
 
+def _leaf_test(geom: Geometry, pre: ix.RayPre, best_t, first, count, config: TraceConfig):
+    """The nearest of one leaf's triangles for one ray: (t, triangle index, slot), t = inf when none is hit.
+
+    All of the leaf's triangles at once, then one reduction. Only t is kept: the barycentrics of the one
+    triangle a ray ends on are computed once after the loop (`_barycentrics`), since XLA copies the whole
+    triangle test into each consumer of its outputs and carrying b1, b2 here doubled the cost of a step.
+    The barrier makes XLA materialise the test results once.
+    """
+    block = jax.lax.dynamic_slice_in_dim(geom.tris, first, config.max_leaf, axis=0)
+    ks = jnp.arange(config.max_leaf)
+    hit, t, _, _ = ix.triangle(pre, block[:, 0:3], block[:, 3:6], block[:, 6:9], best_t)
+    tri = block[:, 9].astype(jnp.int32)
+    t = jnp.where(hit & (ks < count), t, jnp.inf)
+    t, tri = jax.lax.optimization_barrier((t, tri))
+    t_leaf = jnp.min(t)
+    tri_leaf = jnp.min(jnp.where(t == t_leaf, tri, 0x7FFFFFFF))
+    pick = (t == t_leaf) & (tri == tri_leaf)
+    return t_leaf, tri_leaf, first + jnp.argmax(pick).astype(jnp.int32)
+
+
 def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, any_hit: bool) -> _Lane:
     """One traversal step of one ray: test a leaf's triangles, or the two child boxes of an inner node.
 
@@ -58,35 +79,28 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     push onto a full stack sets Status.STACK_OVERFLOW (the far child is then skipped, so the answer may be
     wrong and the caller can tell). Stack reads and writes are one-hot selects, not scatters.
     """
-    s = config.stack_size
     row = geom.nodes[jnp.maximum(c.node, 0)]
     # A lane at its step limit stays where it is (its result then reports STEP_LIMIT): the wavefront runs
     # several steps per iteration, and a finished lane's steps are no-ops.
     active = (c.node >= 0) & (c.steps < config.max_steps)
-    left = row[12].astype(jnp.int32)
-    right = row[13].astype(jnp.int32)
-    is_leaf = left < 0
-    first = row[14].astype(jnp.int32)
+    is_leaf = row[12] < 0
     count = jnp.where(is_leaf & active, row[15].astype(jnp.int32), 0)
-    block = jax.lax.dynamic_slice_in_dim(geom.tris, first, config.max_leaf, axis=0)
-    # All of the leaf's triangles at once, then one reduction. Only t is kept: the barycentrics of the one
-    # triangle a ray ends on are computed once after the loop (`_barycentrics`), since XLA copies the whole
-    # triangle test into each consumer of its outputs and carrying b1, b2 here doubled the cost of a step.
-    # The barrier makes XLA materialise the test results once.
-    ks = jnp.arange(config.max_leaf)
-    hit, t, _, _ = ix.triangle(pre, block[:, 0:3], block[:, 3:6], block[:, 6:9], c.best_t)
-    tri = block[:, 9].astype(jnp.int32)
-    t = jnp.where(hit & (ks < count), t, jnp.inf)
-    t, tri = jax.lax.optimization_barrier((t, tri))
-    t_leaf = jnp.min(t)
-    tri_leaf = jnp.min(jnp.where(t == t_leaf, tri, 0x7FFFFFFF))
-    pick = (t == t_leaf) & (tri == tri_leaf)
+    leaf = _leaf_test(geom, pre, c.best_t, row[14].astype(jnp.int32), count, config)
+    return _lane_advance(pre, c, row, active, leaf, config, any_hit)
+
+
+def _lane_advance(pre: ix.RayPre, c: _Lane, row, active, leaf, config: TraceConfig, any_hit: bool) -> _Lane:
+    """The rest of a step, given the node's `row` and the `_leaf_test` result (t = inf at an inner node)."""
+    s = config.stack_size
+    t_leaf, tri_leaf, slot_leaf = leaf
+    lc = row[12].astype(jnp.int32)
+    rc = row[13].astype(jnp.int32)
+    is_leaf = lc < 0
     better = (t_leaf < c.best_t) | ((t_leaf == c.best_t) & (tri_leaf < c.best_tri) & jnp.isfinite(t_leaf))
     best_t = jnp.where(better, t_leaf, c.best_t)
     best_tri = jnp.where(better, tri_leaf, c.best_tri)
-    best_slot = jnp.where(better, first + jnp.argmax(pick).astype(jnp.int32), c.best_slot)
+    best_slot = jnp.where(better, slot_leaf, c.best_slot)
     inner = ~is_leaf & active
-    lc, rc = left, right
     hl, tl = ix.slab(pre, row[0:3], row[3:6], best_t)
     hr, tr = ix.slab(pre, row[6:9], row[9:12], best_t)
     hl = hl & inner
@@ -110,6 +124,40 @@ def _lane_step(geom: Geometry, pre: ix.RayPre, c: _Lane, config: TraceConfig, an
     sp = jnp.where(active, sp, c.sp)
     status = c.status | jnp.where(overflow, int(Status.STACK_OVERFLOW), 0)
     return _Lane(nxt, sp, stack, best_t, best_slot, best_tri, status, c.steps + active)
+
+
+def _pool_step(geom: Geometry, rows, pre: ix.RayPre, lanes: _Lane, unpack, config: TraceConfig, any_hit: bool):
+    """One step of every lane of the pool, with the leaf tests only for the lanes that sit on a leaf.
+
+    About one step in fourteen is at a leaf (bunny, rays from inside its box), so testing every lane's leaf
+    block every step wasted most of the step. The lanes at a leaf are compacted (prefix sum) into
+    `lanes // config.leaf_share` test slots; a leaf lane beyond them waits one iteration (no step is counted),
+    which keeps the loop progressing since the first lanes are always served. Same results as `_lane_step`.
+    """
+    n_lanes = lanes.node.shape[0]
+    cap = max(1, n_lanes // config.leaf_share)
+    row = geom.nodes[jnp.maximum(lanes.node, 0)]
+    active = (lanes.node >= 0) & (lanes.steps < config.max_steps)
+    at_leaf = active & (row[:, 12] < 0)
+    rank = jnp.cumsum(at_leaf, dtype=jnp.int32) - 1
+    served = at_leaf & (rank < cap)
+    lane_of = (
+        jnp.zeros((cap,), jnp.int32)
+        .at[jnp.where(served, rank, cap)]
+        .set(jnp.arange(n_lanes, dtype=jnp.int32), mode="drop")
+    )
+    n_served = jnp.minimum(jnp.sum(at_leaf, dtype=jnp.int32), cap)
+    used = jnp.arange(cap) < n_served
+    leaf_pre, _ = unpack(rows[lane_of])
+    leaf_row = row[lane_of]
+    count = jnp.where(used, leaf_row[:, 15].astype(jnp.int32), 0)
+    t_m, tri_m, slot_m = jax.vmap(lambda p, bt, f, k: _leaf_test(geom, p, bt, f, k, config))(
+        leaf_pre, lanes.best_t[lane_of], leaf_row[:, 14].astype(jnp.int32), count
+    )
+    r = jnp.maximum(rank, 0)
+    leaf = (jnp.where(served, t_m[r], jnp.inf), tri_m[r], slot_m[r])
+    go = active & (served | ~at_leaf)
+    return jax.vmap(lambda p, c, w, a, lf: _lane_advance(p, c, w, a, lf, config, any_hit))(pre, lanes, row, go, leaf)
 
 
 def _lane_result(c: _Lane, config: TraceConfig):
@@ -139,7 +187,7 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     A vmapped per-ray loop runs every lane for as many iterations as the slowest ray of the whole batch;
     here each iteration steps `config.lanes` rays, finished lanes write their result and take the next
     waiting ray (prefix-sum compaction), so the work follows the total number of steps, not N times the
-    maximum. Same contract and same step function as `_traverse_one`. Inactive rays are compacted away
+    maximum. Same contract and the same leaf test and advance as `_traverse_one`. Inactive rays are compacted away
     first, so they cost no traversal iterations.
     """
     n = o.shape[0]
@@ -154,7 +202,6 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     # One packed row per ray ([ray constants..., t_max]) so a refill is one gather, not thirteen.
     pre_all = ix.precompute(o, d)
     packed = jnp.stack([x.astype(dt) for x in pre_all] + [t_max.astype(dt)], axis=1)
-    step = jax.vmap(lambda p, c: _lane_step(geom, p, c, config, any_hit))
     start = jax.vmap(lambda p, m: _lane_start(geom, p, m, config))
 
     def unpack(rows):
@@ -177,7 +224,7 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         ray, nxt, rows, lanes, outs = carry
         pre, _ = unpack(rows)
         for _ in range(config.steps_per_iteration):  # refills and result writes once per k steps
-            lanes = step(pre, lanes)
+            lanes = _pool_step(geom, rows, pre, lanes, unpack, config, any_hit)
         done = (ray >= 0) & ((lanes.node < 0) | (lanes.steps >= config.max_steps))
         res = jnp.stack([r.astype(dt) for r in _lane_result(lanes, config)], axis=1)
         outs = outs.at[jnp.where(done, ray, n)].set(res)  # row n collects the lanes that did not finish

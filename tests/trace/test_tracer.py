@@ -242,6 +242,20 @@ def test_tie_rule_lowest_triangle_index():
         assert np.all(np.asarray(h.tri) == 1)
 
 
+def test_leaf_tests_for_few_lanes_give_the_same_hits(random_rays):
+    """One leaf-test slot for 256 lanes: lanes at a leaf wait their turn, and nothing else changes."""
+    v, f = soup(DEEP, seed=4)
+    g = geometry(v, f)
+    o, d = aimed_rays(v, f, N, seed=4)
+    one = TraceConfig(lanes=256, leaf_share=256)
+    h, href = closest_hit(g, o, d, config=one), closest_hit(g, o, d, config=REF)
+    assert_same_hits(h, href)
+    np.testing.assert_array_equal(np.asarray(h.steps), np.asarray(href.steps))  # waiting is not a step
+    occ, status = any_hit(g, o, d, config=one)
+    np.testing.assert_array_equal(np.asarray(occ), np.asarray(href.tri) >= 0)
+    assert int(np.max(status)) == 0
+
+
 def test_status_reports_stack_overflow_and_step_limit(random_rays):
     v, f = soup(DEEP, seed=3)
     g = geometry(v, f)
