@@ -1,6 +1,6 @@
 """The rays without a shared origin: a `whitted` frame's rays by kind, and its mirror and glass rays beside embreex.
 
-Usage:  python experiments/bench_whitted.py [--size 256] [--spp 1 9] [--repeats 5]
+Usage:  python experiments/bench_whitted.py [--size 256] [--spp 1 9] [--repeats 5] [--baseline COMMIT]
                                             [--json experiments/results/bench_whitted.json]
                                             [--out experiments/results/bench_whitted.txt]
 
@@ -14,6 +14,9 @@ Usage:  python experiments/bench_whitted.py [--size 256] [--spp 1 9] [--repeats 
    moved off the surface (`jaxss.trace.offset_origin`). Each kind is traced by the jaxss BVH (`closest_hit`) and
    by embreex on one thread, timed interleaved (jaxss, embreex, jaxss, ...), median and range, with their
    Mrays/s, the ratio, and the fraction of rays on which the two agree on the triangle hit.
+3. With `--baseline COMMIT`: that commit's `jaxss` imported beside this one (`_baseline.py`), its grid frames at
+   each `--spp` and its BVH on part 2's rays timed interleaved with this code's, the speed-up per round (median
+   and range) and how far the two images differ.
 Performance claims are ratios from one run on one machine; the header names device, JAX version and commit.
 """
 
@@ -25,11 +28,12 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _baseline import baseline as import_baseline
 from _printed import printed_to
 
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare
-from jaxss.sampling import render_grid
+from jaxss.sampling import method_frames, render_grid
 from jaxss.scene import get_scene
 from jaxss.study import interleaved
 from jaxss.trace import closest_hit, offset_magnitude, offset_origin, ray_directions, trace_camera
@@ -147,11 +151,49 @@ def incoherent(prep, repeats):
     return rows
 
 
+def against_baseline(prep, base, commit, spp_list, repeats, rays):
+    """Part 3: this code's grid frames and BVH beside `base` (an earlier `jaxss`), interleaved per round."""
+    bprep = base.render.prepare(base.scene.get_scene("whitted"), prep.width, prep.height)
+    rows = []
+    print(f"| what | this commit (median, min-max) | {commit[:12]} | speed-up per round (median, min-max) | agreement |")
+    print("|---|---|---|---|---|")
+
+    def line(what, t, unit, scale, agree):
+        a, b = t["this"], t["base"]
+        per = np.asarray(b.seconds) / np.asarray(a.seconds)
+        rows.append({"what": what, "this": a.record(), "base": b.record(), "speedup": float(np.median(per)),
+                     "speedup_min": float(per.min()), "speedup_max": float(per.max()), "agreement": agree})  # fmt: skip
+        print(
+            f"| {what} | {a.median * scale:.3g} ({a.low * scale:.3g}-{a.high * scale:.3g}) {unit} "
+            f"| {b.median * scale:.3g} ({b.low * scale:.3g}-{b.high * scale:.3g}) {unit} "
+            f"| {np.median(per):.2f}x ({per.min():.2f}-{per.max():.2f}) | {agree} |"
+        )
+
+    for spp in spp_list:
+        fns = {"this": method_frames(prep, "grid", spp=spp), "base": base.sampling.method_frames(bprep, "grid", spp=spp)}
+        img = np.asarray(render_grid(prep, spp).image)
+        bimg = np.asarray(base.sampling.render_grid(bprep, spp).image)
+        diff = np.abs(img - bimg)
+        line(f"grid {spp} spp frame", interleaved(fns, repeats), "s", 1.0,
+             f"max |difference| {diff.max():.2g}, {np.mean(diff > 1e-3) * 100:.3f}% of values above 1e-3")  # fmt: skip
+    for kind, (o, d) in rays.items():
+        oj, dj = jnp.asarray(o), jnp.asarray(d)
+        fns = {
+            "this": lambda oj=oj, dj=dj: jax.block_until_ready(closest_hit(prep.dev.geom, oj, dj).tri),
+            "base": lambda oj=oj, dj=dj: jax.block_until_ready(base.trace.closest_hit(bprep.dev.geom, oj, dj).tri),
+        }
+        got = {k: np.asarray(f()) for k, f in fns.items()}
+        line(f"{kind} rays ({len(o)}), BVH", interleaved(fns, repeats), "ms", 1e3,
+             f"same triangle {np.mean(got['this'] == got['base']):.4f}")  # fmt: skip
+    return rows
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=256)
     ap.add_argument("--spp", type=int, nargs="+", default=[1, 9])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--baseline", default=None, help="also time this commit's jaxss beside the current one")
     ap.add_argument("--json", default=None)
     ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
@@ -163,8 +205,15 @@ def main(argv=None) -> int:
         fr = frames(prep, args.spp, args.repeats)
         print("\nThe pixel-centre frame's first-bounce mirror and glass rays, traced alone:\n")
         inc = incoherent(prep, args.repeats)
+        extra = {}
+        if args.baseline:
+            base, full = import_baseline(args.baseline)
+            print(f"\nAgainst commit {full[:12]} (its jaxss imported beside this one), interleaved:\n")
+            extra = {"baseline": full, "against_baseline": against_baseline(
+                prep, base, full, args.spp, args.repeats, secondary_rays(prep))}  # fmt: skip
     if args.json:
-        atomic.write_json(args.json, {"frames": fr, "incoherent": inc, **provenance.record(), "size": args.size})
+        record = {"frames": fr, "incoherent": inc, **extra, **provenance.record(), "size": args.size}
+        atomic.write_json(args.json, record)
     return 0
 
 
