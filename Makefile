@@ -42,16 +42,20 @@ lint: setup
 # Tracer throughput by ray kind and whole frames, beside embreex and Mitsuba 3 (its LLVM variant where Debian's
 # libllvm19 is installed, else its scalar variant; exits non-zero when any hit agreement is below 99.9%), and the
 # refinement's cost per ray against the 16-spp grid's, the camera binning lever by lever, and the whitted frame's
-# rays by kind with its mirror and glass rays beside embreex. Each writes its JSON and its printed output (the .txt
+# rays by kind with its mirror and glass rays beside embreex and its frames beside $(BASELINE)'s, and the BVH traversal
+# lever by lever (each lever's commit imported beside this code). Each writes its JSON and its printed output (the .txt
 # the README includes) to experiments/results/.
 RESULTS := experiments/results
+# The commit before the BVH levers of bench_bvh.py: bench_whitted.py times its frames beside this code's.
+BASELINE := 88d8015
 bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
 	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
 	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt
 	$(BIN)/python experiments/bench_binning.py --json $(RESULTS)/bench_binning.json --out $(RESULTS)/bench_binning.txt
-	$(BIN)/python experiments/bench_whitted.py --json $(RESULTS)/bench_whitted.json --out $(RESULTS)/bench_whitted.txt
+	$(BIN)/python experiments/bench_whitted.py --baseline $(BASELINE) --json $(RESULTS)/bench_whitted.json --out $(RESULTS)/bench_whitted.txt
+	$(BIN)/python experiments/bench_bvh.py --json $(RESULTS)/bench_bvh.json --out $(RESULTS)/bench_bvh.txt
 
 # The README's result tables and benchmark blocks, regenerated from the committed files in experiments/results/
 # (the studies' rows and timings, the benchmarks' output); a test fails when the README differs from them.

@@ -1,9 +1,10 @@
 """An earlier commit's `jaxss`, importable beside the current one, so a benchmark can time both in one process.
 
 `baseline(commit)` extracts the `jaxss/` tree of `commit` (`git archive`) into a temporary folder as the package
-`jaxss_base` (every `import jaxss...` / `from jaxss...` in it rewritten to `jaxss_base`), puts that folder on
-`sys.path` and imports it. The two packages share nothing but JAX itself: their compiled programs, caches and
-registries are separate, so their frames can be timed interleaved (`jaxss.study.interleaved`).
+`jaxss_base` (or `name`; every `import jaxss...` / `from jaxss...` in it rewritten to that name), puts that folder
+on `sys.path` and imports it; several commits can be imported side by side under different names. The packages
+share nothing but JAX itself: their compiled programs, caches and registries are separate, so their frames can be
+timed interleaved (`jaxss.study.interleaved`).
 """
 
 from __future__ import annotations
@@ -29,25 +30,27 @@ def resolve(commit: str) -> str:
     Raises:
         ValueError: `commit` names no commit here.
     """
-    r = subprocess.run(["git", "rev-parse", "--verify", f"{commit}^{{commit}}"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        ["git", "rev-parse", "--verify", f"{commit}^{{commit}}"], cwd=ROOT, capture_output=True, text=True
+    )
     if r.returncode:
         raise ValueError(f"--baseline {commit!r}: not a commit of {ROOT} ({r.stderr.strip()})")
     return r.stdout.strip()
 
 
-def baseline(commit: str):
-    """Import `commit`'s `jaxss` as the module `jaxss_base` (see the module doc); returns (module, full hash)."""
+def baseline(commit: str, name: str = NAME):
+    """Import `commit`'s `jaxss` as the module `name` (see the module doc); returns (module, full hash)."""
     full = resolve(commit)
-    if NAME in sys.modules:
-        raise RuntimeError(f"{NAME} is already imported in this process")
+    if name in sys.modules:
+        raise RuntimeError(f"{name} is already imported in this process")
     data = subprocess.run(["git", "archive", full, "jaxss"], cwd=ROOT, capture_output=True, check=True).stdout
     dest = Path(tempfile.mkdtemp(prefix="jaxss-base-"))
     with tarfile.open(fileobj=io.BytesIO(data)) as tar:
         tar.extractall(dest, filter="data")
-    (dest / "jaxss").rename(dest / NAME)
-    for py in (dest / NAME).rglob("*.py"):
+    (dest / "jaxss").rename(dest / name)
+    for py in (dest / name).rglob("*.py"):
         src = py.read_text()
-        src = _IMPORT.sub(lambda m: f"{m.group(1)}{m.group(2)} {NAME}", src)
-        py.write_text(_DOTTED.sub(f"{NAME}.", src))
+        src = _IMPORT.sub(lambda m: f"{m.group(1)}{m.group(2)} {name}", src)
+        py.write_text(_DOTTED.sub(f"{name}.", src))
     sys.path.insert(0, str(dest))
-    return importlib.import_module(NAME), full
+    return importlib.import_module(name), full

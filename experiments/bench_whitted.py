@@ -155,7 +155,9 @@ def against_baseline(prep, base, commit, spp_list, repeats, rays):
     """Part 3: this code's grid frames and BVH beside `base` (an earlier `jaxss`), interleaved per round."""
     bprep = base.render.prepare(base.scene.get_scene("whitted"), prep.width, prep.height)
     rows = []
-    print(f"| what | this commit (median, min-max) | {commit[:12]} | speed-up per round (median, min-max) | agreement |")
+    print(
+        f"| what | this commit (median, min-max) | {commit[:12]} | speed-up per round (median, min-max) | agreement |"
+    )
     print("|---|---|---|---|---|")
 
     def line(what, t, unit, scale, agree):
@@ -170,7 +172,10 @@ def against_baseline(prep, base, commit, spp_list, repeats, rays):
         )
 
     for spp in spp_list:
-        fns = {"this": method_frames(prep, "grid", spp=spp), "base": base.sampling.method_frames(bprep, "grid", spp=spp)}
+        fns = {
+            "this": method_frames(prep, "grid", spp=spp),
+            "base": base.sampling.method_frames(bprep, "grid", spp=spp),
+        }
         img = np.asarray(render_grid(prep, spp).image)
         bimg = np.asarray(base.sampling.render_grid(bprep, spp).image)
         diff = np.abs(img - bimg)
