@@ -199,14 +199,24 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
     o, d, t_max = o[perm], d[perm], t_max[perm]
     b = min(config.lanes, n)
     dt = o.dtype
-    # One packed row per ray ([ray constants..., t_max]) so a refill is one gather, not thirteen.
-    pre_all = ix.precompute(o, d)
-    packed = jnp.stack([x.astype(dt) for x in pre_all] + [t_max.astype(dt)], axis=1)
+    # One packed row per ray ([ray constants..., t_max]) so a refill is one gather, not thirteen; made for the
+    # active rays only (they come first), `chunk` rows at a time: a batch with few active rays among many slots
+    # pays for those rays, not the slots, and a chunk is large enough for XLA to split it over the cores.
+    kinds = ix.precompute(o[:1], d[:1])
+    chunk = min(n, 8 * b)
+
+    def pack(i, acc):
+        at = jnp.minimum(i * chunk, n - chunk)  # the last chunk overlaps the one before: same rows, same values
+        oc, dc, tc = (jax.lax.dynamic_slice_in_dim(x, at, chunk) for x in (o, d, t_max))
+        rows = jnp.stack([x.astype(dt) for x in ix.precompute(oc, dc)] + [tc.astype(dt)], axis=1)
+        return jax.lax.dynamic_update_slice_in_dim(acc, rows, at, axis=0)
+
+    packed = jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, pack, jnp.zeros((n, len(kinds) + 1), dt))
     start = jax.vmap(lambda p, m: _lane_start(geom, p, m, config))
 
     def unpack(rows):
         cols = [rows[:, i] for i in range(len(ix.RayPre._fields))]
-        pre = ix.RayPre(*[c.astype(f.dtype) for c, f in zip(cols, pre_all, strict=True)])
+        pre = ix.RayPre(*[c.astype(f.dtype) for c, f in zip(cols, kinds, strict=True)])
         return pre, rows[:, -1]
 
     ray0 = jnp.arange(b, dtype=jnp.int32)
@@ -261,9 +271,21 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         lanes = lanes._replace(node=jnp.where(ray >= 0, lanes.node, -1))
     ray, nxt, rows, lanes, outs = jax.lax.while_loop(cond, body, (ray, nxt, rows, lanes, outs))
     outs = outs[:n]
+    if not any_hit:
+        # The barycentrics of each ray's final triangle, for the active rays only, as the packed rows above.
+        def weights(i, acc):
+            at = jnp.minimum(i * chunk, n - chunk)
+            oc, dc = (jax.lax.dynamic_slice_in_dim(x, at, chunk) for x in (o, d))
+            sc = jax.lax.dynamic_slice_in_dim(outs[:, 1], at, chunk).astype(jnp.int32)
+            w = jnp.stack(_barycentrics(geom, oc, dc, sc), axis=1)
+            return jax.lax.dynamic_update_slice_in_dim(acc, w, at, axis=0)
+
+        bary = jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, weights, jnp.zeros((n, 2), dt))
+        outs = jnp.concatenate([outs, bary], axis=1)
     outs = jnp.zeros_like(outs).at[perm].set(outs)
     i32 = jnp.int32
-    return outs[:, 0], outs[:, 1].astype(i32), outs[:, 2].astype(i32), outs[:, 3].astype(i32)
+    res = (outs[:, 0], outs[:, 1].astype(i32), outs[:, 2].astype(i32), outs[:, 3].astype(i32))
+    return res + ((outs[:, 4], outs[:, 5]) if not any_hit else ())
 
 
 def _bcast(mask, like):
@@ -286,11 +308,15 @@ def _traverse(geom, o, d, t_max, active, config: TraceConfig, any_hit: bool):
     """All rays through the BVH: (t, slot, b1, b2, status, steps), each [N]; slot = -1 on a miss."""
     if active is None:
         active = jnp.ones(o.shape[:1], bool)
-    if config.reference or o.shape[0] == 0:
-        run = jax.vmap(lambda oo, dd, mm, aa: _traverse_one(geom, oo, dd, mm, aa, config, any_hit))
-        t, slot, status, steps = run(o, d, t_max, active)
-    else:
-        t, slot, status, steps = _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)
+    if not (config.reference or o.shape[0] == 0):
+        out = _traverse_wavefront(geom, o, d, t_max, active, config, any_hit)
+        if any_hit:
+            zero = jnp.zeros_like(out[0])
+            return out[0], out[1], zero, zero, out[2], out[3]
+        t, slot, status, steps, b1, b2 = out
+        return t, slot, b1, b2, status, steps
+    run = jax.vmap(lambda oo, dd, mm, aa: _traverse_one(geom, oo, dd, mm, aa, config, any_hit))
+    t, slot, status, steps = run(o, d, t_max, active)
     if any_hit:
         zero = jnp.zeros_like(t)
         return t, slot, zero, zero, status, steps
