@@ -48,10 +48,10 @@ from jaxss.render._shading import (
     ShadeResult,
     exact_config,
     reflect,
-    shade,
 )
 from jaxss.render._surface import ShadowRays, shadow_rays
 from jaxss.render._textures import FOOTPRINT_CONTRAST, TextureTables, texture_step, texture_tables
+from jaxss.render._tree import shade
 
 __all__ = [
     "AXIS",

@@ -21,7 +21,8 @@ from jaxss.render._devices import active, camera_units, computed_blocks, local, 
 from jaxss.render._effects import Effects
 from jaxss.render._prepare import Prepared, bin_camera
 from jaxss.render._result import RAY_KINDS, RenderResult
-from jaxss.render._shading import ShadeConfig, shade
+from jaxss.render._shading import ShadeConfig
+from jaxss.render._tree import shade
 from jaxss.trace import (
     RAYS_PER_BLOCK,
     CameraFrame,

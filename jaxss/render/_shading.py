@@ -1,20 +1,12 @@
 """Whitted-style shading: direct light with shadow rays, mirror reflection, dielectric refraction.
 
-This module owns what a hit looks like: materials, textures, lights and the secondary-ray tree. It asks the
+This module owns what a hit looks like: materials, textures, lights, and the secondary rays a hit sends. It asks the
 tracer for hits and knows nothing of cameras, pixels or sampling methods. Which effects are compiled is
 decided by the static `Effects` derived from the scene (`jaxss.render.derive_effects`): with no reflecting or refracting
 material there is no secondary-ray traversal in the program; with no shadow-casting light there is no
 shadow-ray traversal.
 
-The ray tree runs level by level with fixed shapes: the first levels unrolled while the number of streams grows,
-the rest (all with the same number of streams) as one loop. Level k holds up to `max_streams` ray streams per
-sample (a stream is one ray per sample with an RGB throughput weight); a glass hit splits a stream into a
-reflected and a refracted one. Where splitting would exceed `max_streams`, each stream follows only its
-heavier branch (our choice, documented: the lighter branch's contribution is dropped beyond that level; each
-dropped branch is counted in `RayCounts.dropped`, weighed in `RayCounts.dropped_weight`, and sets
-`Status.STREAM_LIMIT` on its sample, so a result that lost light says so by name).
-All streams of a level are traced in one batched query; inactive rays are compacted away by the tracer, so
-only live rays cost traversal. Rays that exhaust the depth contribute nothing (black), as in pbrt.
+The ray tree that these terms are summed over, level by level, is `jaxss.render._tree`.
 """
 
 from __future__ import annotations
@@ -23,7 +15,6 @@ import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float, Int
 
@@ -45,7 +36,6 @@ from jaxss.trace import (
     Status,
     TraceConfig,
     any_hit,
-    closest_hit,
     light_occluded,
     offset_origin,
     status_or,
@@ -63,6 +53,9 @@ class ShadeConfig:
     max_streams: int = 4
     trace: TraceConfig = TraceConfig()
     texture_footprint: float = 0.0  # camera rays' textures filtered over this many pixels (0: point lookups)
+    # Ray-tree levels from 1 on run over their live slots, samples / level_chunk at a time; 0: over all their slots
+    # at once (the reference the chunked levels are tested against).
+    level_chunk: int = 4
 
 
 def exact_config(effects: Effects, config: ShadeConfig = ShadeConfig()) -> ShadeConfig:
@@ -184,217 +177,98 @@ class ShadeResult(NamedTuple):
     status: Int[Array, " N"]  # OR of tracer status bits over all rays of the sample
 
 
-class _Tree(NamedTuple):
-    """The ray tree's state between levels: the streams of the level ([S, N] leading axes) and the sums so far."""
-
-    o: Array  # [S, N, 3]
-    d: Array
-    w: Array  # [S, N, 3] throughput
-    alive: Array  # [S, N] bool
-    hits: Hit  # [S, N] leaves
-    rgb: Array  # [N, 3]
-    status: Array  # [N]
-    n_shadow: Array
-    n_refl: Array
-    n_refr: Array
-    n_dropped: Array
-    w_dropped: Array  # the dropped branches' throughput (mean over RGB), summed: radiance not traced
-    work: Array  # [2] float32: shadow-bundle ray-triangle tests, BVH query slots
-
-
 def _next_streams(effects: Effects, config: ShadeConfig, k: int) -> int:
     """Streams of the level after one of `k` streams: glass splits each in two while that fits `max_streams`."""
     return 2 * k if effects.refraction and 2 * k <= config.max_streams else k
 
 
-def _local(dev, effects, config, tr: _Tree, diff=None):
-    """Shade the hits of the level's streams into `tr.rgb`; `diff`: level 0's ray differentials (see `shade`)."""
-    k, n = tr.alive.shape
-    flat = lambda x: x.reshape((k * n,) + x.shape[2:])  # noqa: E731
-    of, df, wf, af = flat(tr.o), flat(tr.d), flat(tr.w), flat(tr.alive)
-    s = _surface(dev, effects, of, df, jax.tree.map(flat, tr.hits), diff)
-    direct, smask, (ns, work), shadow_status = _direct(dev, effects, s, df, config)
-    status = tr.status | status_or(jnp.where(af, shadow_status, 0).reshape(k, n), axis=0)
+def _level_terms(dev: DeviceScene, effects: Effects, config: ShadeConfig, o, d, w, alive, hits: Hit, diff=None):
+    """One level's local light at K ray slots: the hits shaded, lit and weighed by their throughput.
+
+    Returns (contrib [K, 3] (0 where not alive), shadow status [K] (0 where not alive), shadow mask [K], shadow
+    rays traced, work [2], the `_Surface`).
+    """
+    s = _surface(dev, effects, o, d, hits, diff)
+    direct, smask, (ns, work), shadow_status = _direct(dev, effects, s, d, config)
     amb = jnp.where((s.kind == _PHONG)[..., None], dev.ambient * s.diffuse, 0.0)
     unlit = jnp.where((s.kind == _UNLIT)[..., None], s.diffuse, 0.0)
     local = jnp.where(s.found[..., None], direct + amb + unlit, dev.background)
-    contrib = jnp.where(af[..., None], wf * local, 0.0)
-    rgb = tr.rgb + contrib.reshape(k, n, 3).sum(0)
-    tr = tr._replace(rgb=rgb, status=status, n_shadow=tr.n_shadow + ns, work=tr.work + work)
-    return tr, s, smask, (of, df, wf, af)
+    contrib = jnp.where(alive[..., None], w * local, 0.0)
+    return contrib, jnp.where(alive, shadow_status, 0), smask, ns, work, s
 
 
-def _children(dev, effects, config, tr: _Tree, s: _Surface, flat):
-    """Trace the level's children (reflection, refraction), the next level's streams; also the children's hits."""
-    of, df, wf, af = flat
-    k, n = tr.alive.shape
-    live = af & s.found
+def _child_rays(dev: DeviceScene, effects: Effects, config: ShadeConfig, k: int, s: _Surface, d, w, live):
+    """The reflected and refracted rays that K ray slots of a level of `k` streams send from their hits `s`.
+
+    Returns (origins, directions, weights, active: one [K, ...] array per child stream, kinds: one per child
+    stream, "reflection", "refraction" or ("mixed", take_t), dropped branches, their weight, STREAM_LIMIT bits [K]).
+    """
     refl_coef = jnp.where(
         (s.kind == _MIRROR)[..., None],
         dev.mat_reflectance[s.mat][..., None] * s.diffuse,
         jnp.where((s.kind == _PHONG)[..., None], dev.mat_reflectance[s.mat][..., None], 0.0),
     )
-    r_dir = _normalize(reflect(df, s.n_sh))
+    r_dir = _normalize(reflect(d, s.n_sh))
     # Keep the reflected ray above the geometric surface when the shading normal tilts it under.
-    r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(df, s.n_geo)))
-    children_o, children_d, children_w, children_a, kinds = [], [], [], [], []
-    n_dropped, w_dropped = tr.n_dropped, tr.w_dropped
-    drop_status = 0
+    r_dir = jnp.where((_dot(r_dir, s.n_geo) > 0)[..., None], r_dir, _normalize(reflect(d, s.n_geo)))
+    live = live & s.found
+    n_dropped, w_dropped = jnp.int32(0), jnp.zeros((), w.dtype)
+    drop_bits = jnp.zeros(live.shape, jnp.int32)
     if effects.refraction:
         ior = dev.mat_ior[s.mat]
         eta = jnp.where(s.entering, 1.0 / ior, ior)
-        f, t_dir, _ = _fresnel_refract(df, s.n_sh, eta)
+        f, t_dir, _ = _fresnel_refract(d, s.n_sh, eta)
         glass = s.kind == _GLASS
         refl_coef = jnp.where(glass[..., None], f[..., None], refl_coef)
-        refr_w = wf * jnp.where(glass[..., None], (1.0 - f)[..., None] * s.diffuse, 0.0)
+        refr_w = w * jnp.where(glass[..., None], (1.0 - f)[..., None] * s.diffuse, 0.0)
         t_ok = glass & (_dot(t_dir, s.n_geo) < 0)
-    refl_w = wf * refl_coef
+    refl_w = w * refl_coef
     refl_a = live & jnp.any(refl_w > 0, axis=-1)
     r_org = offset_origin(s.point, s.n_geo, s.magnitude)
-    if effects.refraction:
-        refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
-        t_org = offset_origin(s.point, -s.n_geo, s.magnitude)
-        if _next_streams(effects, config, k) == 2 * k:
-            children_o += [r_org, t_org]
-            children_d += [r_dir, t_dir]
-            children_w += [refl_w, refr_w]
-            children_a += [refl_a, refr_a]
-            kinds += ["reflection", "refraction"]
-        else:
-            # Follow the heavier branch only (see the module docstring).
-            take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
-            both = refl_a & refr_a
-            n_dropped = n_dropped + jnp.sum(both, dtype=jnp.int32)  # counted, never silent, and weighed:
-            lost = jnp.where(take_t[..., None], refl_w, refr_w).mean(-1)
-            w_dropped = w_dropped + jnp.sum(jnp.where(both, lost, 0.0))
-            # and flagged on the sample: its light is not all there
-            drop_status = status_or(jnp.where(both, int(Status.STREAM_LIMIT), 0).reshape(k, n), axis=0)
-            children_o.append(jnp.where(take_t[..., None], t_org, r_org))
-            children_d.append(jnp.where(take_t[..., None], t_dir, r_dir))
-            children_w.append(jnp.where(take_t[..., None], refr_w, refl_w))
-            children_a.append(refl_a | refr_a)
-            kinds.append(("mixed", take_t))
-    else:
-        children_o.append(r_org)
-        children_d.append(r_dir)
-        children_w.append(refl_w)
-        children_a.append(refl_a)
-        kinds.append("reflection")
-    co = jnp.concatenate(children_o)
-    cd = jnp.concatenate(children_d)
-    ca = jnp.concatenate(children_a)
-    h = closest_hit(dev.geom, co, cd, None, ca, config=config.trace)
-    status = tr.status | status_or(h.status.reshape(-1, n), axis=0) | drop_status
-    n_refl, n_refr = tr.n_refl, tr.n_refr
-    for j, kd in enumerate(kinds):
-        a_j = children_a[j]
+    if not effects.refraction:
+        return [r_org], [r_dir], [refl_w], [refl_a], ["reflection"], n_dropped, w_dropped, drop_bits
+    refr_a = live & t_ok & jnp.any(refr_w > 0, axis=-1)
+    t_org = offset_origin(s.point, -s.n_geo, s.magnitude)
+    if _next_streams(effects, config, k) == 2 * k:
+        kinds = ["reflection", "refraction"]
+        return (
+            [r_org, t_org],
+            [r_dir, t_dir],
+            [refl_w, refr_w],
+            [refl_a, refr_a],
+            kinds,
+            n_dropped,
+            w_dropped,
+            drop_bits,
+        )
+    # Follow the heavier branch only (see the module docstring of `jaxss.render._tree`).
+    take_t = refr_a & (~refl_a | (refr_w.sum(-1) > refl_w.sum(-1)))
+    both = refl_a & refr_a
+    n_dropped = jnp.sum(both, dtype=jnp.int32)  # counted, never silent, and weighed:
+    lost = jnp.where(take_t[..., None], refl_w, refr_w).mean(-1)
+    w_dropped = jnp.sum(jnp.where(both, lost, 0.0))
+    drop_bits = jnp.where(both, int(Status.STREAM_LIMIT), 0)  # and flagged on the sample: its light is not all there
+    return (
+        [jnp.where(take_t[..., None], t_org, r_org)],
+        [jnp.where(take_t[..., None], t_dir, r_dir)],
+        [jnp.where(take_t[..., None], refr_w, refl_w)],
+        [refl_a | refr_a],
+        [("mixed", take_t)],
+        n_dropped,
+        w_dropped,
+        drop_bits,
+    )
+
+
+def _count_kinds(n_refl, n_refr, kinds, active):
+    """The reflection and refraction counts plus the active rays of each child stream of `kinds`."""
+    for kd, a in zip(kinds, active, strict=True):
         if kd == "reflection":
-            n_refl = n_refl + jnp.sum(a_j, dtype=jnp.int32)
+            n_refl = n_refl + jnp.sum(a, dtype=jnp.int32)
         elif kd == "refraction":
-            n_refr = n_refr + jnp.sum(a_j, dtype=jnp.int32)
+            n_refr = n_refr + jnp.sum(a, dtype=jnp.int32)
         else:
             take_t = kd[1]
-            n_refr = n_refr + jnp.sum(a_j & take_t, dtype=jnp.int32)
-            n_refl = n_refl + jnp.sum(a_j & ~take_t, dtype=jnp.int32)
-    m = co.shape[0] // n  # streams of the next level
-    nxt = tr._replace(
-        o=co.reshape(m, n, 3),
-        d=cd.reshape(m, n, 3),
-        w=jnp.concatenate(children_w).reshape(m, n, 3),
-        alive=ca.reshape(m, n),
-        hits=jax.tree.map(lambda x: x.reshape((m, n) + x.shape[1:]), h),
-        status=status,
-        n_refl=n_refl,
-        n_refr=n_refr,
-        n_dropped=n_dropped,
-        w_dropped=w_dropped,
-        work=tr.work + jnp.asarray([0.0, co.shape[0]], jnp.float32),
-    )
-    return nxt, kinds
-
-
-def shade(
-    dev: DeviceScene,
-    effects: Effects,
-    origins: Float[Array, "N 3"],
-    directions: Float[Array, "N 3"],
-    primary: Hit,
-    config: ShadeConfig = ShadeConfig(),
-    diff=None,
-) -> ShadeResult:
-    """Radiance along N primary rays whose closest hits are `primary`: the Whitted ray tree of the module docstring.
-
-    Args:
-        dev: the scene's device arrays.
-        effects: the static effects (which shadow, reflection and refraction queries the program holds).
-        origins: [N, 3] ray origins.
-        directions: [N, 3] unit ray directions.
-        primary: the closest hits of those rays ([N] leaves), from any closest-hit query.
-        config: static shading settings (streams per sample, traversal settings).
-        diff: optional (dx, dy) [N, 3]: the directions of the rays a footprint away in x and in y from the same
-            origins (ray differentials); the primary hits' textures are then filtered over that footprint.
-
-    Returns:
-        `ShadeResult`: linear RGB [N, 3], the primary hits' `Features`, `RayCounts` of the rays traced, and the
-        OR of `Status` bits over every ray of each sample [N].
-    """
-    n = origins.shape[0]
-    dt = origins.dtype
-    zero = jnp.int32(0)
-    tr = _Tree(
-        origins[None],
-        directions[None],
-        jnp.ones((1, n, 3), dt),
-        jnp.ones((1, n), bool),
-        jax.tree.map(lambda x: x[None], primary),
-        jnp.zeros((n, 3), dt),
-        primary.status,
-        zero,
-        zero,
-        zero,
-        zero,
-        jnp.zeros((), dt),
-        jnp.zeros((2,), jnp.float32),
-    )
-    # Level 0: the primary hits, and their features.
-    tr, s, smask, flat = _local(dev, effects, config, tr, diff)
-    feat = Features(
-        obj=primary.obj,
-        shadow_mask=smask,
-        reflect_obj=jnp.full((n,), -1, jnp.int32),
-        refract_obj=jnp.full((n,), -1, jnp.int32),
-        textured=s.textured,
-        normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
-        st=s.st,
-        tex=s.tex,
-    )
-    if effects.depth > 0:
-        tr, kinds = _children(dev, effects, config, tr, s, flat)
-        for j, kd in enumerate(kinds):
-            seen = jnp.where(tr.alive[j], tr.hits.obj[j], -1)
-            if kd == "reflection":
-                feat = feat._replace(reflect_obj=seen)
-            elif kd == "refraction":
-                feat = feat._replace(refract_obj=seen)
-
-    def level(tr):
-        tr, s, _, flat = _local(dev, effects, config, tr)
-        return _children(dev, effects, config, tr, s, flat)[0]
-
-    # Levels 1 .. depth - 1; once a level has as many streams as the next, the remaining levels are the same
-    # program, run as one loop (one compiled body instead of one per level).
-    lv = 1
-    while lv < effects.depth and _next_streams(effects, config, tr.alive.shape[0]) != tr.alive.shape[0]:
-        tr = level(tr)
-        lv += 1
-    if effects.depth - lv >= 2:
-        tr = jax.lax.fori_loop(0, effects.depth - lv, lambda _, t: level(t), tr)
-    elif effects.depth - lv == 1:
-        tr = level(tr)
-    if effects.depth > 0:  # the last level: its hits are shaded, no children
-        tr = _local(dev, effects, config, tr)[0]
-    rgb = tr.rgb  # no clamp: every term is non-negative, and the tests check that on the unclamped sums
-    counts = RayCounts(
-        jnp.int32(n), tr.n_shadow, tr.n_refl, tr.n_refr, tr.n_dropped, tr.w_dropped, tr.work[0], tr.work[1]
-    )
-    return ShadeResult(rgb, feat, counts, tr.status)
+            n_refr = n_refr + jnp.sum(a & take_t, dtype=jnp.int32)
+            n_refl = n_refl + jnp.sum(a & ~take_t, dtype=jnp.int32)
+    return n_refl, n_refr

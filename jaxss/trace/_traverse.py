@@ -19,8 +19,9 @@ from jaxss.trace import _intersect as ix
 from jaxss.trace._geometry import Geometry, TraceConfig
 from jaxss.trace._status import Status
 
-# While loops in one BVH query (the wavefront's wide phase and its narrow tail phase).
-LOOPS_PER_QUERY = 2
+# While loops in one closest-hit BVH query: the packing of the active rays' constants, the wavefront's wide phase
+# and its narrow tail phase, the active rays' barycentrics (an any-hit query has no barycentrics loop).
+LOOPS_PER_QUERY = 4
 
 
 class _Lane(NamedTuple):

@@ -163,7 +163,8 @@ def count_while_loops(jaxpr) -> int:
 
 def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for_it():
     """Counted from the traced program itself: the camera rays' tile query is one loop (its pair loop), every BVH
-    query LOOPS_PER_QUERY while loops, every shadow query through a point light's cells one (its pair loop)."""
+    query LOOPS_PER_QUERY while loops, every shadow query through a point light's cells one (its pair loop), and
+    every ray-tree level after the first one (its loop over chunks of live slots)."""
     diffuse = Material("phong", color=(0.5, 0.5, 0.5))
     shadowless = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=False)])
     shadowed = plane_scene(diffuse, [Light("point", position=(0, 3, 0), shadows=True)])
@@ -186,9 +187,10 @@ def test_program_has_no_secondary_or_shadow_traversal_unless_the_scene_calls_for
     assert (e0.depth, e0.any_shadows) == (0, False) and n0 == cam
     assert (e1.depth, e1.shadow_paths) == (0, ("light_tiles",)) and n1 == cam + 1  # one shadow query, no BVH
     # mirror, depth 3: level 0 and the last level unrolled, levels 1 and 2 one loop body (the same number of
-    # streams): shadow rays at 3 call sites, secondary traversals at 2
-    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == cam + 3 + 2 * bvh
-    assert (e3.depth, e3.refraction) == (2, True) and n3 == cam + 2 * bvh  # no shadows: the 2 secondary levels
+    # streams): shadow rays at 3 call sites, secondary traversals at 2, chunk loops at 2 (the loop body, the last)
+    assert (e2.depth, e2.reflection, e2.refraction) == (3, True, False) and n2 == cam + 3 + 2 * bvh + 2
+    # no shadows: the 2 secondary levels; glass grows the streams, so level 1 is unrolled too: 2 chunk loops
+    assert (e3.depth, e3.refraction) == (2, True) and n3 == cam + 2 * bvh + 2
 
 
 def test_effects_follow_the_materials_and_lights():
@@ -245,3 +247,39 @@ def test_kinds_are_one_table_from_scene_files_to_device_codes():
             lt.kind == "point" for lt in scene.lights
         ]
         assert eff.image_textures == any(m.texture is not None and m.texture.kind == "image" for m in mats)
+
+
+def test_chunked_ray_tree_levels_equal_whole_levels():
+    """From level 1 on the tree runs over its live slots in chunks; against whole levels (`level_chunk=0`), on a
+    mirror, a glass sphere, a reflective floor and shadows, with two streams so that branches are dropped too: the
+    same light (to rounding), the same rays by kind, the same dropped branches and the same status bits."""
+    from jaxss.render import ShadeConfig
+
+    sv, sf, _, _ = primitives.sphere(0.5, 12, 6)
+    scene = plane_scene(
+        Material("phong", color=(0.6, 0.6, 0.6), reflectance=0.3),
+        [Light("point", position=(1, 3, 1), shadows=True)],
+        max_depth=3,
+        extra=[
+            Object("glass", sv + [0.6, 0.5, 0], sf, Material("glass")),
+            Object("mirror", sv + [-0.6, 0.5, 0], sf, Material("mirror", reflectance=0.9)),
+        ],
+    )
+    dev, eff, _ = compile_scene(scene)
+    rng = np.random.default_rng(5)
+    o = np.tile(np.float32([0, 3, 3]), (512, 1))
+    target = rng.uniform([-1.2, 0.0, -0.6], [1.2, 1.0, 0.6], (512, 3))
+    d = jnp.asarray(target - o, jnp.float32)
+    d = d / jnp.linalg.norm(d, axis=1, keepdims=True)
+    o = jnp.asarray(o)
+    h = closest_hit(dev.geom, o, d)
+    run = jax.jit(lambda c: shade(dev, eff, o, d, h, config=c), static_argnums=0)
+    whole = run(ShadeConfig(max_streams=2, level_chunk=0))
+    assert int(whole.counts.refraction) > 50 and int(whole.counts.dropped) > 0  # both paths are exercised
+    got = run(ShadeConfig(max_streams=2))  # 512 samples: chunks of 256 slots, several per level
+    np.testing.assert_allclose(np.asarray(got.rgb), np.asarray(whole.rgb), atol=1e-6, rtol=1e-5)
+    for name in ("primary", "shadow", "reflection", "refraction", "dropped"):
+        assert int(getattr(got.counts, name)) == int(getattr(whole.counts, name)), name
+    assert float(got.counts.dropped_weight) == pytest.approx(float(whole.counts.dropped_weight), rel=1e-5)
+    np.testing.assert_array_equal(np.asarray(got.status), np.asarray(whole.status))
+    np.testing.assert_array_equal(np.asarray(got.features.refract_obj), np.asarray(whole.features.refract_obj))
