@@ -59,6 +59,15 @@ class _Tree(NamedTuple):
     work: Array  # [2] float32: shadow-bundle ray-triangle tests, BVH query slots
 
 
+def _stream_sum(x):
+    """x [k, n, ...] summed over its streams, written out: as a reduction over the (short) stream axis, XLA on the
+    CPU emits a library reduction that runs on one thread; stream 0 first, as the reduction would."""
+    out = x[0]
+    for j in range(1, x.shape[0]):
+        out = out + x[j]
+    return out
+
+
 def _local(dev, effects, config, tr: _Tree, diff=None):
     """Shade the hits of the level's streams into `tr.rgb`; `diff`: level 0's ray differentials (see `shade`)."""
     k, n = tr.alive.shape
@@ -68,7 +77,7 @@ def _local(dev, effects, config, tr: _Tree, diff=None):
         dev, effects, config, of, df, wf, af, jax.tree.map(flat, tr.hits), diff
     )
     status = tr.status | status_or(shadow_status.reshape(k, n), axis=0)
-    rgb = tr.rgb + contrib.reshape(k, n, 3).sum(0)
+    rgb = tr.rgb + _stream_sum(contrib.reshape(k, n, 3))
     tr = tr._replace(rgb=rgb, status=status, n_shadow=tr.n_shadow + ns, work=tr.work + work)
     return tr, s, smask, (of, df, wf, af)
 
@@ -165,7 +174,7 @@ def _level_chunked(dev, effects, config, tr: _Tree, children: bool) -> _Tree:
     acc = jax.lax.fori_loop(0, (n_live + c - 1) // c, chunk, acc0)
     light, bits, no, nd_, nw, na, nh, (ns, nrl, nrr, ndr, wdr), work = acc
     status = tr.status | status_or(bits.reshape(k, n), axis=0)
-    tr = tr._replace(rgb=tr.rgb + light.reshape(k, n, 3).sum(0), n_shadow=tr.n_shadow + ns, work=tr.work + work)
+    tr = tr._replace(rgb=tr.rgb + _stream_sum(light.reshape(k, n, 3)), n_shadow=tr.n_shadow + ns, work=tr.work + work)
     if not children:
         return tr._replace(status=status)
     return tr._replace(
