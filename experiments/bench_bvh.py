@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 from _baseline import baseline
 from _printed import printed_to
+from bench_tracer import embree_scene
 
 from jaxss.io import atomic, provenance
 from jaxss.render import compile_scene
@@ -66,17 +67,6 @@ def rays(scene, n):
     return o, d
 
 
-def embree(vertices, faces):
-    try:
-        from embreex import rtcore_scene as rtcs
-        from embreex.mesh_construction import TriangleMesh
-    except ImportError:
-        return None
-    sc = rtcs.EmbreeScene()
-    TriangleMesh(sc, vertices[faces].astype(np.float32))
-    return sc
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rays", type=int, default=262144)
@@ -109,7 +99,7 @@ def main(argv=None) -> int:
             gc = jax.tree.map(jnp.copy, g)  # its own copy: every row starts with the others' data in the caches
             fns[row] = lambda cfg=cfg, gc=gc: jax.block_until_ready(closest_hit(gc, oj, dj, config=cfg))
             meta[row] = {"commit": "this code", "what": f"TraceConfig({change})", "nodes": bvh.n_nodes}
-        emb = embree(v, f)
+        emb = embree_scene(v, f)
         hits = {row: fn() for row, fn in fns.items()}  # warm-up (compile)
         ref = None
         if emb is not None:
