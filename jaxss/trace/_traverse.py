@@ -19,9 +19,10 @@ from jaxss.trace import _intersect as ix
 from jaxss.trace._geometry import Geometry, TraceConfig
 from jaxss.trace._status import Status
 
-# While loops in one closest-hit BVH query: the packing of the active rays' constants, the wavefront's wide phase
-# and its narrow tail phase, the active rays' barycentrics (an any-hit query has no barycentrics loop).
-LOOPS_PER_QUERY = 4
+# While loops in one BVH query of at most 8 pools of rays (65,536 at the default 8,192 lanes): the wavefront's
+# wide phase and its narrow tail phase. A larger batch adds the loops that pack the active rays' constants and,
+# for a closest hit, compute their barycentrics, a chunk of 8 pools at a time.
+LOOPS_PER_QUERY = 2
 
 
 class _Lane(NamedTuple):
@@ -212,7 +213,9 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
         rows = jnp.stack([x.astype(dt) for x in ix.precompute(oc, dc)] + [tc.astype(dt)], axis=1)
         return jax.lax.dynamic_update_slice_in_dim(acc, rows, at, axis=0)
 
-    packed = jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, pack, jnp.zeros((n, len(kinds) + 1), dt))
+    packed = jnp.zeros((n, len(kinds) + 1), dt)
+    # One chunk covers the batch: no loop (a smaller program to compile; the same rows).
+    packed = pack(0, packed) if chunk == n else jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, pack, packed)
     start = jax.vmap(lambda p, m: _lane_start(geom, p, m, config))
 
     def unpack(rows):
@@ -281,7 +284,8 @@ def _traverse_wavefront(geom: Geometry, o, d, t_max, active, config: TraceConfig
             w = jnp.stack(_barycentrics(geom, oc, dc, sc), axis=1)
             return jax.lax.dynamic_update_slice_in_dim(acc, w, at, axis=0)
 
-        bary = jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, weights, jnp.zeros((n, 2), dt))
+        bary = jnp.zeros((n, 2), dt)
+        bary = weights(0, bary) if chunk == n else jax.lax.fori_loop(0, (n_act + chunk - 1) // chunk, weights, bary)
         outs = jnp.concatenate([outs, bary], axis=1)
     outs = jnp.zeros_like(outs).at[perm].set(outs)
     i32 = jnp.int32

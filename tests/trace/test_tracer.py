@@ -243,15 +243,21 @@ def test_tie_rule_lowest_triangle_index():
 
 
 def test_leaf_tests_for_few_lanes_give_the_same_hits(random_rays):
-    """One leaf-test slot for 256 lanes: lanes at a leaf wait their turn, and nothing else changes."""
+    """One leaf-test slot for 128 lanes: lanes at a leaf wait their turn, and nothing else changes. With a third of
+    the rays inactive, the 1,333 active ones are packed and get their barycentrics in two chunks of 8 pools (1,024
+    rays), the second overlapping the first."""
     v, f = soup(DEEP, seed=4)
     g = geometry(v, f)
     o, d = aimed_rays(v, f, N, seed=4)
-    one = TraceConfig(lanes=256, leaf_share=256)
-    h, href = closest_hit(g, o, d, config=one), closest_hit(g, o, d, config=REF)
+    act = np.arange(N) % 3 != 1
+    one = TraceConfig(lanes=128, leaf_share=128)
+    h, href = closest_hit(g, o, d, active=act, config=one), closest_hit(g, o, d, active=act, config=REF)
     assert_same_hits(h, href)
+    np.testing.assert_allclose(np.asarray(h.b1), np.asarray(href.b1), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(h.b2), np.asarray(href.b2), atol=1e-5)
+    assert np.all(np.asarray(h.tri)[~act] == -1) and np.all(np.asarray(h.b1)[~act] == 0)
     np.testing.assert_array_equal(np.asarray(h.steps), np.asarray(href.steps))  # waiting is not a step
-    occ, status = any_hit(g, o, d, config=one)
+    occ, status = any_hit(g, o, d, active=act, config=one)
     np.testing.assert_array_equal(np.asarray(occ), np.asarray(href.tri) >= 0)
     assert int(np.max(status)) == 0
 
