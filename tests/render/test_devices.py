@@ -2,7 +2,9 @@
 
 The CPU offers several host devices when asked before JAX starts (``XLA_FLAGS``), so the two-device renders (and
 `jaxss render --devices`) run in a child process; the parent checks what it prints and the files it writes. Small
-work units make every pass several units per device.
+work units make every pass several units per device; the one-device frames keep the default units (one per pass),
+so the image is also the same whatever the units, and their programs are those of the other tests of this size
+(the paper smoke study's scene and size), read from the suite's compilation cache.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ RUNS = {
 out = {}
 for scene, size, whats in json.loads(sys.argv[1]):
     sc = get_scene(scene)
-    one = prepare(sc, size, size, unit_blocks=4)
+    one = prepare(sc, size, size)
     two = prepare(sc, size, size, mesh=block_mesh(), unit_blocks=4)
     shards = sorted({str(s.device) for s in two.dev.geom.tri_verts.addressable_shards})
     for what in whats:
@@ -73,15 +75,17 @@ folder, cli = sys.argv[2], json.loads(sys.argv[3])
 for n in (1, 2, 3):
     err = io.StringIO()
     with contextlib.redirect_stderr(err):
-        rc = main([*cli, "--devices", str(n), "--out", f"{folder}/devices{n}.png"])
+        units = ["--unit-blocks", "4"] if n > 1 else []
+        rc = main([*cli, *units, "--devices", str(n), "--out", f"{folder}/devices{n}.png"])
     out[f"cli --devices {n}"] = {"rc": rc, "stderr": err.getvalue()}
 print("RESULT " + json.dumps(out))
 """
 
 ALL = ["grid", "jittered", "sas", "sas 2 levels", "sample cache"]
-# the sas run of the fence, whose programs the two-device renders above compiled already; work units of 4 blocks
+# the sas run of the fence, whose programs the renders above compiled already: on two devices in work units of 4
+# blocks, on one in the default units
 CLI = ["--no-compile-cache", "render", "fence", "--method", "sas", "--variant", "both", "--tau", "0.05"]
-CLI += ["--width", "40", "--height", "40", "--unit-blocks", "4"]
+CLI += ["--width", "32", "--height", "32"]
 
 
 @pytest.mark.slow(seconds=90)
@@ -99,7 +103,7 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     assert 'kind = "glass"' in text
     cut = text.replace("\nmax_depth = 5\n", "\nmax_depth = 1\n").replace('kind = "glass"', 'kind = "phong"')
     (tmp_path / "whitted1.toml").write_text(cut)
-    scenes = [["fence", 40, ALL], [str(tmp_path / "whitted1.toml"), 40, ["grid"]]]
+    scenes = [["fence", 32, ALL], [str(tmp_path / "whitted1.toml"), 32, ["grid"]]]
     # the suite's own XLA settings (tests/conftest.py) too
     flags = f"{os.environ.get('XLA_FLAGS', '')} --xla_force_host_platform_device_count=2".strip()
     env = dict(os.environ, XLA_FLAGS=flags, JAX_PLATFORMS="cpu")
@@ -116,7 +120,7 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
         assert r["rays"][0] == r["rays"][1] and r["status"][0] == r["status"][1], what
         assert r["flags"] in (None, True), what
         assert len(r["replicated_on"]) == 2, what  # the scene data lies on both devices
-    assert got["fence sas"]["rays"][0]["primary"] > 40 * 40  # the refinement traced rays
+    assert got["fence sas"]["rays"][0]["primary"] > 32 * 32  # the refinement traced rays
     # the second level, each device on its share of both levels, traced rays of its own
     assert got["fence sas 2 levels"]["rays"][0]["primary"] > got["fence sas"]["rays"][0]["primary"]
     # the effects each scene was chosen for were in the frames, and traced rays
@@ -129,12 +133,12 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
     for n in (1, 2):
         assert got[f"cli --devices {n}"]["rc"] == 0, got[f"cli --devices {n}"]["stderr"][-2000:]
     recs = [json.loads((tmp_path / f"devices{n}.json").read_text()) for n in (1, 2)]
-    assert [r["devices"] for r in recs] == [{"n": 1, "unit_blocks": 4}, {"n": 2, "unit_blocks": 4}]
+    assert [r["devices"] for r in recs] == [{"n": 1, "unit_blocks": UNIT_BLOCKS}, {"n": 2, "unit_blocks": 4}]
     for key in ("rays", "rays_per_pixel", "status", "method", "dropped_branches"):
         assert recs[0][key] == recs[1][key], key
     assert [m.replace("devices1", "devices2") for m in recs[0]["maps"]] == recs[1]["maps"]
     assert recs[1]["rays"] == got["fence sas"]["rays"][0]  # the library's frame, ray for ray
-    assert recs[1]["rays"]["primary"] > 40 * 40
+    assert recs[1]["rays"]["primary"] > 32 * 32
     with np.load(tmp_path / "devices1.npz") as a, np.load(tmp_path / "devices2.npz") as b:
         assert np.array_equal(a["image"], b["image"]) and np.array_equal(a["density"], b["density"])
         assert a["density"].max() > 1.0
@@ -142,7 +146,7 @@ def test_a_frame_on_two_devices_is_the_one_device_frame_bit_for_bit(tmp_path):
 
     for suffix in ("", "_flags", "_density"):
         one, two = (np.asarray(Image.open(tmp_path / f"devices{n}{suffix}.png")) for n in (1, 2))
-        assert one.shape[:2] in ((40, 40), (80, 80)) and np.array_equal(one, two), suffix
+        assert one.shape[:2] in ((32, 32), (64, 64)) and np.array_equal(one, two), suffix
     # more devices than the process has: one line naming the option, exit status 2, nothing written
     three = got["cli --devices 3"]
     assert three["rc"] == 2
