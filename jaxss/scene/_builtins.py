@@ -119,11 +119,7 @@ def scene_digest(name_or_path) -> str:
         if not (isinstance(name_or_path, Path) or path.suffix == ".toml" or path.exists()):
             raise _unknown(str(name_or_path))
     h = hashlib.sha256()
-    try:
-        text = path.read_bytes()
-        files = sorted(set(_files_named(tomllib.loads(text.decode("utf-8")), path.parent)))
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
-        text, files = f"{path}: {type(exc).__name__}".encode(), []
+    text, files = _scene_files(path)
     h.update(text + b"\0")
     for f in files:
         h.update(str(f.relative_to(path.parent)).encode() + b"\0" + _file_digest(f) + b"\0")
@@ -131,6 +127,22 @@ def scene_digest(name_or_path) -> str:
 
 
 _DIGESTS: dict[tuple, bytes] = {}
+_SCENE_FILES: dict[tuple, tuple[bytes, list[Path]]] = {}
+
+
+def _scene_files(path: Path) -> tuple[bytes, list[Path]]:
+    """A scene file's bytes and the sorted files it names, cached by (path, mtime, size) like `_file_digest` (a
+    study hashes each of its runs' scenes; parsing the file is most of that). An unreadable or invalid file gives
+    its path and the error, and no files, uncached."""
+    try:
+        st = path.stat()
+        key = (str(path.resolve()), st.st_mtime_ns, st.st_size)
+        if key not in _SCENE_FILES:
+            text = path.read_bytes()
+            _SCENE_FILES[key] = text, sorted(set(_files_named(tomllib.loads(text.decode("utf-8")), path.parent)))
+        return _SCENE_FILES[key]
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        return f"{path}: {type(exc).__name__}".encode(), []
 
 
 def _file_digest(f: Path) -> bytes:
