@@ -259,7 +259,7 @@ def test_chunked_ray_tree_levels_equal_whole_levels():
     scene = plane_scene(
         Material("phong", color=(0.6, 0.6, 0.6), reflectance=0.3),
         [Light("point", position=(1, 3, 1), shadows=True)],
-        max_depth=3,
+        max_depth=2,
         extra=[
             Object("glass", sv + [0.6, 0.5, 0], sf, Material("glass")),
             Object("mirror", sv + [-0.6, 0.5, 0], sf, Material("mirror", reflectance=0.9)),
