@@ -9,8 +9,8 @@ grid once (the XLA compile seconds of that call summed from JAX's compile log) a
 frames. Per scene and setting: the median compile seconds over the rounds with their range, the median frame time
 with its range, the compile ratio against the defaults, and whether the image equals the defaults' bit for bit
 (else its largest difference). The suite's settings are `SUITE_XLA_FLAGS` of `tests/conftest.py`; ``-O0`` is shown
-for reference (the watertight edge tests fail under it). Performance claims are ratios from one run on one
-machine; the header names device, JAX version and commit.
+for reference (the suite fails under it: see the README's "Robustness"). Performance claims are ratios from one
+run on one machine; the header names device, JAX version and commit.
 """
 
 from __future__ import annotations

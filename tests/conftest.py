@@ -20,10 +20,11 @@ import pytest
 # `experiments/bench_compile.py` (results in `experiments/results/bench_compile.txt`) measured 0.78 and 0.61 of
 # the defaults' compile seconds for whitted's and shadows' 1-spp grid at 64 x 48, frames at 1.27x and 0.69x the
 # defaults' time (medians), and images within 1.2e-6 of theirs (not bit for bit). -O0 compiles faster still, but the
-# watertight edge tests fail under it, so it is not used. Set here, before JAX starts its backend, so the child
-# processes and Ray workers the tests start inherit them; a flag already in ``XLA_FLAGS`` is left as it is. The
-# product's own settings are JAX's defaults: `tests/test_compiler_settings.py` runs the tests that depend most on
-# how the compiler fuses arithmetic (the watertight edge tests) in a child process with them.
+# suite fails under it (distances and bit-for-bit frames move; see the README's "Robustness"), so it is not
+# used. Set here, before JAX starts its backend, so the child processes and Ray workers the tests start inherit
+# them; a flag already in ``XLA_FLAGS`` is left as it is. The product's own settings are JAX's defaults:
+# `tests/test_compiler_settings.py` runs the tests that depend most on how the compiler fuses arithmetic (the
+# watertight edge tests) in a child process with them.
 SUITE_XLA_FLAGS = ("--xla_cpu_use_fusion_emitters=false", "--xla_backend_optimization_level=1")
 # set (to 1) in that child process: the suite's settings are not added
 DEFAULT_XLA = "JAXSS_TEST_DEFAULT_XLA"
