@@ -14,7 +14,7 @@ import jax.numpy as jnp
 from jaxtyping import Array, Bool
 
 from jaxss.render import FOOTPRINT_CONTRAST, TextureTables, display, texture_step
-from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT
+from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT, TESTS
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1
 
@@ -80,6 +80,21 @@ def differ(a: dict, b: dict, tau, normal_cos, footprint, textures: TextureTables
     ]
 
 
+_FOOTPRINT = TESTS.index("footprint")
+
+
+def _footprint_if_enabled(enabled, textures: TextureTables | None, tests):
+    """``tests(textures)`` where the footprint test is enabled, else ``tests(None)`` (the test never fails).
+
+    The footprint test's texture lookups cost several times all the other tests together on a textured scene,
+    so they run only for the settings that enable it. The switch is a traced branch (`jax.lax.cond`): one
+    program still serves every variant, and the flags of the enabled tests are the same bits either way.
+    """
+    if textures is None:
+        return tests(None)
+    return jax.lax.cond(enabled[_FOOTPRINT], lambda: tests(textures), lambda: tests(None))
+
+
 @partial(jax.jit, static_argnames=("measure",))
 def flag_quadrants(
     p1: Pass1, tau, normal_cos, enabled: Bool[Array, " 8"], footprint=DEFAULT_FOOTPRINT, *, measure: str = "max_channel"
@@ -103,18 +118,21 @@ def flag_quadrants(
         `enabled`).
     """
     here = {k: getattr(p1, k) for k in _FIELDS}
-    per_test = []
-    for sx, sy in _QUAD_SIGNS:
-        acc = None
-        shifted = {k: _neighbours(v, sx, sy) for k, v in here.items()}
-        for j in range(3):
-            inside = shifted["obj"][j][1]
-            there = {k: v[j][0] for k, v in shifted.items()}
-            d = jnp.stack(differ(here, there, tau, normal_cos, footprint, p1.textures, measure)) & inside
-            acc = d if acc is None else acc | d
-        per_test.append(acc)
-    tests = jnp.stack(per_test, axis=-1)  # [8, H, W, 4]
-    tests = tests & enabled[:, None, None, None]
+
+    def quadrant_tests(textures):
+        per_test = []
+        for sx, sy in _QUAD_SIGNS:
+            acc = None
+            shifted = {k: _neighbours(v, sx, sy) for k, v in here.items()}
+            for j in range(3):
+                inside = shifted["obj"][j][1]
+                there = {k: v[j][0] for k, v in shifted.items()}
+                d = jnp.stack(differ(here, there, tau, normal_cos, footprint, textures, measure)) & inside
+                acc = d if acc is None else acc | d
+            per_test.append(acc)
+        return jnp.stack(per_test, axis=-1)  # [8, H, W, 4]
+
+    tests = _footprint_if_enabled(enabled, p1.textures, quadrant_tests) & enabled[:, None, None, None]
     return jnp.any(tests, axis=0), tests
 
 
@@ -165,10 +183,14 @@ def subcell_flags(
         (flags [N, 4], per-test flags [8, N, 4] masked by `enabled`).
     """
     rec = sample_record(linear, features)
-    acc = None
-    for shift in (1, 2, 3):
-        other = {k: jnp.roll(v, -shift, axis=1) for k, v in rec.items()}
-        d = jnp.stack(differ(rec, other, tau, normal_cos, footprint, textures, measure))
-        acc = d if acc is None else acc | d
-    tests = acc & enabled[:, None, None]
+
+    def cell_tests(tables):
+        acc = None
+        for shift in (1, 2, 3):
+            other = {k: jnp.roll(v, -shift, axis=1) for k, v in rec.items()}
+            d = jnp.stack(differ(rec, other, tau, normal_cos, footprint, tables, measure))
+            acc = d if acc is None else acc | d
+        return acc
+
+    tests = _footprint_if_enabled(enabled, textures, cell_tests) & enabled[:, None, None]
     return jnp.any(tests, axis=0), tests
