@@ -111,6 +111,30 @@ def test_footprint_flags_follow_the_numpy_rule_and_the_threshold_is_traced(check
     assert r.extra["flagged_quadrants"] > b.extra["flagged_quadrants"]
 
 
+def _equations(jaxpr):
+    """Every equation of `jaxpr` and of the jaxprs nested in its equations (jit, cond branches, loops)."""
+    for e in jaxpr.eqns:
+        yield e
+        for v in e.params.values():
+            for sub in v if isinstance(v, (tuple, list)) else (v,):
+                inner = getattr(sub, "jaxpr", sub)
+                if hasattr(inner, "eqns"):
+                    yield from _equations(inner)
+
+
+def test_the_footprint_lookups_run_only_where_the_test_is_enabled(checker):
+    # One program serves every variant (the enabled tests are traced), yet the footprint test's texture lookups,
+    # several times the cost of the other tests together on a textured scene, sit in one branch of a `cond` on
+    # its switch: a variant without it does not pay for them.
+    p1 = pass1(checker)
+    args = (jnp.float32(0.1), jnp.float32(0.5), jnp.asarray(enabled_mask("both")), jnp.float32(1.0))
+    conds = [e for e in _equations(jax.make_jaxpr(flag_quadrants)(p1, *args).jaxpr) if e.primitive.name == "cond"]
+    gathers = [
+        [sum(q.primitive.name == "gather" for q in _equations(b.jaxpr)) for b in c.params["branches"]] for c in conds
+    ]
+    assert [0, 0] not in gathers and any(off == 0 < on for off, on in gathers), gathers  # (disabled, enabled)
+
+
 def _image_plane(image):
     v, f, uv, n = plane((600.0, 600.0))
     tex = Texture("image", scale=300.0, image=image.astype(np.float32))
