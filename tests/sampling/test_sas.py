@@ -70,8 +70,10 @@ def test_all_flagged_is_the_16_spp_grid_and_none_flagged_the_1_spp_grid(shadows_
     all_f = render_sas(shadows_prep, flags_override=np.ones((H, W, 4), bool), repeats=0)
     none_f = render_sas(shadows_prep, flags_override=np.zeros((H, W, 4), bool), repeats=0)
     np.testing.assert_allclose(all_f.linear, g16.linear, atol=1e-6)
-    np.testing.assert_array_equal(none_f.linear, g1.linear)
-    np.testing.assert_array_equal(none_f.image, g1.image)  # the display encoding too, bit for bit
+    # To rounding, not bit for bit: SAS pass 1 and the grid are different programs, and which products XLA fuses
+    # into multiply-adds there depends on the CPU (on an AVX-512 machine 20 of 1,728 values differ by 1 ulp).
+    np.testing.assert_allclose(none_f.linear, g1.linear, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(none_f.image, g1.image, rtol=0, atol=1e-6)  # the display encoding too
     assert all_f.rays["primary"] == g16.rays["primary"] + g1.rays["primary"] == 17 * W * H
     assert all_f.rays["shadow"] == g16.rays["shadow"] + g1.rays["shadow"]
     assert none_f.rays_per_pixel == 1.0 and all_f.rays_per_pixel == 17.0
