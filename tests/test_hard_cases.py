@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from oracle import closest_hit_f64
 
 from jaxss import scene as P
-from jaxss.render import ShadeConfig, prepare
+from jaxss.render import ShadeConfig, exact_config, prepare
 from jaxss.sampling.sas import pass1
 from jaxss.scene import Camera, Light, Material, Object, Scene
 from jaxss.scene._primitives import _grid_faces
@@ -505,6 +505,9 @@ def test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently():
     two = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
     four = render_grid(prep, 1, repeats=0)
     assert two.extra["dropped_branches"] > 0 and four.extra["dropped_branches"] == 0
+    # ... and named: a sample that lost a branch carries the stream_limit bit, and one with enough streams not
+    assert "stream_limit" in two.status_names and "stream_limit" not in four.status_names
+    assert exact_config(prep.effects).max_streams == 4  # 2**2: the whole tree of depth 2
     # and weighed: the dropped branches' throughput is in the record (zero when nothing was dropped)
     assert two.extra["dropped_weight_per_ray"] > 0 and four.extra["dropped_weight_per_ray"] == 0
     # what two streams left out, four streams traced: one secondary ray per dropped branch

@@ -1,7 +1,8 @@
 """The ray tree's stream limit: a sample that lost a branch says so by name, and references lose none.
 
-The scenes are the hard-case suite's glass scenes (`tests/test_hard_cases.py`) at its sizes, so the programs are
-shared with its stream tests.
+The scenes are the hard-case suite's glass scenes (`tests/test_hard_cases.py`). The depth-2 frame with two streams
+and its `stream_limit` bit are checked there (`test_branches_beyond_the_stream_limit_are_counted_not_dropped_silently`),
+in one test, so that its program is compiled once and not by both test workers at the same time.
 """
 
 from __future__ import annotations
@@ -10,17 +11,8 @@ import pytest
 from test_hard_cases import _glass_scene
 
 from jaxss.render import ShadeConfig, exact_config, prepare
-from jaxss.sampling import reference, render_grid
+from jaxss.sampling import reference
 from jaxss.scene import get_scene
-
-
-def test_a_dropped_branch_sets_stream_limit_on_the_result_and_enough_streams_set_none():
-    prep = prepare(_glass_scene(2), 24, 24)
-    two = render_grid(prep, 1, repeats=0, config=ShadeConfig(max_streams=2))
-    four = render_grid(prep, 1, repeats=0)
-    assert two.extra["dropped_branches"] > 0 and "stream_limit" in two.status_names
-    assert four.extra["dropped_branches"] == 0 and "stream_limit" not in four.status_names
-    assert exact_config(prep.effects).max_streams == 4  # 2**2: the whole tree of depth 2
 
 
 def test_references_trace_the_whole_tree_of_a_deep_glass_scene(monkeypatch):
