@@ -52,6 +52,7 @@ bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
 	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
+	$(BIN)/python experiments/bench_cores.py --json $(RESULTS)/bench_cores.json --out $(RESULTS)/bench_cores.txt
 	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt
 	$(BIN)/python experiments/bench_binning.py --json $(RESULTS)/bench_binning.json --out $(RESULTS)/bench_binning.txt
 	$(BIN)/python experiments/bench_whitted.py --baseline $(BASELINE) --json $(RESULTS)/bench_whitted.json --out $(RESULTS)/bench_whitted.txt
