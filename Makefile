@@ -53,6 +53,8 @@ bench: setup
 	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
 	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
 	$(BIN)/python experiments/bench_cores.py --json $(RESULTS)/bench_cores.json --out $(RESULTS)/bench_cores.txt
+	$(BIN)/python experiments/profile_frame.py --param spp=1 --out $(RESULTS)/profile_frame_1spp.txt
+	$(BIN)/python experiments/profile_frame.py --param spp=16 --out $(RESULTS)/profile_frame_16spp.txt
 	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt
 	$(BIN)/python experiments/bench_binning.py --json $(RESULTS)/bench_binning.json --out $(RESULTS)/bench_binning.txt
 	$(BIN)/python experiments/bench_whitted.py --baseline $(BASELINE) --json $(RESULTS)/bench_whitted.json --out $(RESULTS)/bench_whitted.txt
