@@ -52,7 +52,7 @@ bench: setup
 	$(BIN)/python -m pip install --quiet -e '.[test,bench]'
 	$(BIN)/python experiments/bench_tracer.py --json $(RESULTS)/bench_tracer.json --out $(RESULTS)/bench_tracer.txt
 	$(BIN)/python experiments/bench_frame.py --json $(RESULTS)/bench_frame.json --out $(RESULTS)/bench_frame.txt
-	$(BIN)/python experiments/bench_cores.py --json $(RESULTS)/bench_cores.json --out $(RESULTS)/bench_cores.txt
+	$(BIN)/python experiments/bench_cores.py --xla-flags=--xla_cpu_use_fusion_emitters=false --json $(RESULTS)/bench_cores.json --out $(RESULTS)/bench_cores.txt
 	$(BIN)/python experiments/profile_frame.py --param spp=1 --out $(RESULTS)/profile_frame_1spp.txt
 	$(BIN)/python experiments/profile_frame.py --param spp=16 --out $(RESULTS)/profile_frame_16spp.txt
 	$(BIN)/python experiments/bench_refine.py --json $(RESULTS)/bench_refine.json --out $(RESULTS)/bench_refine.txt

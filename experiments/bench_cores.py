@@ -1,6 +1,7 @@
 """A frame on every core against the same frame pinned to one core: what the machine's other cores buy today.
 
 Usage:  python experiments/bench_cores.py [--scene bunny] [--size 512] [--frames 5] [--rounds 2]
+                                          [--xla-flags "--xla_cpu_use_fusion_emitters=false"]
                                           [--json experiments/results/bench_cores.json]
                                           [--out experiments/results/bench_cores.txt]
 
@@ -11,8 +12,11 @@ as busy: an upper bound on the cores in use). The runs alternate, normal then pi
 (`taskset -c 0`, so XLA sees one CPU and sizes its thread pool to it), `--rounds` times per method, so the
 machine's noise falls on both. Methods: the 1-spp and 16-spp grids and SAS (`both`, its default threshold). The
 speed-up of a round is its pinned median over its normal median; the table gives its median and range over the
-rounds. The compiled programs are shared between the processes through a compilation cache of their own, so
-only the first process of a method compiles.
+rounds. With `--xla-flags`, every round also runs both with those XLA flags added ("flags", its own compilation
+cache), and the table adds their speed-up on all cores and the flags' speed-up over the normal runs (`make bench`
+passes the CPU compiler's legacy elemental emitters, `--xla_cpu_use_fusion_emitters=false`). The compiled
+programs are shared between the processes through a compilation cache of their own, so only the first process of
+a method (and of the flags) compiles.
 Performance claims are ratios from one run on one machine; the header names device, JAX version and commit.
 """
 
@@ -58,7 +62,7 @@ def child(scene: str, size: int, method: str, params: dict, frames: int) -> dict
             "cpus_visible": len(os.sched_getaffinity(0))}  # fmt: skip
 
 
-def run_child(args, label: str, pinned: bool, cache: str) -> dict:
+def run_child(args, label: str, pinned: bool, cache: str, xla_flags: str | None = None) -> dict:
     _, method, params = next(m for m in METHODS if m[0] == label)
     code = (
         "import json, sys; sys.path.insert(0, sys.argv[1]); from bench_cores import child; "
@@ -71,9 +75,11 @@ def run_child(args, label: str, pinned: bool, cache: str) -> dict:
         argv = ["taskset", "-c", "0", *argv]
     env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=cache, JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS="0")
     env["JAXSS_CACHE"] = os.path.join(cache, "jaxss")
+    if xla_flags is not None:
+        env["XLA_FLAGS"] = f"{env.get('XLA_FLAGS', '')} {xla_flags}".strip()
     proc = subprocess.run(argv, env=env, capture_output=True, text=True, cwd=ROOT, timeout=1800)
     if proc.returncode != 0:
-        mode = "pinned" if pinned else "normal"
+        mode = ("pinned" if pinned else "normal") + (f" {xla_flags}" if xla_flags else "")
         raise SystemExit(f"bench_cores: the {mode} {label} run failed:\n{proc.stderr[-3000:]}")
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
     return json.loads(line[len("RESULT ") :])
@@ -85,6 +91,7 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--xla-flags", default=None, help="also time every run with these XLA flags added")
     ap.add_argument("--json", default=None)
     ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
@@ -96,6 +103,14 @@ def main(argv=None) -> int:
         return bench(args)
 
 
+def _per_round(runs: dict, slow: str, fast: str) -> tuple[str, list[float]]:
+    """Per round, the `slow` mode's median frame over the `fast` one's: their median and range, and the list."""
+    import numpy as np
+
+    r = [a["median_s"] / b["median_s"] for a, b in zip(runs[slow], runs[fast], strict=True)]
+    return f"{np.median(r):.2f}x ({min(r):.2f}-{max(r):.2f})", r
+
+
 def bench(args) -> int:
     import numpy as np
 
@@ -105,25 +120,41 @@ def bench(args) -> int:
     print(f"# {provenance.banner()} | {n_cpu} CPUs visible")
     print(f"# {args.scene} {args.size}x{args.size}; a fresh process per run, normal and pinned (taskset -c 0)")
     print(f"# alternated {args.rounds}x per method; {args.frames} warm frames per run, binning included")
+    modes = [("normal", False, None), ("pinned", True, None)]
+    if args.xla_flags:
+        print(f'# and each with XLA_FLAGS={args.xla_flags} ("flags"), in the same alternation')
+        modes += [("flags", False, args.xla_flags), ("flags pinned", True, args.xla_flags)]
     rows = []
     with tempfile.TemporaryDirectory() as cache:
         for label, _, _ in METHODS:
-            runs = {"normal": [], "pinned": []}
+            runs = {m[0]: [] for m in modes}
             for _ in range(args.rounds):
-                for mode in ("normal", "pinned"):
-                    runs[mode].append(run_child(args, label, mode == "pinned", cache))
-            ratio = [p["median_s"] / n["median_s"] for n, p in zip(runs["normal"], runs["pinned"], strict=True)]
+                for mode, pinned, flags in modes:
+                    # the flags change the programs: their own compilation cache
+                    where = cache if flags is None else os.path.join(cache, "flags")
+                    runs[mode].append(run_child(args, label, pinned, where, flags))
             med = {m: float(np.median([r["median_s"] for r in rs])) for m, rs in runs.items()}
             busy = {m: float(np.median([r["busy_cores"] for r in rs])) for m, rs in runs.items()}
-            seen = {m: sorted({r["cpus_visible"] for r in rs}) for m, rs in runs.items()}
+
+            text, ratio = _per_round(runs, "pinned", "normal")
             rows.append({"method": label, "runs": runs, "speed_up": ratio})
-            print(
-                f"{label:12s} normal {med['normal']:8.4f} s ({busy['normal']:.2f} CPU s/s, {seen['normal']} CPUs)"
-                f" | pinned {med['pinned']:8.4f} s ({busy['pinned']:.2f} CPU s/s, {seen['pinned']} CPU)"
-                f" | speed-up on all cores {np.median(ratio):.2f}x ({min(ratio):.2f}-{max(ratio):.2f})"
+            line = (
+                f"{label:12s} normal {med['normal']:8.4f} s ({busy['normal']:.2f} CPU s/s)"
+                f" | pinned {med['pinned']:8.4f} s ({busy['pinned']:.2f} CPU s/s) | speed-up on all cores {text}"
             )
+            if args.xla_flags:
+                t_flags, r_flags = _per_round(runs, "normal", "flags")
+                t_fcores, r_fcores = _per_round(runs, "flags pinned", "flags")
+                rows[-1].update(flags_speed_up=r_flags, flags_speed_up_on_all_cores=r_fcores)
+                line += (
+                    f"\n{'':12s} flags  {med['flags']:8.4f} s ({busy['flags']:.2f} CPU s/s)"
+                    f" | pinned {med['flags pinned']:8.4f} s | speed-up on all cores {t_fcores}"
+                    f" | flags against normal {t_flags}"
+                )
+            print(line)
     if args.json:
-        atomic.write_json(args.json, {"rows": rows, **provenance.record(), "scene": args.scene, "size": args.size})
+        meta = {"scene": args.scene, "size": args.size, "xla_flags": args.xla_flags}
+        atomic.write_json(args.json, {"rows": rows, **provenance.record(), **meta})
     return 0
 
 
