@@ -5,10 +5,11 @@ Usage:  python experiments/bench_binning.py [--scene bunny] [--size 512] [--fram
                                             [--out experiments/results/bench_binning.txt]
 
 Every variant bins the same camera into the same 8 x 8-pixel tiles and is checked to give the same lists
-(`cell_start` and `item_tris` equal to the current code's, bit for bit); each of the middle four changes one
+(`cell_start` and `item_tris` equal to the current code's, bit for bit); each of the middle five changes one
 lever of ``before``:
   - ``before``: the previous binning: entries found by a search of every slot in the ranges' ends, the entry
-    capacity (the expansion's and the sort's length) a power of two (kept here as the baseline);
+    capacity (the expansion's and the sort's length) a power of two, the triangle setup on [T, 3, 3] rows over
+    every padded row (kept here as the baseline);
   - ``repeat``: entries expanded by `jnp.repeat` (a cumulative scatter) instead of the search;
   - ``fine capacity``: the expansion and the sort over a capacity in eighth-octave steps
     (`jaxss.trace._pad.fine_bucket`), the item table still a power of two;
@@ -109,6 +110,66 @@ def _ranges_written(tri_verts, frame):
     return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep), lost
 
 
+@partial(jax.jit, static_argnames=("n_rows",))
+def _ranges_rows(tri_verts, frame, n_rows: int | None = None):
+    """The previous triangle setup (kept here as the baseline): [T, 3, 3] rows, [T, 3] @ [3] products."""
+    # The image size is traced (frame.size): one program serves every resolution. Only the first `n_rows`
+    # triangle rows are set up and binned (None: all): the rest are padding, degenerate, never listed, and their
+    # planes are zero rows.
+    width, height = frame.size[0], frame.size[1]
+    ntx = jnp.ceil(width / TILE).astype(jnp.int32)
+    nty = jnp.ceil(height / TILE).astype(jnp.int32)
+    n_all = tri_verts.shape[0]
+    v = tri_verts if n_rows is None else tri_verts[:n_rows]  # [T, 3, 3] world space
+    rel = v - frame.origin
+    a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
+    wa, wb, wc = v[:, 0], v[:, 1], v[:, 2]
+    n_bc = canonical_edge_normal(b, c, wb, wc)
+    n_ca = canonical_edge_normal(c, a, wc, wa)
+    n_ab = canonical_edge_normal(a, b, wa, wb)
+    e1, e2 = wb - wa, wc - wa
+    nrm = jnp.stack(
+        [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],
+         e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
+         e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]],
+        axis=-1,
+    )  # fmt: skip
+    vol = a[:, 0] * nrm[:, 0] + a[:, 1] * nrm[:, 1] + a[:, 2] * nrm[:, 2]
+    ok = (vol != 0) & jnp.isfinite(vol)
+    inv = jnp.where(ok, 1.0 / jnp.where(ok, vol, 1.0), 0.0)
+    bad = ~jnp.isfinite(inv) | (inv == 0) | ~jnp.all(jnp.isfinite(jnp.concatenate([n_bc, n_ca, n_ab], -1)), -1)
+    planes = jnp.concatenate([n_bc, n_ca, n_ab, inv[:, None]], -1)
+    planes = jnp.where(bad[:, None], 0.0, planes)
+    planes = jnp.concatenate([planes, jnp.zeros((n_all - v.shape[0] + 1, 10), planes.dtype)], 0)
+    # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
+    k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
+    k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
+
+    z = rel @ frame.forward
+    zs = jnp.where(z > 0, z, 1.0)
+    x = ((rel @ frame.right) / (zs * k2r) + 1.0) * 0.5 * width
+    y = (1.0 - (rel @ frame.up) / (zs * k2u)) * 0.5 * height
+    front = jnp.all(z > 0, -1)
+    behind = jnp.all(z <= 0, -1)
+    keep = ~behind & ~bad
+    inf = jnp.inf
+    xmin = jnp.where(front, jnp.min(x, -1), -inf)
+    xmax = jnp.where(front, jnp.max(x, -1), inf)
+    ymin = jnp.where(front, jnp.min(y, -1), -inf)
+    ymax = jnp.where(front, jnp.max(y, -1), inf)
+    keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
+    keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
+    # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
+    cell = lambda u, n: jnp.clip(jnp.floor(u / TILE), 0, n - 1).astype(jnp.int32)  # noqa: E731
+    x0, x1 = cell(xmin - _MARGIN_PX, ntx), cell(xmax + _MARGIN_PX, ntx)
+    y0, y1 = cell(ymin - _MARGIN_PX, nty), cell(ymax + _MARGIN_PX, nty)
+    t = v.shape[0]
+    # dropped although the camera does not lie in its plane (vol = 0 exactly: seen edge-on, never hit): its float32
+    # planes or 1/V overflow or underflow, so this path cannot test it
+    lost = jnp.sum(bad & (vol != 0), dtype=jnp.int32)
+    return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep), lost
+
+
 @partial(jax.jit, static_argnames=("n_cells", "n_tris", "capacity", "item_capacity"))
 def _bin_before(base, x0, x1, y0, y1, owner, keep, *, n_cells, grid_w, n_tris, capacity, item_capacity):
     """The previous binning (kept here as the baseline): each slot's range found by a search in the ends."""
@@ -144,13 +205,15 @@ def variant(prep, setup: str, expand: str, capacity: str):
     ntx, nty = -(-w // TILE), -(-h // TILE)
     t = geom.tri_verts.shape[0]
     n_cells = bucket(ntx * nty, minimum=16)
-    rows = min(fine_bucket(int(geom.n_triangles)), t) if setup == "rows" else None
+    rows = min(fine_bucket(int(geom.n_triangles)), t) if setup in ("rows", "soa+rows") else None
 
     def run():
         if setup == "written":
             planes, ranges, lost = _ranges_written(geom.tri_verts, frame)
-        else:
+        elif setup.startswith("soa"):
             planes, ranges, lost = cam._camera_ranges(geom.tri_verts, frame, rows)
+        else:
+            planes, ranges, lost = _ranges_rows(geom.tri_verts, frame, rows)
         need = max(int(count_entries(*ranges[1:5], ranges[6])), 1)
         cap = fine_bucket(need) if capacity == "fine" else bucket(need)
         kw = dict(n_cells=n_cells, grid_w=ntx, n_tris=t, capacity=cap)
@@ -171,7 +234,8 @@ VARIANTS = {
     "fine capacity": ("all", "search", "fine"),
     "real rows only": ("rows", "search", "pow2"),
     "written-out setup": ("written", "search", "pow2"),
-    "now: repeat + fine capacity + real rows": ("rows", "repeat", "fine"),
+    "struct-of-arrays setup": ("soa", "search", "pow2"),
+    "now: repeat + fine capacity + real rows + struct-of-arrays": ("soa+rows", "repeat", "fine"),
 }
 
 

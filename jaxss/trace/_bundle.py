@@ -288,9 +288,11 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
 
 def lexicographic_lower(p, q):
     """[...] bool: whether corner p [..., 3] comes before q (x, then y, then z; ties count as before)."""
-    return (p[..., 0] < q[..., 0]) | (
-        (p[..., 0] == q[..., 0]) & ((p[..., 1] < q[..., 1]) | ((p[..., 1] == q[..., 1]) & (p[..., 2] <= q[..., 2])))
-    )
+    return _lower_xyz((p[..., 0], p[..., 1], p[..., 2]), (q[..., 0], q[..., 1], q[..., 2]))
+
+
+def _lower_xyz(p, q):
+    return (p[0] < q[0]) | ((p[0] == q[0]) & ((p[1] < q[1]) | ((p[1] == q[1]) & (p[2] <= q[2]))))
 
 
 def canonical_edge_normal(rel_p, rel_q, p, q):
@@ -307,16 +309,21 @@ def canonical_edge_normal(rel_p, rel_q, p, q):
     Returns:
         [..., 3] the edge-plane normal.
     """
-    lower = lexicographic_lower(p, q)
-    a = jnp.where(lower[..., None], rel_p, rel_q)
-    e = jnp.where(lower[..., None], q - p, p - q)
-    n = jnp.stack(
-        [a[..., 1] * e[..., 2] - a[..., 2] * e[..., 1],
-         a[..., 2] * e[..., 0] - a[..., 0] * e[..., 2],
-         a[..., 0] * e[..., 1] - a[..., 1] * e[..., 0]],
-        axis=-1,
-    )  # fmt: skip
-    return jnp.where(lower[..., None], n, -n)
+    xyz = lambda u: (u[..., 0], u[..., 1], u[..., 2])  # noqa: E731
+    return jnp.stack(canonical_edge_normal_xyz(xyz(rel_p), xyz(rel_q), xyz(p), xyz(q)), axis=-1)
+
+
+def canonical_edge_normal_xyz(rel_p, rel_q, p, q):
+    """`canonical_edge_normal` on components: each argument and the result a tuple (x, y, z) of [...] arrays.
+
+    The same arithmetic, for callers that keep triangles as struct-of-arrays (XLA vectorises [T] columns far
+    better than [T, 3] rows).
+    """
+    lower = _lower_xyz(p, q)
+    a = [jnp.where(lower, rel_p[i], rel_q[i]) for i in range(3)]
+    e = [jnp.where(lower, q[i] - p[i], p[i] - q[i]) for i in range(3)]
+    n = (a[1] * e[2] - a[2] * e[1], a[2] * e[0] - a[0] * e[2], a[0] * e[1] - a[1] * e[0])
+    return tuple(jnp.where(lower, c, -c) for c in n)
 
 
 def bundle_occluded(bins: Bins, cell, active, cross, *, n_cells: int, dummy: int, rays_per_block: int, chunk: int):

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxss.trace._bundle import bin_ranges, canonical_edge_normal, count_entries
+from jaxss.trace._bundle import bin_ranges, canonical_edge_normal_xyz, count_entries
 from jaxss.trace._camera import CameraFrame
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket, fine_bucket
@@ -34,55 +34,54 @@ from jaxss.trace._tiles import (
 def _camera_ranges(tri_verts, frame: CameraFrame, n_rows: int | None = None):
     # The image size is traced (frame.size): one program serves every resolution. Only the first `n_rows`
     # triangle rows are set up and binned (None: all): the rest are padding, degenerate, never listed, and their
-    # planes are zero rows.
+    # planes are zero rows. The setup runs on struct-of-arrays columns ([T] per vertex component): XLA vectorises
+    # those, where [T, 3] rows and [T, 3] @ [3] products ran 1.7x slower (experiments/bench_binning.py).
     width, height = frame.size[0], frame.size[1]
     ntx = jnp.ceil(width / TILE).astype(jnp.int32)
     nty = jnp.ceil(height / TILE).astype(jnp.int32)
     n_all = tri_verts.shape[0]
     v = tri_verts if n_rows is None else tri_verts[:n_rows]  # [T, 3, 3] world space
-    rel = v - frame.origin
-    a, b, c = rel[:, 0], rel[:, 1], rel[:, 2]
-    wa, wb, wc = v[:, 0], v[:, 1], v[:, 2]
-    n_bc = canonical_edge_normal(b, c, wb, wc)
-    n_ca = canonical_edge_normal(c, a, wc, wa)
-    n_ab = canonical_edge_normal(a, b, wa, wb)
-    e1, e2 = wb - wa, wc - wa
-    nrm = jnp.stack(
-        [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1],
-         e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
-         e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]],
-        axis=-1,
-    )  # fmt: skip
-    vol = a[:, 0] * nrm[:, 0] + a[:, 1] * nrm[:, 1] + a[:, 2] * nrm[:, 2]
+    t = v.shape[0]
+    vt = jnp.transpose(v, (1, 2, 0))  # [vertex, component, T]
+    wa, wb, wc = ((vt[i, 0], vt[i, 1], vt[i, 2]) for i in range(3))
+    o = frame.origin
+    a, b, c = (tuple(w[j] - o[j] for j in range(3)) for w in (wa, wb, wc))  # relative to the camera
+    normals = (
+        canonical_edge_normal_xyz(b, c, wb, wc)
+        + canonical_edge_normal_xyz(c, a, wc, wa)
+        + canonical_edge_normal_xyz(a, b, wa, wb)
+    )
+    e1, e2 = [wb[j] - wa[j] for j in range(3)], [wc[j] - wa[j] for j in range(3)]
+    nrm = (e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0])
+    vol = a[0] * nrm[0] + a[1] * nrm[1] + a[2] * nrm[2]
     ok = (vol != 0) & jnp.isfinite(vol)
     inv = jnp.where(ok, 1.0 / jnp.where(ok, vol, 1.0), 0.0)
-    bad = ~jnp.isfinite(inv) | (inv == 0) | ~jnp.all(jnp.isfinite(jnp.concatenate([n_bc, n_ca, n_ab], -1)), -1)
-    planes = jnp.concatenate([n_bc, n_ca, n_ab, inv[:, None]], -1)
-    planes = jnp.where(bad[:, None], 0.0, planes)
-    planes = jnp.concatenate([planes, jnp.zeros((n_all - v.shape[0] + 1, 10), planes.dtype)], 0)
+    # The ten columns stored once: without the barrier XLA recomputed every normal in each column's consumer.
+    cols = jax.lax.optimization_barrier(jnp.stack(normals + (inv,), 0))  # [10, T]
+    bad = ~jnp.isfinite(cols[9]) | (cols[9] == 0) | ~jnp.all(jnp.isfinite(cols[:9]), 0)
+    planes = jnp.zeros((n_all + 1, 10), cols.dtype).at[:t].set(jnp.where(bad, 0.0, cols).T)
     # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
     k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
     k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
-
-    z = rel @ frame.forward
-    zs = jnp.where(z > 0, z, 1.0)
-    x = ((rel @ frame.right) / (zs * k2r) + 1.0) * 0.5 * width
-    y = (1.0 - (rel @ frame.up) / (zs * k2u)) * 0.5 * height
-    front = jnp.all(z > 0, -1)
-    behind = jnp.all(z <= 0, -1)
+    dot = lambda p, u: p[0] * u[0] + p[1] * u[1] + p[2] * u[2]  # noqa: E731
+    z = [dot(p, frame.forward) for p in (a, b, c)]
+    zs = [jnp.where(zz > 0, zz, 1.0) for zz in z]
+    x = [(dot(p, frame.right) / (s * k2r) + 1.0) * 0.5 * width for p, s in zip((a, b, c), zs, strict=True)]
+    y = [(1.0 - dot(p, frame.up) / (s * k2u)) * 0.5 * height for p, s in zip((a, b, c), zs, strict=True)]
+    front = (z[0] > 0) & (z[1] > 0) & (z[2] > 0)
+    behind = (z[0] <= 0) & (z[1] <= 0) & (z[2] <= 0)
     keep = ~behind & ~bad
     inf = jnp.inf
-    xmin = jnp.where(front, jnp.min(x, -1), -inf)
-    xmax = jnp.where(front, jnp.max(x, -1), inf)
-    ymin = jnp.where(front, jnp.min(y, -1), -inf)
-    ymax = jnp.where(front, jnp.max(y, -1), inf)
+    lo = lambda u: jnp.minimum(jnp.minimum(u[0], u[1]), u[2])  # noqa: E731  (NaN-propagating, as jnp.min)
+    hi = lambda u: jnp.maximum(jnp.maximum(u[0], u[1]), u[2])  # noqa: E731
+    xmin, xmax = jnp.where(front, lo(x), -inf), jnp.where(front, hi(x), inf)
+    ymin, ymax = jnp.where(front, lo(y), -inf), jnp.where(front, hi(y), inf)
     keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
     keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
     # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
     cell = lambda u, n: jnp.clip(jnp.floor(u / TILE), 0, n - 1).astype(jnp.int32)  # noqa: E731
     x0, x1 = cell(xmin - _MARGIN_PX, ntx), cell(xmax + _MARGIN_PX, ntx)
     y0, y1 = cell(ymin - _MARGIN_PX, nty), cell(ymax + _MARGIN_PX, nty)
-    t = v.shape[0]
     # dropped although the camera does not lie in its plane (vol = 0 exactly: seen edge-on, never hit): its float32
     # planes or 1/V overflow or underflow, so this path cannot test it
     lost = jnp.sum(bad & (vol != 0), dtype=jnp.int32)
