@@ -5,7 +5,8 @@ Usage:  python experiments/bench_tracer.py [--size 512] [--repeats 5] [--rays N]
 
 Prints Mrays/s (median of `repeats` runs after a warm-up, compile time apart) for:
   camera     closest hit of one ray per pixel centre: the tile fast path end to end (device binning and
-             trace; with the host reference binning beside it) and the trace alone; the BVH on the same rays
+             trace; with the host reference binning beside it), through the public `trace_camera` (binning,
+             layout, trace, pixel order) and the trace alone; the BVH on the same rays
   shadow     any hit from the camera hits towards the point light, built as the shader builds them (same
              offset origins and bounds): the light-tile path and the BVH; and towards a directional light
              (from the point light to the scene's centre: the same hits lit from that side): the sun-tile
@@ -44,6 +45,7 @@ from jaxss.trace import (
     mask_hits,
     ray_directions,
     sun_occluded,
+    trace_camera,
 )
 
 MIN_AGREEMENT = 0.999  # any agreement below this fails the benchmark (its rays or its paths are wrong)
@@ -134,6 +136,9 @@ def bench(args) -> int:
 
     cam_hit, s_e2e, _ = median_time(camera_end_to_end, args.repeats)
     row("camera", "jaxss tiles, end to end", n_cam, s_e2e)
+    # the public call, as a user makes it: binning, layout (kept per size and offsets), trace, pixel order
+    pub_hit, s_pub, _ = median_time(lambda: trace_camera(geom, frame, w, h, offsets), args.repeats)
+    row("camera", "jaxss trace_camera (public call)", n_cam, s_pub)
     _, s_h2e, _ = median_time(camera_host_binning, args.repeats)
     row("camera", "jaxss tiles, host binning + trace", n_cam, s_h2e)
     _, s_tr, _ = median_time(lambda: camera_closest_hit(geom, tiles, frame, xy, bt), args.repeats)
@@ -152,6 +157,8 @@ def bench(args) -> int:
         agree("camera: tiles vs embreex, hit/miss", np.mean((prim >= 0) == (tri_tiles >= 0)))
         agree("camera: tiles vs embreex, triangle", np.mean(prim == tri_tiles))
     agree("camera: tiles vs BVH, triangle", np.mean(np.asarray(bvh_cam.tri)[valid] == tri_tiles))
+    pix_order = np.asarray(pix_np).ravel()[valid]
+    agree("camera: trace_camera vs tiles, triangle", np.mean(np.asarray(pub_hit.tri).ravel()[pix_order] == tri_tiles))
 
     # --- shadow rays from the camera hits towards the first point light, built exactly as the shader does ----
     # (a point light that casts shadows: the scene's effects give it light tiles)
@@ -271,6 +278,7 @@ def bench(args) -> int:
         print("# ratios to embreex (same rays, this run):")
         for kind, impl in [
             ("camera", "jaxss tiles, end to end"),
+            ("camera", "jaxss trace_camera (public call)"),
             ("camera", "jaxss tiles, trace only"),
             ("shadow", "jaxss light tiles"),
             ("shadow", "jaxss BVH any_hit"),

@@ -8,7 +8,7 @@ public call that traces a camera's rays (every pixel, any sub-pixel offsets) thr
 
 from __future__ import annotations
 
-from functools import partial
+from functools import lru_cache, partial
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +18,7 @@ from jaxss.trace._bundle import bin_ranges, canonical_edge_normal_xyz, count_ent
 from jaxss.trace._camera import CameraFrame
 from jaxss.trace._geometry import Geometry, Hit
 from jaxss.trace._pad import bucket, fine_bucket
+from jaxss.trace._precision import real_dtype
 from jaxss.trace._status import status_names
 from jaxss.trace._tiles import (
     _MARGIN_PX,
@@ -145,7 +146,9 @@ def trace_camera(
     """Closest hits of a camera's rays through every pixel at the sub-pixel `offsets`, on the camera-tile path.
 
     The one call for camera rays: bins the triangles on the device (unless `tiles` are given), lays the rays
-    out in tile blocks and traces every (block, item) pair; nothing is dropped.
+    out in tile blocks and traces every (block, item) pair; nothing is dropped. The layout for offsets shared
+    by every pixel ([S, 2]) is made once per image size and offsets and kept (the last 8, on the device); the
+    samples go back to pixel order in one program.
 
     Args:
         geom: the scene geometry on the device.
@@ -160,12 +163,31 @@ def trace_camera(
     """
     if tiles is None:
         tiles, _ = camera_tiles(geom, frame, width, height)
+    offsets = np.asarray(offsets, real_dtype())
+    if offsets.ndim == 2:  # the same offsets in every pixel: the layout is made once per image size and offsets
+        xy, bt, idx, s = _shared_layout(width, height, offsets.tobytes(), offsets.shape)
+    else:
+        xy, bt, idx, s = _layout(width, height, offsets)
+    hit = camera_closest_hit(geom, tiles, frame, xy, bt)
+    return _to_pixels(hit, idx, shape=(height, width, s))
+
+
+def _layout(width: int, height: int, offsets: np.ndarray):
+    """The tile blocks of `image_blocks` on the device, and where sample s of each pixel lands in them."""
     xy, bt, pix = image_blocks(width, height, offsets)
     s = xy.shape[0] // (-(-width // TILE) * -(-height // TILE))
-    hit = camera_closest_hit(geom, tiles, frame, jnp.asarray(xy), jnp.asarray(bt))
-    # Where sample s of each pixel landed: block b holds sample b % S, lane l pixel pix[b, l].
+    # Block b holds sample b % S, lane l pixel pix[b, l].
     b, lane = np.nonzero(pix >= 0)
-    where = np.empty(width * height * s, np.int64)
+    where = np.empty(width * height * s, np.int32)
     where[pix[b, lane].astype(np.int64) * s + b % s] = b * RAYS_PER_BLOCK + lane
-    idx = jnp.asarray(where)
-    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[idx].reshape((height, width, s) + a.shape[2:]), hit)
+    return jnp.asarray(xy), jnp.asarray(bt), jnp.asarray(where), s
+
+
+@lru_cache(maxsize=8)
+def _shared_layout(width: int, height: int, key: bytes, shape: tuple):
+    return _layout(width, height, np.frombuffer(key, real_dtype()).reshape(shape))
+
+
+@partial(jax.jit, static_argnames=("shape",))
+def _to_pixels(hit: Hit, idx, *, shape):
+    return jax.tree.map(lambda a: a.reshape((-1,) + a.shape[2:])[idx].reshape(shape + a.shape[2:]), hit)

@@ -231,6 +231,15 @@ def test_trace_camera_gives_every_sample_of_every_pixel(bunny_mesh):
     ref = bvh_hits(g, frame, ray_directions(frame, jnp.asarray(xy, jnp.float32)).reshape(-1, 3))
     compare(jax_flat(hit), ref)
     assert (np.asarray(hit.tri) >= 0).mean() > 0.2
+    # The layout of shared offsets is kept per image size and offsets: other offsets of the same shape get their
+    # own (a stale layout would trace the first call's rays), and per-pixel offsets give the same samples.
+    other = offsets[::-1] * 0.5
+    moved = trace_camera(g, frame, w, h, other)
+    xy2 = np.stack([xs[..., None] + other[None, None, :, 0], ys[..., None] + other[None, None, :, 1]], -1)
+    compare(jax_flat(moved), bvh_hits(g, frame, ray_directions(frame, jnp.asarray(xy2, jnp.float32)).reshape(-1, 3)))
+    per_pixel = trace_camera(g, frame, w, h, np.broadcast_to(offsets, (h * w, 2, 2)))
+    for a, b in zip(jax.tree.leaves(per_pixel), jax.tree.leaves(hit), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
 def jax_flat(hit):
