@@ -23,6 +23,7 @@ from jaxss.study._config import (
     run_hash,
 )
 from jaxss.study._curves import curve_settings, curve_text, measured_curves
+from jaxss.study._diagnose import ERROR_CLASSES, ERROR_CLASSES_LEVEL2, error_classes, quadrant_classes
 from jaxss.study._equal import (
     BASELINE_ROLES,
     TARGET_SPP,
@@ -91,6 +92,10 @@ __all__ = [
     "cheapest_match",
     "curve_settings",
     "curve_text",
+    "ERROR_CLASSES",
+    "ERROR_CLASSES_LEVEL2",
+    "error_classes",
+    "quadrant_classes",
     "measured_curves",
     "FRAMES",
     "MATCH_RATIO",

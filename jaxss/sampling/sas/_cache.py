@@ -189,3 +189,90 @@ class SampleCache:
                 "flagged_fraction": n / (4 * h * w),
             },
         )
+
+    def quadrants(self, setting: SASSetting) -> dict:
+        """Per quadrant of the image, what `setting`'s blend gives it and what the cache's grid rays give it.
+
+        A two-level cache only: it keeps every quadrant's four level-1 records and its sixteen level-2 rays
+        (so the 64-spp grid's rays of the pixel are those of its four quadrants).
+
+        Args:
+            setting: an SAS setting whose samples are the cache's (see `check`).
+
+        Returns:
+            numpy arrays by name: ``flags`` bool [H, W, 4] (level 1) and ``subflags`` bool [H, W, 4, 4] (the
+            level-2 flags of each quadrant's sub-cells k = 2 j + i, False where the quadrant is not flagged);
+            ``sas`` [H, W, 4, 3], the linear colour the blend gives each quadrant (the centre colour where
+            unflagged: their mean over a pixel is `render`'s image); ``grid`` [H, W, 4, 3], the mean of the
+            quadrant's 16 level-2 rays; ``level1`` [H, W, 4, 4, 3] and ``level2`` [H, W, 4, 4, 3], each
+            sub-cell's level-1 ray and the mean of its four level-2 rays; ``obj`` and ``shadow_mask`` int
+            [H, W, 4, 4], the level-1 rays' records.
+
+        Raises:
+            ValueError: a one-level cache.
+            ParamError: the setting's samples are not the cache's.
+        """
+        if self.levels != 2:
+            raise ValueError(f"quadrants: a two-level sample cache holds the records, this one has {self.levels}")
+        flags = self.flags(setting)
+        f2 = self._sub_flags(flags, setting.thresholds, setting.measure)
+        h, w = flags.shape[:2]
+        q = np.asarray(self.quads).reshape(-1)
+        slot = np.full(h * w * 4, -1, np.int64)
+        slot[q[q >= 0]] = np.flatnonzero(q >= 0)
+        slot = jnp.asarray(slot.reshape(h, w, 4).astype(np.int32))
+        sas, grid = _per_quadrant(self.p1.linear, flags, slot, f2, self.samples[0], self.sub_rgb)
+        feat = self.samples[1]
+        return {
+            "flags": np.asarray(flags),
+            "subflags": np.asarray(f2[slot]),
+            "sas": np.asarray(sas),
+            "grid": np.asarray(grid),
+            "level1": np.asarray(self.samples[0][slot]),
+            "level2": np.asarray(self.sub_rgb[slot]),
+            "obj": np.asarray(feat.obj[slot]),
+            "shadow_mask": np.asarray(feat.shadow_mask[slot]),
+        }
+
+    def level2_records(self) -> dict:
+        """The ObjectID and shadow bits of every level-2 ray, traced again (the cache keeps only their colours).
+
+        Level-2 ray m of sub-cell k of quadrant q sits in a fixed cell of the pixel's 8 x 8 grid
+        (`jaxss.sampling.sas._levels.subcell_ray_positions`); without jitter that is the same sub-pixel position
+        in every pixel, so each of the 64 is one pass 1 at that offset (64 frames of one ray per pixel).
+
+        Returns:
+            numpy arrays by name, [H, W, 4, 4, 4] (quadrant, sub-cell, ray): ``obj``, ``shadow_mask``, and
+            ``linear`` [H, W, 4, 4, 4, 3] (their colours: the mean over the last ray axis is
+            ``quadrants(...)["level2"]`` up to rounding, as pass 1 and the refinement are different programs).
+
+        Raises:
+            ValueError: a one-level or jittered cache (jittered rays sit at a different place in each pixel).
+        """
+        if self.levels != 2 or self.config.jitter:
+            raise ValueError(
+                f"level2_records: a two-level cache without jitter, this one has levels = {self.levels}, "
+                f"jitter = {self.config.jitter}"
+            )
+        h, w = self.prep.height, self.prep.width
+        obj = np.empty((h, w, 4, 4, 4), np.int32)
+        shadow = np.empty((h, w, 4, 4, 4), np.int32)
+        lin = np.empty((h, w, 4, 4, 4, 3), np.float32)
+        for q in range(4):
+            for k in range(4):
+                for m in range(4):
+                    ci = 2 * (2 * (q % 2) + k % 2) + m % 2
+                    cj = 2 * (2 * (q // 2) + k // 2) + m // 2
+                    rec = pass1(self.prep, self.config, offset=((ci + 0.5) / 8, (cj + 0.5) / 8))
+                    obj[:, :, q, k, m] = np.asarray(rec.obj)
+                    shadow[:, :, q, k, m] = np.asarray(rec.shadow_mask)
+                    lin[:, :, q, k, m] = np.asarray(rec.linear)
+        return {"obj": obj, "shadow_mask": shadow, "linear": lin}
+
+
+@jax.jit
+def _per_quadrant(centre, flags, slot, flags2, rgb4, sub_rgb):
+    """SAS's and the grid's colour of each quadrant [H, W, 4, 3], `slot` naming its place in the cache."""
+    cells = jnp.where(flags2[..., None], sub_rgb, rgb4).mean(axis=1)[slot]
+    sas = jnp.where(flags[..., None], cells, centre[:, :, None, :])
+    return sas, sub_rgb.mean(axis=1)[slot]

@@ -90,17 +90,20 @@ def _record(res, pixel, width, height) -> Pass1:
     )
 
 
-def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
+def pass1(prep: Prepared, config: SASConfig = SASConfig(), offset: tuple[float, float] = (0.5, 0.5)) -> Pass1:
     """SAS stage 1: trace and shade one camera ray per pixel centre.
 
     Args:
         prep: the prepared scene.
         config: static SAS settings (only `config.shade` matters here).
+        offset: the ray's position in every pixel, in [0, 1)^2 (the centre; another one gives the same record of
+            the rays at that sub-pixel position, as `SampleCache.level2_records` reads them).
 
     Returns:
         The `Pass1` record ([H, W] leading axes, device arrays).
     """
-    work, pix = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name, prep.mesh, prep.unit_blocks)
+    dt = np.dtype(real_dtype()).name
+    work, pix = _centre_blocks(prep.width, prep.height, dt, prep.mesh, prep.unit_blocks, tuple(map(float, offset)))
     kw = dict(effects=prep.effects, config=config.shade)
     # work units of the same shape on one device or many (over a mesh, equal shares); images on the first
     res = over_units(_centre_shade, prep.mesh, (prep.dev, prep.tiles, prep.frame), work, **kw)
@@ -111,12 +114,13 @@ def pass1(prep: Prepared, config: SASConfig = SASConfig()) -> Pass1:
 
 
 @functools.lru_cache(maxsize=16)
-def _centre_blocks(width: int, height: int, dtype: str, mesh=None, unit: int = UNIT_BLOCKS):
+def _centre_blocks(width: int, height: int, dtype: str, mesh=None, unit: int = UNIT_BLOCKS, offset=(0.5, 0.5)):
     """The pixel-centre ray blocks of a resolution as work units, and their pixel ids (kept: frames reuse them).
 
-    Units of at most `unit` blocks, in equal shares of `mesh`'s devices (`jaxss.render.camera_units`).
+    Units of at most `unit` blocks, in equal shares of `mesh`'s devices (`jaxss.render.camera_units`); the rays
+    at `offset` in their pixels (the centre by default).
     """
-    xy, bt, pix = image_blocks(width, height, np.array([[0.5, 0.5]]))
+    xy, bt, pix = image_blocks(width, height, np.array([offset]))
     return camera_units(xy, bt, pix, unit, mesh)
 
 

@@ -1,0 +1,102 @@
+"""Where two-level SAS still differs from the 64-spp grid, split by the kind of quadrant (no new rays beyond a cache).
+
+Usage:  python experiments/diagnose_levels.py [--results experiments/results/beyond_levels]
+                                              [--json experiments/results/diagnose_levels.json]
+                                              [--out experiments/results/diagnose_levels.txt]
+
+Per scene and size of the study's rows: the two-level SAS setting that `bench_levels.py` reads (the fewest-rays
+one that matches the 64-spp grid, or where none does the one of least error), its scene's two-level
+`SampleCache` built once (pass 1, every quadrant's four level-1 rays, every sub-cell's four level-2 rays: the
+64-spp grid's rays), the level-2 rays' records traced again (`SampleCache.level2_records`: their ObjectIDs and
+shadow bits, which the cache does not keep), and that setting's error against the cache's grid image split by
+class (`jaxss.study.error_classes`; the classes in its module docstring): quadrants not flagged at level 1 by
+what their level-1 rays (or only their level-2 rays) saw that the centre did not, other geometry or another
+shadow bit, or nothing; and the sub-cells of flagged quadrants that level 2 did not refine, by what their
+level-2 rays saw that their level-1 ray did not. For each class: its parts, its share of the image and of the
+area-weighted error (display values), and the image's 1 - SSIM against the grid if the class took the grid's
+colours (what a test that flags it at both levels would give). The blend's camera rays per pixel are printed
+beside the row's. Quality only: nothing here is timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from bench_levels import pick
+
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare
+from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
+from jaxss.scene import get_scene
+from jaxss.study import ERROR_CLASSES_LEVEL2, annotate, error_classes, label, read_rows, run_params
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--results", default="experiments/results/beyond_levels")
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    results = Path(args.results)
+    rows, problems = read_rows(results / "results.jsonl" if results.is_dir() else results)
+    if problems:
+        raise SystemExit(f"{args.results}: {'; '.join(problems)}")
+    annotate(rows)
+    lines = [
+        f"# Two-level SAS against the 64-spp grid, its error by quadrant class: settings from {args.results}",
+        f"# {provenance.banner()} (rows: commit {', '.join(sorted({r['commit'] for r in rows}))})",
+        "",
+    ]
+    rec = {"provenance": provenance.record(), "results": str(args.results), "scenes": {}}
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
+    for (scene, w, h), rs in groups.items():
+        _, sas, matches = pick(rs)
+        if sas is None:
+            continue
+        setting = SASSetting.parse(run_params(sas["run"]))
+        print(f"{scene} {w}x{h}: {label(sas['run'])}: building the two-level sample cache", file=sys.stderr, flush=True)
+        cache = SampleCache(prepare(get_scene(scene), w, h), SASConfig(levels=2, jitter=setting.jitter))
+        blended = cache.render(setting)
+        records = cache.level2_records()
+        split = error_classes(cache, setting, records)
+        diff = round((blended.rays_per_pixel - sas["rays_per_pixel"]) * w * h)  # nonzero: the code changed since
+        why = "the fewest-rays setting that matches it" if matches else "none matches it: the least error"
+        lines += [
+            f"## {scene} {w}x{h}, {label(sas['run'])} ({why}); cache built in {cache.build_seconds:.1f} s",
+            f"1 - SSIM against the cache's 64-spp grid {split['one_minus_ssim']:.6f}, mean |error| "
+            f"{split['mean_abs_error']:.6f} (display values), {split['quadrants']} quadrants; camera rays per pixel "
+            f"{blended.rays_per_pixel:.4f} here, {sas['rays_per_pixel']:.4f} in the row ({diff:+d} rays)",
+            "",
+            "| class | parts | share of the image | share of the error | 1 - SSIM with the class fixed | of today's |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name in ERROR_CLASSES_LEVEL2:
+            c = split["classes"][name]
+            f = c["fixed"]["one_minus_ssim"]
+            lines.append(
+                f"| {name} | {c['parts']} | {100 * c['area']:.3f}% | {100 * c['error_share']:.1f}% "
+                f"| {f:.6f} | {f / split['one_minus_ssim']:.2f}x |"
+            )
+        lines.append("")
+        rec["scenes"][f"{scene}_{w}x{h}"] = {
+            "setting": sas["run"],
+            "matches_grid": matches,
+            "rays_per_pixel": blended.rays_per_pixel,
+            "row_rays_per_pixel": sas["rays_per_pixel"],
+            **split,
+        }
+    text = "\n".join(lines) + "\n"
+    print(text)
+    if args.out:
+        atomic.write_text(Path(args.out), text)
+    if args.json:
+        atomic.write_json(Path(args.json), rec)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
