@@ -10,6 +10,9 @@ at least 5 from the border) and then over the three channels, in float64. `SSIM_
 result.
 PSNR of identical images is not infinite: the MSE is floored so that PSNR is at most `PSNR_CAP` dB, and results
 say so (`psnr_capped`).
+The temporal error of a frame sequence (`temporal_error`) is the mean of |(I_t - I_{t-1}) - (R_t - R_{t-1})| over
+frames, pixels and channels: how differently the images change from frame to frame than their references do,
+optionally after moving the previous frame along given motion (motion-compensated, disocclusions left out).
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ __all__ = [
     "ssim",
     "ssim_map",
     "ssim_masked",
+    "temporal_error",
 ]
 
 SSIM_SETTINGS = {
@@ -232,6 +236,81 @@ def score(image, reference, obj_ids=None) -> dict:
             raise NonFiniteError(f"score {k} is {out[k]!r} for finite images")
     out["ssim_settings"] = SSIM_SETTINGS
     return out
+
+
+def temporal_error(images, references, motion=None, valid=None) -> dict:
+    """Temporal error of frames against their references: how differently they change from frame to frame.
+
+    TE = mean over frames t >= 1, pixels and channels of |(I_t - I_{t-1}) - (R_t - R_{t-1})| (display values). It
+    is zero when the images change exactly as the references do, whatever their error in each frame (a constant
+    bias cancels), and grows with flicker: error that moves or pops between frames.
+
+    With `motion`, the previous frames are first moved to the current one: pixel (x, y) of frame t was at
+    motion[t, y, x] = (u, v) (pixels; pixel centres at +0.5) in frame t - 1, where I_{t-1} and R_{t-1} are read
+    bilinearly (the motion-compensated form, for a moving camera). Pixels whose previous position is not
+    between four pixel centres of frame t - 1, or where `valid` is False (disocclusions: the caller knows them
+    from the hits), are left out and counted.
+
+    Args:
+        images, references: [T, H, W, 3] display images (T >= 2).
+        motion: optional [T, H, W, 2] previous positions (entry 0 is not read).
+        valid: optional [T, H, W] bool; pixels to leave out are False (entry 0 is not read).
+
+    Returns:
+        {"te": the mean, "pixels": the (frame, pixel) terms averaged, "left_out": those left out,
+        "compensated": whether `motion` was applied}.
+
+    Raises:
+        ValueError: shapes that do not fit, fewer than two frames, or no pixel left to average.
+        NonFiniteError: a NaN or infinite value in the images, references or motion.
+    """
+    a, r = np.asarray(images, np.float64), np.asarray(references, np.float64)
+    if a.shape != r.shape:
+        raise ValueError(f"images and references differ in shape: {a.shape} vs {r.shape}")
+    if a.ndim != 4 or a.shape[-1] != 3 or a.shape[0] < 2:
+        raise ValueError(f"expected [T, H, W, 3] frames with T >= 2, got {a.shape}")
+    t, h, w = a.shape[:3]
+    for name, x in (("images", a), ("references", r)) + ((("motion", motion),) if motion is not None else ()):
+        bad = ~np.isfinite(np.asarray(x, np.float64))
+        if bad.any():
+            raise NonFiniteError(f"the {name} have {int(bad.sum())} non-finite values (NaN or Inf)")
+    keep = np.ones((t - 1, h, w), bool)
+    if valid is not None:
+        valid = np.asarray(valid, bool)
+        if valid.shape != (t, h, w):
+            raise ValueError(f"valid: expected [{t}, {h}, {w}], got {valid.shape}")
+        keep &= valid[1:]
+    prev_a, prev_r = a[:-1], r[:-1]
+    if motion is not None:
+        m = np.asarray(motion, np.float64)
+        if m.shape != (t, h, w, 2):
+            raise ValueError(f"motion: expected [{t}, {h}, {w}, 2], got {m.shape}")
+        (prev_a, prev_r), inside = _bilinear((a[:-1], r[:-1]), m[1:] - 0.5)
+        keep &= inside
+    n = int(keep.sum())
+    if n == 0:
+        raise ValueError("temporal_error: every pixel is left out (motion outside the frames, or valid all False)")
+    d = np.abs((a[1:] - prev_a) - (r[1:] - prev_r)).mean(-1)
+    return {"te": float(d[keep].mean()), "pixels": n, "left_out": int(keep.size - n), "compensated": motion is not None}
+
+
+def _bilinear(frames, pos):
+    """Each of `frames` [T, H, W, C] read at pos [T, H, W, 2] (x, y in pixel-centre units), and whether each
+    position lies between four pixel centres."""
+    _, h, w = pos.shape[:3]
+    x, y = pos[..., 0], pos[..., 1]
+    inside = (x >= 0) & (x <= w - 1) & (y >= 0) & (y <= h - 1)
+    x0 = np.clip(np.floor(x), 0, max(w - 2, 0)).astype(np.int64)
+    y0 = np.clip(np.floor(y), 0, max(h - 2, 0)).astype(np.int64)
+    fx, fy = (np.clip(x - x0, 0, 1)[..., None], np.clip(y - y0, 0, 1)[..., None])
+    x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
+    k = np.arange(pos.shape[0])[:, None, None]
+    out = []
+    for f in frames:
+        top = f[k, y0, x0] * (1 - fx) + f[k, y0, x1] * fx
+        bottom = f[k, y1, x0] * (1 - fx) + f[k, y1, x1] * fx
+        out.append(top * (1 - fy) + bottom * fy)
+    return out, inside
 
 
 class NonFiniteError(ValueError):
