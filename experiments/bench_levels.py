@@ -44,24 +44,34 @@ def pick(rows: list[dict]):
     return g64[0], max(two, key=lambda r: r["ssim"]), False
 
 
+def study_groups(results: str):
+    """The rows of a study's results (annotated), and them grouped by (scene, width, height), in order.
+
+    Raises:
+        SystemExit: the results file has problems (named).
+    """
+    path = Path(results)
+    rows, problems = read_rows(path / "results.jsonl" if path.is_dir() else path)
+    if problems:
+        raise SystemExit(f"{results}: {'; '.join(problems)}")
+    annotate(rows)
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
+    return rows, groups
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--results", default="experiments/results/beyond_levels")
     ap.add_argument("--frames", type=int, default=5)
     ap.add_argument("--out", default=None, help="also write the printed lines to this file (atomically)")
     args = ap.parse_args(argv)
-    results = Path(args.results)
-    rows, problems = read_rows(results / "results.jsonl" if results.is_dir() else results)
-    if problems:
-        raise SystemExit(f"{args.results}: {'; '.join(problems)}")
-    annotate(rows)
+    rows, groups = study_groups(args.results)
     lines = [
         f"# SAS with two levels against the 64-spp grid: rows of {args.results}, times interleaved x{args.frames}",
         f"# {provenance.banner()} (rows: commit {', '.join(sorted({r['commit'] for r in rows}))})",
     ]
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
     for (scene, w, h), rs in groups.items():
         grid, sas, matches = pick(rs)
         if grid is None:

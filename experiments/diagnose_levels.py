@@ -24,13 +24,13 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench_levels import pick
+from bench_levels import pick, study_groups
 
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
-from jaxss.study import ERROR_CLASSES_LEVEL2, annotate, error_classes, label, read_rows, run_params
+from jaxss.study import ERROR_CLASSES_LEVEL2, error_classes, label, run_params
 
 
 def main(argv=None) -> int:
@@ -39,20 +39,13 @@ def main(argv=None) -> int:
     ap.add_argument("--json", default=None)
     ap.add_argument("--out", default=None)
     args = ap.parse_args(argv)
-    results = Path(args.results)
-    rows, problems = read_rows(results / "results.jsonl" if results.is_dir() else results)
-    if problems:
-        raise SystemExit(f"{args.results}: {'; '.join(problems)}")
-    annotate(rows)
+    rows, groups = study_groups(args.results)
     lines = [
         f"# Two-level SAS against the 64-spp grid, its error by quadrant class: settings from {args.results}",
         f"# {provenance.banner()} (rows: commit {', '.join(sorted({r['commit'] for r in rows}))})",
         "",
     ]
     rec = {"provenance": provenance.record(), "results": str(args.results), "scenes": {}}
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["run"]["scene"], r["run"]["width"], r["run"]["height"]), []).append(r)
     for (scene, w, h), rs in groups.items():
         _, sas, matches = pick(rs)
         if sas is None:
