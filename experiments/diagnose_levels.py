@@ -30,7 +30,7 @@ from jaxss.io import atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
-from jaxss.study import ERROR_CLASSES_LEVEL2, error_classes, label, run_params
+from jaxss.study import ERROR_CLASSES, ERROR_CLASSES_LEVEL2, error_classes, label, run_params
 
 
 def main(argv=None) -> int:
@@ -52,9 +52,11 @@ def main(argv=None) -> int:
             continue
         setting = SASSetting.parse(run_params(sas["run"]))
         print(f"{scene} {w}x{h}: {label(sas['run'])}: building the two-level sample cache", file=sys.stderr, flush=True)
-        cache = SampleCache(prepare(get_scene(scene), w, h), SASConfig(levels=2, jitter=setting.jitter))
+        cfg = SASConfig(levels=2, jitter=setting.jitter, seed=setting.seed)
+        cache = SampleCache(prepare(get_scene(scene), w, h), cfg)
         blended = cache.render(setting)
-        records = cache.level2_records()
+        # jittered level-2 rays sit at a different place in each pixel: their records are not traced again
+        records = None if setting.jitter else cache.level2_records()
         split = error_classes(cache, setting, records)
         diff = round((blended.rays_per_pixel - sas["rays_per_pixel"]) * w * h)  # nonzero: the code changed since
         why = "the fewest-rays setting that matches it" if matches else "none matches it: the least error"
@@ -67,7 +69,7 @@ def main(argv=None) -> int:
             "| class | parts | share of the image | share of the error | 1 - SSIM with the class fixed | of today's |",
             "|---|---|---|---|---|---|",
         ]
-        for name in ERROR_CLASSES_LEVEL2:
+        for name in ERROR_CLASSES_LEVEL2 if records is not None else ERROR_CLASSES:
             c = split["classes"][name]
             f = c["fixed"]["one_minus_ssim"]
             lines.append(

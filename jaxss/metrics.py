@@ -262,7 +262,8 @@ def temporal_error(images, references, motion=None, valid=None) -> dict:
 
     Raises:
         ValueError: shapes that do not fit, fewer than two frames, or no pixel left to average.
-        NonFiniteError: a NaN or infinite value in the images, references or motion.
+        NonFiniteError: a NaN or infinite value in the images or references, or in a motion position that is read
+            (entry 0 and pixels where `valid` is False are not).
     """
     a, r = np.asarray(images, np.float64), np.asarray(references, np.float64)
     if a.shape != r.shape:
@@ -270,8 +271,8 @@ def temporal_error(images, references, motion=None, valid=None) -> dict:
     if a.ndim != 4 or a.shape[-1] != 3 or a.shape[0] < 2:
         raise ValueError(f"expected [T, H, W, 3] frames with T >= 2, got {a.shape}")
     t, h, w = a.shape[:3]
-    for name, x in (("images", a), ("references", r)) + ((("motion", motion),) if motion is not None else ()):
-        bad = ~np.isfinite(np.asarray(x, np.float64))
+    for name, x in (("images", a), ("references", r)):
+        bad = ~np.isfinite(x)
         if bad.any():
             raise NonFiniteError(f"the {name} have {int(bad.sum())} non-finite values (NaN or Inf)")
     keep = np.ones((t - 1, h, w), bool)
@@ -285,7 +286,10 @@ def temporal_error(images, references, motion=None, valid=None) -> dict:
         m = np.asarray(motion, np.float64)
         if m.shape != (t, h, w, 2):
             raise ValueError(f"motion: expected [{t}, {h}, {w}, 2], got {m.shape}")
-        (prev_a, prev_r), inside = _bilinear((a[:-1], r[:-1]), m[1:] - 0.5)
+        bad = keep & ~np.isfinite(m[1:]).all(-1)  # only the positions that are read must be finite
+        if bad.any():
+            raise NonFiniteError(f"the motion has {int(bad.sum())} non-finite positions (NaN or Inf) that are read")
+        (prev_a, prev_r), inside = _bilinear((a[:-1], r[:-1]), np.where(keep[..., None], m[1:], 0.0) - 0.5)
         keep &= inside
     n = int(keep.sum())
     if n == 0:

@@ -103,5 +103,16 @@ def test_bad_input_is_named():
         temporal_error(bad, r)
     with pytest.raises(ValueError, match="motion: expected"):
         temporal_error(r, r, motion=np.zeros((3, 12, 16)))
+    # a NaN position is an error where it is read, and ignored where it is not (frame 0, pixels left out)
+    ys, xs = np.mgrid[0:12, 0:16]
+    motion = np.broadcast_to(np.stack([xs + 0.5, ys + 0.5], -1), (3, 12, 16, 2)).copy()
+    motion[0] = np.nan
+    motion[2, 4, 5] = np.nan
+    with pytest.raises(NonFiniteError, match="motion has 1 non-finite"):
+        temporal_error(r, r, motion=motion)
+    valid = np.ones((3, 12, 16), bool)
+    valid[2, 4, 5] = False
+    out = temporal_error(r, r, motion=motion, valid=valid)
+    assert out["te"] == 0.0 and out["left_out"] == 1
     with pytest.raises(ValueError, match="every pixel is left out"):
         temporal_error(r, r, valid=np.zeros((3, 12, 16), bool))

@@ -100,8 +100,17 @@ def test_classes_follow_the_oracle_and_split_the_whole_error(wired):
     got = quadrant_classes(view, cache.p1.obj, cache.p1.shadow_mask) == ERROR_CLASSES.index("geometry")
     np.testing.assert_array_equal(got[ok], want[ok])
     assert split["classes"]["geometry"]["parts"] == got.sum() > 0  # the wire is sample-blind geometry
-    # unlit flat colours: where every ray agrees with the centre (or a sub-cell with its level-1 ray), the colour is
-    # the grid's, so the classes of agreement hold no error
-    for name in ("agree", "shadow", "shadow, level 2 only", "refined: agree", "refined: shadow"):
-        assert split["classes"][name]["error_share"] < 1e-6, name
+    # the image's area: unflagged quadrants, and the sub-cells level 2 left (refined sub-cells hold no error)
+    unflagged_area = sum(c["area"] for n, c in split["classes"].items() if not n.startswith("refined"))
+    assert unflagged_area == pytest.approx((~flags).mean())
+    assert sum(c["area"] for n, c in split["classes"].items() if n.startswith("refined")) == pytest.approx(
+        unrefined / sub.size
+    )
+    # unlit: no shadow bits, so no shadow class has a part; flat colours: where every ray agrees with the centre (or
+    # a sub-cell with its level-1 ray), the colour is the grid's, so the classes of agreement hold no error
+    for name in ("shadow", "shadow, level 2 only", "refined: shadow"):
+        assert split["classes"][name]["parts"] == 0, name
+    for name in ("agree", "refined: agree"):
+        assert split["classes"][name]["parts"] > 0 and split["classes"][name]["error_share"] < 1e-6, name
+    assert split["classes"]["refined: geometry"]["error_share"] > 0
     assert split["classes"]["geometry"]["fixed"]["one_minus_ssim"] < split["one_minus_ssim"]

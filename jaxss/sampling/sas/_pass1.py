@@ -126,5 +126,7 @@ def _centre_blocks(width: int, height: int, dtype: str, mesh=None, unit: int = U
 
 def pass1_lanes(prep: Prepared) -> int:
     """Camera-ray lanes pass 1 computes for `prep` (its mesh and units): its blocks x 64, padding included."""
-    work, _ = _centre_blocks(prep.width, prep.height, np.dtype(real_dtype()).name, prep.mesh, prep.unit_blocks)
+    work, _ = _centre_blocks(
+        prep.width, prep.height, np.dtype(real_dtype()).name, prep.mesh, prep.unit_blocks, (0.5, 0.5)
+    )
     return computed_blocks(work) * RAYS_PER_BLOCK
