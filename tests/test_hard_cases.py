@@ -577,6 +577,7 @@ def test_colour_test_on_black_near_black_and_saturated(measure):
         jnp.zeros((8, 8, 3)),
         jnp.zeros((8, 8, 2)),
         z - 1,
+        z - 1,
         jnp.zeros(4),
     )
     tau = COLOR_MEASURES[measure].default_tau

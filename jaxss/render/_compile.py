@@ -18,7 +18,16 @@ from jaxtyping import Array, Float, Int
 from jaxss.render._effects import Effects, derive_effects
 from jaxss.render._mip import MipTables, build_mips
 from jaxss.scene import LightKind, Scene, SceneError, TextureKind
-from jaxss.trace import Geometry, TraceConfig, bucket, build_geometry, build_light_tiles, build_sun_tiles, real_dtype
+from jaxss.trace import (
+    Geometry,
+    TraceConfig,
+    bucket,
+    build_geometry,
+    build_light_tiles,
+    build_sun_tiles,
+    edge_neighbours,
+    real_dtype,
+)
 
 
 class DeviceScene(NamedTuple):
@@ -53,6 +62,7 @@ class DeviceScene(NamedTuple):
     ambient: Float[Array, " 3"]
     background: Float[Array, " 3"]
     scene_scale: Float[Array, ""]  # bounding-box diagonal, for scale-aware epsilons
+    tri_adj: Int[Array, "T 3"]  # the neighbour across each edge (`jaxss.trace.edge_neighbours`), -1 where none
     light_tiles: tuple = ()  # per light: its `LightTiles` or `SunTiles` as `Effects.shadow_paths` says, else None
 
 
@@ -209,6 +219,7 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
         ambient=jnp.asarray(f32(scene.ambient)),
         background=jnp.asarray(f32(scene.background)),
         scene_scale=jnp.asarray(real_dtype()(np.linalg.norm(hi - lo))),
+        tri_adj=jnp.asarray(_pad(edge_neighbours(vertices, faces_a, obj_a), tp, -1)),
     )
     effects = derive_effects(scene)
     tiles = tuple(

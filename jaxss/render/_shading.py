@@ -83,6 +83,7 @@ class Features(NamedTuple):
     normal: Float[Array, "N 3"]  # shading normal of the primary hit (facing the camera), 0 on background
     st: Float[Array, "N 2"]  # texture coordinates of a textured hit (uv times the texture scale), else 0
     tex: Int[Array, " N"]  # the material of a textured hit (which texture), -1 where untextured
+    tri: Int[Array, " N"]  # the triangle of the primary hit (triangle order), -1 for background
 
 
 _BUNDLES = {"light_tiles": light_occluded, "sun_tiles": sun_occluded}  # `Effects.shadow_paths` -> any-hit query

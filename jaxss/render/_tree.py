@@ -245,6 +245,7 @@ def shade(
         normal=jnp.where(s.found[..., None], s.n_sh, 0.0),
         st=s.st,
         tex=s.tex,
+        tri=primary.tri,
     )
     if effects.depth > 0:
         tr, kinds = _children(dev, effects, config, tr, s, flat)

@@ -1,15 +1,26 @@
 """Ray tracing on the device: BVH build (host), one-ray kernels, BVH traversal, the tile paths, status bits.
 
 Host builds, device traces: `build_bvh` and `build_geometry` run in NumPy once per scene; `closest_hit`,
-`any_hit`, `camera_closest_hit` (camera rays through screen tiles), `light_occluded` and `sun_occluded` (shadow
+`any_hit`, `camera_closest_hit` (camera rays through screen tiles), `camera_coverage` (which tile triangles
+can show inside screen squares), `light_occluded` and `sun_occluded` (shadow
 rays towards point and directional lights, as bundles) are jitted queries over the flattened arrays. Every
 query returns `Status` bits with its answer. This package knows nothing of materials, shading or sampling
 methods; it knows scenes only through `jaxss.scene.Camera` (camera rays and their screen tiles).
 """
 
+from jaxss.trace._adjacency import edge_neighbours
 from jaxss.trace._bvh import BVH, build_bvh
 from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
 from jaxss.trace._camera_bins import camera_tiles, trace_camera
+from jaxss.trace._coverage import (
+    COVERAGE_MARGIN_PX,
+    DEPTH_SLACK,
+    OTHER_OBJECT,
+    SILHOUETTE,
+    CoverageTable,
+    camera_coverage,
+    coverage_table,
+)
 from jaxss.trace._geometry import Geometry, Hit, TraceConfig, build_geometry
 from jaxss.trace._intersect import (
     OFFSET_ULPS,
@@ -45,20 +56,25 @@ from jaxss.trace._wide import WideBVH, collapse_wide
 __all__ = [
     "BVH",
     "CAMERA_CHUNK",
+    "COVERAGE_MARGIN_PX",
+    "DEPTH_SLACK",
     "ITEM",
     "LOOPS_PER_QUERY",
     "MIN_BUCKET",
     "OFFSET_ULPS",
+    "OTHER_OBJECT",
     "RAYS_PER_BLOCK",
     "TILE",
     "CameraFrame",
     "CameraTiles",
+    "CoverageTable",
     "EPS_LIGHT",
     "EPS_SURFACE",
     "Geometry",
     "Hit",
     "LightTiles",
     "RayPre",
+    "SILHOUETTE",
     "Status",
     "SunTiles",
     "TIE_ULPS",
@@ -73,11 +89,14 @@ __all__ = [
     "build_light_tiles",
     "build_sun_tiles",
     "camera_closest_hit",
+    "camera_coverage",
     "camera_frame",
     "camera_tiles",
     "closest_hit",
     "closest_hit_bruteforce",
     "collapse_wide",
+    "coverage_table",
+    "edge_neighbours",
     "image_blocks",
     "light_grid",
     "light_occluded",

@@ -218,16 +218,17 @@ def bin_rays(cell: Int[Array, " N"], active: Bool[Array, " N"], n_cells: int, r:
     return RayBlocks(ray, group_cell, group_block)
 
 
-def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
+def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None, bits: int = 0):
     """Run `test` over every (block, item) pair, `chunk` pairs per iteration, and combine per block.
 
     Work group q covers items item_begin[q] ... item_begin[q] + n_items[q] - 1 for block owner[q]. The loop
     runs as many iterations as the pairs need (a traced trip count): no pair capacity is planned and only the
     last chunk is padded.
 
-    Two ways to combine: `test` returns one [P, R] int array, combined per block by max; or a pair (key,
-    payload) of [P, R] arrays, combined per block lexicographically: the largest key, with the payload of the
-    earliest pair (in group, then item order) that has it (so a closest hit keeps its triangle).
+    Three ways to combine: `test` returns one [P, R] int array, combined per block by max (with `bits`, by OR
+    of its low `bits` bits); or a pair (key, payload) of [P, R] arrays, combined per block lexicographically:
+    the largest key, with the payload of the earliest pair (in group, then item order) that has it (so a
+    closest hit keeps its triangle).
 
     Args:
         item_begin: [Q] first item of each group.
@@ -237,6 +238,7 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
         init: [B, R] initial values (zeros), or a pair (keys [B, R] of zeros, payloads [B, R]).
         chunk: static pairs per iteration P.
         owner: [Q] the block of each group, non-decreasing (default: group q is block q).
+        bits: static; > 0: the values are bit sets of that many bits, combined by OR (not keyed).
 
     Returns:
         (the per-block result shaped like `init`, the number of pairs, the number of iterations).
@@ -264,9 +266,15 @@ def pair_loop(item_begin, n_items, test, init, chunk: int, owner=None):
         # (blocks without pairs are skipped, so segments are numbered by rank, not by block distance).
         first = jnp.concatenate([jnp.ones((1,), bool), pb[1:] != pb[:-1]])
         seg = jnp.where(valid, jnp.cumsum(first, dtype=jnp.int32) - 1, chunk - 1)
-        part = jax.ops.segment_max(key, seg, num_segments=chunk, indices_are_sorted=True)
         rows = jnp.full((chunk,), b, jnp.int32).at[jnp.where(valid & first, seg, chunk)].set(pb, mode="drop")
         safe_rows = jnp.minimum(rows, b - 1)
+        if bits:  # OR per bit: the max of each bit's 0 / 1 values
+            part = sum(
+                jax.ops.segment_max((key >> k) & 1, seg, num_segments=chunk, indices_are_sorted=True) << k
+                for k in range(bits)
+            )
+            return acc.at[rows].set(acc[safe_rows] | part, mode="drop")
+        part = jax.ops.segment_max(key, seg, num_segments=chunk, indices_are_sorted=True)
         if not keyed:
             return acc.at[rows].set(jnp.maximum(acc[safe_rows], part), mode="drop")
         # the earliest pair of each segment that holds the segment's largest key, and its payload

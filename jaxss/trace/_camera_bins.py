@@ -61,22 +61,8 @@ def _camera_ranges(tri_verts, frame: CameraFrame, n_rows: int | None = None):
     cols = jax.lax.optimization_barrier(jnp.stack(normals + (inv,), 0))  # [10, T]
     bad = ~jnp.isfinite(cols[9]) | (cols[9] == 0) | ~jnp.all(jnp.isfinite(cols[:9]), 0)
     planes = jnp.zeros((n_all + 1, 10), cols.dtype).at[:t].set(jnp.where(bad, 0.0, cols).T)
-    # Screen bounding boxes; a triangle crossing the camera plane covers the whole screen.
-    k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
-    k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
-    dot = lambda p, u: p[0] * u[0] + p[1] * u[1] + p[2] * u[2]  # noqa: E731
-    z = [dot(p, frame.forward) for p in (a, b, c)]
-    zs = [jnp.where(zz > 0, zz, 1.0) for zz in z]
-    x = [(dot(p, frame.right) / (s * k2r) + 1.0) * 0.5 * width for p, s in zip((a, b, c), zs, strict=True)]
-    y = [(1.0 - dot(p, frame.up) / (s * k2u)) * 0.5 * height for p, s in zip((a, b, c), zs, strict=True)]
-    front = (z[0] > 0) & (z[1] > 0) & (z[2] > 0)
-    behind = (z[0] <= 0) & (z[1] <= 0) & (z[2] <= 0)
+    xmin, xmax, ymin, ymax, behind = screen_boxes(a, b, c, frame)
     keep = ~behind & ~bad
-    inf = jnp.inf
-    lo = lambda u: jnp.minimum(jnp.minimum(u[0], u[1]), u[2])  # noqa: E731  (NaN-propagating, as jnp.min)
-    hi = lambda u: jnp.maximum(jnp.maximum(u[0], u[1]), u[2])  # noqa: E731
-    xmin, xmax = jnp.where(front, lo(x), -inf), jnp.where(front, hi(x), inf)
-    ymin, ymax = jnp.where(front, lo(y), -inf), jnp.where(front, hi(y), inf)
     keep &= (xmax >= -_MARGIN_PX) & (xmin <= width + _MARGIN_PX)
     keep &= (ymax >= -_MARGIN_PX) & (ymin <= height + _MARGIN_PX)
     # Samples of tile k lie in [k * TILE, (k + 1) * TILE]: the tile range below covers that closed interval.
@@ -87,6 +73,35 @@ def _camera_ranges(tri_verts, frame: CameraFrame, n_rows: int | None = None):
     # planes or 1/V overflow or underflow, so this path cannot test it
     lost = jnp.sum(bad & (vol != 0), dtype=jnp.int32)
     return planes, (jnp.zeros((t,), jnp.int32), x0, x1, y0, y1, jnp.arange(t, dtype=jnp.int32), keep), lost
+
+
+def screen_boxes(a, b, c, frame: CameraFrame):
+    """Screen bounding boxes of triangles, in pixels; a triangle crossing the camera plane covers the whole screen.
+
+    Args:
+        a, b, c: the corners relative to the camera, each a tuple of three [T] columns (x, y, z).
+        frame: the camera.
+
+    Returns:
+        (xmin, xmax, ymin, ymax, behind) [T]: the box (-inf / inf where a corner is not in front of the camera
+        plane) and whether every corner lies at or behind that plane.
+    """
+    width, height = frame.size[0], frame.size[1]
+    k2r = frame.right[0] ** 2 + frame.right[1] ** 2 + frame.right[2] ** 2
+    k2u = frame.up[0] ** 2 + frame.up[1] ** 2 + frame.up[2] ** 2
+    dot = lambda p, u: p[0] * u[0] + p[1] * u[1] + p[2] * u[2]  # noqa: E731
+    z = [dot(p, frame.forward) for p in (a, b, c)]
+    zs = [jnp.where(zz > 0, zz, 1.0) for zz in z]
+    x = [(dot(p, frame.right) / (s * k2r) + 1.0) * 0.5 * width for p, s in zip((a, b, c), zs, strict=True)]
+    y = [(1.0 - dot(p, frame.up) / (s * k2u)) * 0.5 * height for p, s in zip((a, b, c), zs, strict=True)]
+    front = (z[0] > 0) & (z[1] > 0) & (z[2] > 0)
+    behind = (z[0] <= 0) & (z[1] <= 0) & (z[2] <= 0)
+    inf = jnp.inf
+    lo = lambda u: jnp.minimum(jnp.minimum(u[0], u[1]), u[2])  # noqa: E731  (NaN-propagating, as jnp.min)
+    hi = lambda u: jnp.maximum(jnp.maximum(u[0], u[1]), u[2])  # noqa: E731
+    xmin, xmax = jnp.where(front, lo(x), -inf), jnp.where(front, hi(x), inf)
+    ymin, ymax = jnp.where(front, lo(y), -inf), jnp.where(front, hi(y), inf)
+    return xmin, xmax, ymin, ymax, behind
 
 
 def camera_tiles(geom: Geometry, frame: CameraFrame, width: int, height: int) -> tuple[CameraTiles, TileStats]:

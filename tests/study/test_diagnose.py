@@ -7,33 +7,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from oracle import closest_hit_f64
+from wire import H, W, wire_scene
 
-from jaxss import scene as primitives
 from jaxss.render import display, prepare
 from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
-from jaxss.scene import Camera, Material, Object, Scene
 from jaxss.study import ERROR_CLASSES, ERROR_CLASSES_LEVEL2, error_classes, quadrant_classes
 from jaxss.trace import ray_directions
-
-W, H = 40, 30
-
-
-def wire_scene():
-    """A grey wall, a red box and a thin red wire in front of it, unlit. The wire covers x in [28.06, 28.22] px:
-    no pixel centre sees it, the level-1 rays at x + 1/8 and the level-2 rays at x + 1/16 and x + 3/16 do."""
-    v, f, _, _ = primitives.plane((20.0, 20.0))
-    wall = Object(
-        "wall",
-        primitives.apply_transform(primitives.transform_matrix(rotate_deg=(90, 0, 0)), v)[0],
-        f,
-        Material("unlit", color=(0.5, 0.5, 0.5)),
-    )
-    bv, bf, _, _ = primitives.box((1.0, 0.8, 0.5))
-    box = Object("box", bv + [-0.6, 0.1, 1.0], bf, Material("unlit", color=(0.9, 0.1, 0.1)))
-    wv, wf, _, _ = primitives.box((0.012, 2.5, 0.012))
-    wire = Object("wire", wv + [0.698, -0.2, 1.2], wf, Material("unlit", color=(0.9, 0.1, 0.1)))
-    cam = Camera(position=(0, 0, 6), look_at=(0, 0, 0), fov_deg=30)
-    return Scene("wire", cam, (wall, box, wire), (), background=(0.5, 0.5, 0.5))
 
 
 @pytest.fixture(scope="module")

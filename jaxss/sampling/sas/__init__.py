@@ -1,7 +1,8 @@
 """Selective and adaptive supersampling (Jin et al., HPG 2009) as fixed-shape stages, one module per stage.
 
 pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`; beyond the paper the
-footprint test) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
+footprint test, and the coverage tests that ask the camera tiles what no sample hit: `quadrant_coverage`,
+`cell_coverage`) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
 and a second refinement) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the method. Each takes
 one `SASSetting`, the parsed record of the parameters in `SAS_PARAMS`. Beside them: the budget modes
 (`budget_threshold`, `budget_threshold_time`) and the sample cache for cheap threshold sweeps (`SampleCache`).
@@ -25,6 +26,7 @@ from jaxss.sampling.sas._config import (
     SASConfig,
     enabled_mask,
 )
+from jaxss.sampling.sas._coverage import COVERAGE_TESTS, cell_coverage, quadrant_coverage
 from jaxss.sampling.sas._frame import SASFrame, render_sas, sas_frame, sas_frames
 from jaxss.sampling.sas._measures import (
     COLOR_MEASURES,
@@ -45,6 +47,7 @@ from jaxss.sampling.sas._setting import SAS_PARAMS, SASSetting
 __all__ = [
     "REFINE_BLOCKS",
     "COLOR_MEASURES",
+    "COVERAGE_TESTS",
     "DEFAULT_FOOTPRINT",
     "DEFAULT_NORMAL_ANGLE_DEG",
     "LEVELS",
@@ -70,6 +73,7 @@ __all__ = [
     "blend_quadrants",
     "budget_threshold",
     "budget_threshold_time",
+    "cell_coverage",
     "compact",
     "delta_e2000",
     "delta_e2000_lab",
@@ -82,6 +86,7 @@ __all__ = [
     "luminance_contrast",
     "max_channel",
     "pass1",
+    "quadrant_coverage",
     "quadrant_ray_positions",
     "refine",
     "refine_chunk",

@@ -12,6 +12,7 @@ from jaxss.io import Progress
 from jaxss.render import Prepared
 from jaxss.sampling.sas._compact import compact
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK
+from jaxss.sampling.sas._coverage import quadrant_coverage
 from jaxss.sampling.sas._frame import render_sas
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import pass1
@@ -77,22 +78,23 @@ def _counter(prep, setting: SASSetting):
     measure, levels = setting.measure, setting.levels
     config = setting.config()  # level 2: jitter and seed move the level-1 samples the cell tests compare
     p1 = pass1(prep, config)
+    cov1 = quadrant_coverage(prep, p1, enabled)
     status = int(p1.status)
     if levels == 2:
         h, w = prep.height, prep.width
         all_quads = compact(prep, jnp.ones((h, w, 4), bool))
-        quads, (rgb4, feat), st = level1_samples(prep, all_quads, config)
+        quads, (rgb4, feat, cov2), st = level1_samples(prep, all_quads, config)
         status |= st
         q = quads.reshape(-1)
 
     def count(tau):
-        flags = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, fp, measure=measure)[0]
+        flags = flag_quadrants(p1, jnp.float32(tau), ncos, enabled, fp, cov1, measure=measure)[0]
         comp = compact(prep, flags)
         n1, blocks = int(comp.n_flagged), int(comp.n_blocks)
         if levels == 1:
             return n1, 0, blocks
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
-        f2 = subcell_flags(rgb4, feat, p1.textures, jnp.float32(tau), ncos, enabled, fp, measure=measure)[0]
+        f2 = subcell_flags(rgb4, feat, p1.textures, jnp.float32(tau), ncos, enabled, fp, cov2, measure=measure)[0]
         f2 = f2 & chosen[:, None]
         n2 = int(jnp.sum(f2))
         return n1, n2, blocks + -(-n2 // QUADS_PER_BLOCK)

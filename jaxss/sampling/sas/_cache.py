@@ -27,7 +27,8 @@ from jaxss.render import Prepared, RenderResult
 from jaxss.sampling._params import ParamError
 from jaxss.sampling.sas._blend import blend_quadrants
 from jaxss.sampling.sas._compact import compact
-from jaxss.sampling.sas._config import SASConfig
+from jaxss.sampling.sas._config import TESTS, SASConfig
+from jaxss.sampling.sas._coverage import quadrant_coverage
 from jaxss.sampling.sas._levels import subcell_counts
 from jaxss.sampling.sas._pass1 import pass1
 from jaxss.sampling.sas._quadrants import flag_quadrants, subcell_flags
@@ -50,8 +51,10 @@ class SampleCache:
         p1: the pass-1 record.
         levels: the adaptive levels of its images (``config.levels``).
         quads, rgb: every quadrant's id [K, 16] and (level 1 only) mean colour [K, 16, 3].
-        samples, sub_rgb: level 2: every level-1 ray's colour and `Features` ([Nq, 4, ...], by slot of
-            `quads`) and the mean of each sub-cell's four level-2 rays [Nq, 4, 3]: the 64-spp grid's rays.
+        coverage: every quadrant's coverage bits [H, W, 4] (`jaxss.sampling.sas._coverage`).
+        samples, sub_rgb: level 2: every level-1 ray's colour, `Features` and its cell's coverage bits
+            ([Nq, 4, ...], by slot of `quads`) and the mean of each sub-cell's four level-2 rays [Nq, 4, 3]: the
+            64-spp grid's rays.
         status: `jaxss.trace.Status` bits over every ray traced.
         build_seconds: wall time of the build.
     """
@@ -66,6 +69,8 @@ class SampleCache:
         self.prep = prep
         self.config = config
         self.p1 = pass1(prep, config)
+        # the coverage bits of every quadrant (no threshold moves them), which any setting's tests read
+        self.coverage = quadrant_coverage(prep, self.p1, np.ones(len(TESTS), bool))
         h, w = prep.height, prep.width
         comp = compact(prep, jnp.ones((h, w, 4), bool))
         self.levels = config.levels
@@ -110,7 +115,7 @@ class SampleCache:
             ParamError: the setting's samples are not the cache's.
         """
         self.check(setting)
-        return flag_quadrants(self.p1, *setting.thresholds, measure=setting.measure)[0]
+        return flag_quadrants(self.p1, *setting.thresholds, self.coverage, measure=setting.measure)[0]
 
     def render(self, setting: SASSetting = SASSetting()) -> RenderResult:
         """The image a real SAS run of this setting gives, blended from the cache (no time: not a real run).
@@ -132,9 +137,9 @@ class SampleCache:
     def _sub_flags(self, flags, thresholds, measure):
         q = self.quads.reshape(-1)
         chosen = (q >= 0) & flags.reshape(-1)[jnp.maximum(q, 0)]
-        rgb4, feat = self.samples
+        rgb4, feat, cov = self.samples
         m = measure or self.config.measure
-        f2 = subcell_flags(rgb4, feat, self.p1.textures, *thresholds, measure=m)[0]
+        f2 = subcell_flags(rgb4, feat, self.p1.textures, *thresholds, cov, measure=m)[0]
         return f2 & chosen[:, None]
 
     def blend(self, flags, thresholds=None, measure: str | None = None) -> RenderResult:
@@ -142,7 +147,7 @@ class SampleCache:
 
         Args:
             flags: bool [H, W, 4].
-            thresholds: level 2: (tau, normal_cos, enabled [8], footprint) of the sub-cell tests (required there).
+            thresholds: level 2: (tau, normal_cos, enabled [10], footprint) of the sub-cell tests (required there).
             measure: level 2: the colour measure of tau (None: the cache's).
 
         Returns:

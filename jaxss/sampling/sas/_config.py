@@ -10,9 +10,21 @@ from jaxss.render import ShadeConfig
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.trace import RAYS_PER_BLOCK, TILE
 
-# The paper's seven tests, then the footprint test (beyond the paper: a texture step larger than the texture
-# can be sampled at, where the texture varies at that scale).
-TESTS = ("geometry", "color", "shadow", "reflection", "refraction", "texture", "normal", "footprint")
+# The paper's seven tests, then beyond the paper: the footprint test (a texture step larger than the texture
+# can be sampled at, where the texture varies at that scale) and the coverage tests, which ask the camera tiles'
+# triangles what no sample hit (`jaxss.sampling.sas._coverage`).
+TESTS = (
+    "geometry",
+    "color",
+    "shadow",
+    "reflection",
+    "refraction",
+    "texture",
+    "normal",
+    "footprint",
+    "coverage",
+    "silhouette",
+)
 PAPER_TESTS = TESTS[:7]
 VARIANTS = {
     "geometry": ("geometry",),
@@ -20,6 +32,7 @@ VARIANTS = {
     "both": ("geometry", "color"),
     "features": PAPER_TESTS,
     "footprint": ("geometry", "color", "footprint"),
+    "coverage": ("geometry", "color", "coverage", "silhouette"),
 }
 DEFAULT_FOOTPRINT = 1.0  # footprint test: texture steps (checker squares or texels) between neighbours
 QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4
@@ -51,14 +64,14 @@ class SASConfig:
 
 
 def enabled_mask(variant: str, tests: tuple[str, ...] | None = None) -> np.ndarray:
-    """The enabled tests as a bool [8] array over `TESTS` (the traced input of `flag_quadrants`).
+    """The enabled tests as a bool [len(TESTS)] array over `TESTS` (the traced input of `flag_quadrants`).
 
     Args:
         variant: a name from `VARIANTS`.
         tests: names from `TESTS` that replace the variant's tests (None: the variant's).
 
     Returns:
-        bool [8].
+        bool [len(TESTS)].
 
     Raises:
         ValueError: an unknown variant or test (the message starts with ``variant`` or ``tests``).

@@ -37,6 +37,7 @@ from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import SASConfig
+from jaxss.sampling.sas._coverage import quadrant_coverage
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
 from jaxss.sampling.sas._refine import refine
@@ -48,7 +49,7 @@ class SASFrame(NamedTuple):
 
     p1: Pass1
     flags: jax.Array  # [H, W, 4] bool
-    tests: jax.Array  # [8, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
+    tests: jax.Array  # [10, H, W, 4] bool, per test (or [1, H, W, 4]: the override)
     comp: Compacted
     rays2: jax.Array  # [5] refinement rays: primary, shadow, reflection, refraction; and secondary rays dropped
     linear: jax.Array  # [H, W, 3]
@@ -98,7 +99,8 @@ def sas_frame(
     t = time.perf_counter()
     thresholds = setting.thresholds  # the traced inputs of the tests, on the device
     if flags_override is None:
-        flags, tests = jax.block_until_ready(flag_quadrants(p1, *thresholds, measure=config.measure))
+        coverage = quadrant_coverage(prep, p1, thresholds[2])  # nothing computed unless a coverage test is on
+        flags, tests = jax.block_until_ready(flag_quadrants(p1, *thresholds, coverage, measure=config.measure))
     else:
         flags = jnp.asarray(flags_override)
         tests = flags[None]

@@ -40,6 +40,7 @@ class Pass1(NamedTuple):
     normal: Float[Array, "H W 3"]  # shading normal facing the camera, 0 on background
     st: Float[Array, "H W 2"]  # texture coordinates of a textured hit (uv times the texture scale), else 0
     tex: Int[Array, "H W"]  # the material of a textured hit (which texture), -1 where untextured
+    tri: Int[Array, "H W"]  # the hit triangle (triangle order), -1 for background: the coverage tests' depth
     rays: Int[Array, " 5"]  # rays traced: primary, shadow, reflection, refraction; and secondary rays dropped
     status: Int[Array, ""] | int = 0  # OR of `jaxss.trace.Status` bits over the centre rays
     dropped_weight: Float[Array, ""] | float = 0.0  # throughput of the ray tree's dropped branches, summed
@@ -83,6 +84,7 @@ def _record(res, pixel, width, height) -> Pass1:
         img(f.normal, 0.0),
         img(f.st, 0.0),
         img(f.tex, -1),
+        img(f.tri, -1),
         rays,
         status_or(jnp.where(pix >= 0, res.status, 0)),
         c.dropped_weight,

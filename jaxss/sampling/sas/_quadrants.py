@@ -2,7 +2,8 @@
 
 One rule, `differ`, says by which tests two samples differ; level 1 applies it between a pixel quadrant's centre
 sample and its three neighbours (`flag_quadrants`), level 2 between the four samples of a refined quadrant
-(`subcell_flags`).
+(`subcell_flags`). The coverage tests ask the scene, not the samples: they read bits computed beforehand
+(`jaxss.sampling.sas._coverage`), and their flags follow the compared tests' in `TESTS` order.
 """
 
 from __future__ import annotations
@@ -11,10 +12,11 @@ from functools import partial
 
 import jax
 import jax.numpy as jnp
-from jaxtyping import Array, Bool
+from jaxtyping import Array, Bool, Int
 
 from jaxss.render import FOOTPRINT_CONTRAST, TextureTables, display, texture_step
 from jaxss.sampling.sas._config import DEFAULT_FOOTPRINT, TESTS
+from jaxss.sampling.sas._coverage import COVERAGE_TESTS, coverage_bits
 from jaxss.sampling.sas._measures import COLOR_MEASURES
 from jaxss.sampling.sas._pass1 import Pass1
 
@@ -81,6 +83,9 @@ def differ(a: dict, b: dict, tau, normal_cos, footprint, textures: TextureTables
 
 
 _FOOTPRINT = TESTS.index("footprint")
+N_COMPARED = len(TESTS) - len(COVERAGE_TESTS)  # the tests `differ` computes by comparing samples
+if TESTS[N_COMPARED:] != COVERAGE_TESTS:  # the coverage tests come last: their flags are appended
+    raise ImportError(f"TESTS must end with {COVERAGE_TESTS}, got {TESTS}")
 
 
 def _footprint_if_enabled(enabled, textures: TextureTables | None, tests):
@@ -97,8 +102,15 @@ def _footprint_if_enabled(enabled, textures: TextureTables | None, tests):
 
 @partial(jax.jit, static_argnames=("measure",))
 def flag_quadrants(
-    p1: Pass1, tau, normal_cos, enabled: Bool[Array, " 8"], footprint=DEFAULT_FOOTPRINT, *, measure: str = "max_channel"
-) -> tuple[Bool[Array, "H W 4"], Bool[Array, "8 H W 4"]]:
+    p1: Pass1,
+    tau,
+    normal_cos,
+    enabled: Bool[Array, " 10"],
+    footprint=DEFAULT_FOOTPRINT,
+    coverage: Int[Array, "H W 4"] | None = None,
+    *,
+    measure: str = "max_channel",
+) -> tuple[Bool[Array, "H W 4"], Bool[Array, "10 H W 4"]]:
     """SAS stage 2: compare each pixel quadrant with its three neighbours by every enabled test.
 
     Quadrant q = 2 * (sy > 0) + (sx > 0) of a pixel faces the neighbours (x + sx, y), (x, y + sy) and
@@ -109,12 +121,14 @@ def flag_quadrants(
         p1: the pass-1 record.
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [8] over `TESTS` (traced).
+        enabled: bool [10] over `TESTS` (traced).
         footprint: the footprint test's threshold (traced scalar; see `differ`).
+        coverage: [H, W, 4] the quadrants' coverage bits (`quadrant_coverage`), which the coverage tests read;
+            None: those tests have nothing to read and never fail.
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [H, W, 4]: any enabled test failed, per-test flags [8, H, W, 4] in `TESTS` order, masked by
+        (flags [H, W, 4]: any enabled test failed, per-test flags [10, H, W, 4] in `TESTS` order, masked by
         `enabled`).
     """
     here = {k: getattr(p1, k) for k in _FIELDS}
@@ -132,8 +146,18 @@ def flag_quadrants(
             per_test.append(acc)
         return jnp.stack(per_test, axis=-1)  # [8, H, W, 4]
 
-    tests = _footprint_if_enabled(enabled, p1.textures, quadrant_tests) & enabled[:, None, None, None]
+    tests = _footprint_if_enabled(enabled, p1.textures, quadrant_tests) & enabled[:N_COMPARED, None, None, None]
+    tests = _with_coverage(tests, coverage, enabled)
     return jnp.any(tests, axis=0), tests
+
+
+def _with_coverage(tests, coverage, enabled):
+    """The compared tests' flags [8, ...] and the coverage tests' [2, ...] (from `coverage` bits, or none)."""
+    if coverage is None:
+        cov = [jnp.zeros(tests.shape[1:], bool)] * len(COVERAGE_TESTS)
+    else:
+        cov = coverage_bits(coverage, enabled)
+    return jnp.concatenate([tests, jnp.stack(cov)], axis=0)
 
 
 def sample_record(linear, features) -> dict:
@@ -158,11 +182,12 @@ def subcell_flags(
     textures: TextureTables | None,
     tau,
     normal_cos,
-    enabled: Bool[Array, " 8"],
+    enabled: Bool[Array, " 10"],
     footprint,
+    coverage: Int[Array, "N 4"] | None = None,
     *,
     measure: str = "max_channel",
-) -> tuple[Bool[Array, "N 4"], Bool[Array, "8 N 4"]]:
+) -> tuple[Bool[Array, "N 4"], Bool[Array, "10 N 4"]]:
     """SAS level 2: the four samples of each refined quadrant against each other, by every enabled test.
 
     Sample k of a quadrant is its 1/4-pixel cell k (the 2 x 2 grid inside the quadrant, k = 2 j + i); within a
@@ -175,12 +200,13 @@ def subcell_flags(
         textures: the scene's `jaxss.render.TextureTables` (for the footprint test; None: it never fails).
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [8] over `TESTS` (traced).
+        enabled: bool [10] over `TESTS` (traced).
         footprint: the footprint test's threshold (traced scalar).
+        coverage: [N, 4] the cells' coverage bits (`cell_coverage`); None: the coverage tests never fail.
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [N, 4], per-test flags [8, N, 4] masked by `enabled`).
+        (flags [N, 4], per-test flags [10, N, 4] masked by `enabled`).
     """
     rec = sample_record(linear, features)
 
@@ -192,5 +218,6 @@ def subcell_flags(
             acc = d if acc is None else acc | d
         return acc
 
-    tests = _footprint_if_enabled(enabled, textures, cell_tests) & enabled[:, None, None]
+    tests = _footprint_if_enabled(enabled, textures, cell_tests) & enabled[:N_COMPARED, None, None]
+    tests = _with_coverage(tests, coverage, enabled)
     return jnp.any(tests, axis=0), tests

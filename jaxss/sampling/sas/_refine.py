@@ -11,6 +11,7 @@ import jax.numpy as jnp
 from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks, texture_tables
 from jaxss.sampling.sas._compact import Compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
+from jaxss.sampling.sas._coverage import cell_coverage, coverage_enabled
 from jaxss.sampling.sas._levels import (
     append_cells,
     cell_positions,
@@ -20,7 +21,7 @@ from jaxss.sampling.sas._levels import (
     subcell_ray_positions,
 )
 from jaxss.sampling.sas._quadrants import subcell_flags
-from jaxss.trace import RAYS_PER_BLOCK, status_or
+from jaxss.trace import RAYS_PER_BLOCK, coverage_table, status_or
 
 
 class Refined(NamedTuple):
@@ -105,6 +106,9 @@ def _refine(
             return quadrant_ray_positions(q, width, jitter, seed)
         return subcell_ray_positions(parent[q // 4], q % 4, width, jitter, seed)
 
+    two = output in ("records", "subflags")  # level 1 of two levels: the cells' coverage bits too
+    table = coverage_table(dev.geom, dev.tri_adj, tiles, frame) if two else None
+
     def blocks(dev, tiles, frame, q, t):
         """The items `q` (in tiles `t`; -1: none) of whole blocks of 16: four rays each, shaded."""
         n = q.shape[0]
@@ -130,9 +134,20 @@ def _refine(
             out = res.rgb.reshape(n, 4, 3).mean(axis=1)
         else:
             out = jax.tree.map(lambda x: x.reshape((n, 4) + x.shape[1:]), (res.rgb, res.features))
-            if output == "subflags":
+            f = res.features
+
+            def cover():  # each cell's square against its level-1 ray (the cell centre, never jittered)
+                centres = quadrant_ray_positions(jnp.maximum(q, 0), width, False, seed).reshape(xy.shape)
+                obj, tri = (x.reshape(keep.shape) for x in (f.obj, f.tri))
+                return cell_coverage(tiles, frame, table, centres, obj, tri, groups).reshape(n, 4)
+
+            if output == "records":
+                out = out + (cover(),)
+            else:
                 textures = texture_tables(dev) if effects.textures else None
-                flags2 = subcell_flags(*out, textures, *tests, measure=measure)[0] & ok[:, None]
+                none = lambda: jnp.zeros((n, 4), jnp.int32)  # noqa: E731
+                cov = jax.lax.cond(coverage_enabled(tests[2]), cover, none)
+                flags2 = subcell_flags(*out, textures, *tests, cov, measure=measure)[0] & ok[:, None]
                 out = (out[0], flags2)
         return out, rays, status, c.dropped_weight, work
 
@@ -174,8 +189,8 @@ def _zeros(n: int, dt, output: str):
         none = jnp.full((4 * n,), -1, jnp.int32)
         return jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4), bool), none, none, jnp.int32(0)
     i = jnp.zeros((n, 4), jnp.int32)
-    feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4, 2), dt), i)
-    return jnp.zeros((n, 4, 3), dt), feat
+    feat = Features(i, i, i, i, jnp.zeros((n, 4), bool), jnp.zeros((n, 4, 3), dt), jnp.zeros((n, 4, 2), dt), i, i)
+    return jnp.zeros((n, 4, 3), dt), feat, i  # colours, records, the cells' coverage bits
 
 
 def refine_chunk(prep: Prepared, config: SASConfig) -> int:
@@ -199,7 +214,7 @@ def refine(
         prep: the prepared scene.
         comp: the compacted flags.
         config: static SAS settings (levels, jitter, seed, blocks per iteration, shading).
-        thresholds: (tau, normal_cos, enabled [8], footprint) of the level-2 tests; needed when ``config.levels == 2``.
+        thresholds: (tau, normal_cos, enabled [10], footprint) of the level-2 tests; needed when ``config.levels == 2``.
         sub_override: level 2: True refines every sub-cell of the flagged quadrants, False none (tests and
             benchmarks); None: the tests decide.
 
@@ -291,8 +306,8 @@ def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
 def _level1(prep: Prepared, comp: Compacted, config: SASConfig):
     """The level-1 rays of `comp`'s quadrants with each ray's record, on one device (see `level1_samples`)."""
     args, kw = _first_device(prep, comp, config)
-    quads, (rgb4, feat), _, status, *_ = _refine(*args, output="records", **kw)
-    return quads, (rgb4, feat), status, args, kw
+    quads, rec, _, status, *_ = _refine(*args, output="records", **kw)
+    return quads, rec, status, args, kw
 
 
 def level1_samples(prep: Prepared, comp: Compacted, config: SASConfig):
@@ -304,7 +319,8 @@ def level1_samples(prep: Prepared, comp: Compacted, config: SASConfig):
         config: static SAS settings.
 
     Returns:
-        (quads [K, 16], (colours [Nq, 4, 3], `Features` [Nq, 4]) by slot of `quads`, the rays' status bits).
+        (quads [K, 16], (colours [Nq, 4, 3], `Features` [Nq, 4], the cells' coverage bits [Nq, 4]) by slot of
+        `quads`, the rays' status bits).
     """
     quads, rec, status, _, _ = _level1(prep, comp, config)
     return first(quads, prep.mesh), first(rec, prep.mesh), int(status)
@@ -320,16 +336,17 @@ def all_samples(prep: Prepared, comp: Compacted, config: SASConfig):
 
     Returns:
         (quads [K, 16] (padded with -1 to whole chunks), (level-1 colours [P, 4, 3], their `Features`
-        [P, 4]), the mean colour of each sub-cell's four level-2 rays [P, 4, 3], the OR of the rays' status
-        bits), by slot of `quads`.
+        [P, 4], the cells' coverage bits [P, 4]), the mean colour of each sub-cell's four level-2 rays
+        [P, 4, 3], the OR of the rays' status bits), by slot of `quads`.
     """
-    quads, (rgb4, feat), status, args, kw = _level1(prep, comp, config)
+    quads, rec, status, args, kw = _level1(prep, comp, config)
+    rgb4 = rec[0]
     slots = quads.reshape(-1)
     comp2 = compact_subcells((slots >= 0)[:, None] & jnp.ones((1, 4), bool), _padded(args[3], slots))
     _, cells, _, status2, *_ = _refine(*args[:3], comp2, args[4], slots, None, rgb4, level=2, output="cells", **kw)
     return (
         first(quads, prep.mesh),
-        first((rgb4, feat), prep.mesh),
+        first(rec, prep.mesh),
         first(cells.reshape(rgb4.shape), prep.mesh),
         int(status | status2),
     )
