@@ -132,9 +132,12 @@ def camera_coverage(
     """Coverage bits of the squares of half-size `half` around `xy`, each against its lane's sample (module doc).
 
     Args:
-        tiles: the camera's tiles; table: its `coverage_table`; frame: the camera.
+        tiles: the camera's tiles.
+        table: their `coverage_table`.
+        frame: the camera.
         xy: [B, R] square centres in pixels; each block's squares lie in its tile (or its groups' tiles).
-        obj: [B, R] the object of each lane's sample (-1: it missed); tri: [B, R] its triangle (-1: missed).
+        obj: [B, R] the object of each lane's sample (-1: it missed).
+        tri: [B, R] its triangle (-1: it missed).
         block_tile: [B] the tile of each block (-1: none; ignored with `groups`).
         groups: optional (group_tile, group_block, ray_tile) as `camera_closest_hit` takes them.
         half: the squares' half-size in pixels (static: 1/4 for quadrants, 1/8 for 1/4-pixel cells).

@@ -33,6 +33,7 @@ VARIANTS = {
     "features": PAPER_TESTS,
     "footprint": ("geometry", "color", "footprint"),
     "coverage": ("geometry", "color", "coverage", "silhouette"),
+    "features_coverage": PAPER_TESTS + ("coverage", "silhouette"),
 }
 DEFAULT_FOOTPRINT = 1.0  # footprint test: texture steps (checker squares or texels) between neighbours
 QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4

@@ -93,7 +93,8 @@ def cell_coverage(tiles, frame, table, centres, obj, tri, groups):
     """Level 2: the coverage bits of 1/4-pixel cells [B, 64] (int32) against their level-1 samples.
 
     Args:
-        tiles, frame: the camera; table: its `jaxss.trace.coverage_table`.
+        tiles, frame: the camera.
+        table: its `jaxss.trace.coverage_table`.
         centres: [B, 64, 2] the cells' centres (the level-1 rays' unjittered positions).
         obj, tri: [B, 64] the level-1 samples' objects and triangles.
         groups: the refinement blocks' work groups (`jaxss.trace.camera_closest_hit`'s).

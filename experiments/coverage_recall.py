@@ -1,0 +1,151 @@
+"""Recall and precision of the coverage tests at level 1, against dense points through the BVH (`closest_hit`).
+
+Usage:  python experiments/coverage_recall.py [--size 512] [--crop 64] [--points 16]
+                                              [--json experiments/results/coverage_recall.json]
+                                              [--out experiments/results/coverage_recall.txt]
+
+Per scene (`fence`, `shadows`, `bunny` at size x size): pass 1, the paper's tests (`both`) and the coverage bits
+of every quadrant (`jaxss.sampling.sas.quadrant_coverage`, the camera-tile path). In a crop x crop window, each
+quadrant is shot with points x points stratified rays through the BVH (`jaxss.trace.closest_hit`, a path
+independent of the tiles). A quadrant is mixed when one of its points, clear of every edge (smallest barycentric
+above 1e-5; the others are counted and excused), hits another object than its pixel-centre sample, or misses
+where that hit. Printed per scene: the mixed quadrants, how many of them the coverage tests and the paper's
+geometry test flag (recall), what share of each one's flags are mixed (precision), and the quadrants the
+coverage tests flag that nothing else does. The window is the one holding the most quadrants the paper's
+geometry test flags (a choice made without the coverage tests). Quality of the flags only: nothing is timed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import jax.numpy as jnp
+import numpy as np
+
+from jaxss.io import atomic, provenance
+from jaxss.render import prepare
+from jaxss.sampling.sas import TESTS, SASSetting, flag_quadrants, pass1, quadrant_coverage
+from jaxss.scene import get_scene
+from jaxss.trace import closest_hit, ray_directions
+
+SCENES = ("fence", "shadows", "bunny")
+CLEAR = 1e-5  # smallest barycentric of a dense point's hit for it to count (else excused: on an edge)
+
+
+def window(flags: np.ndarray, crop: int) -> tuple[int, int]:
+    """(y0, x0) of the crop x crop window holding the most flagged quadrants (flags [H, W, 4])."""
+    per_px = flags.sum(-1).astype(np.int64)
+    s = np.pad(per_px.cumsum(0).cumsum(1), ((1, 0), (1, 0)))
+    h, w = per_px.shape
+    c = min(crop, h, w)
+    tot = s[c:, c:] - s[:-c, c:] - s[c:, :-c] + s[:-c, :-c]
+    y0, x0 = np.unravel_index(np.argmax(tot), tot.shape)
+    return int(y0), int(x0)
+
+
+def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
+    """ObjectIDs [crop, crop, 4, m * m] of m x m stratified points per quadrant (BVH), and whether each is clear."""
+    u = (np.arange(m) + 0.5) / (2 * m)
+    qx = np.array([0.0, 0.5, 0.0, 0.5])[:, None, None] + u[None, None, :]
+    qy = np.array([0.0, 0.0, 0.5, 0.5])[:, None, None] + u[None, :, None]
+    ys, xs = np.mgrid[y0 : y0 + crop, x0 : x0 + crop]
+    px = xs[:, :, None, None, None] + np.broadcast_to(qx, (4, m, m))
+    py = ys[:, :, None, None, None] + np.broadcast_to(qy, (4, m, m))
+    xy = np.stack([px, py], -1).reshape(-1, 2).astype(np.float32)
+    obj, clear = [], []
+    step = 1 << 18
+    geom = prep.dev.geom
+    for s in range(0, len(xy), step):
+        d = ray_directions(prep.frame, jnp.asarray(xy[s : s + step]))
+        o = jnp.broadcast_to(prep.frame.origin, d.shape)
+        hit = closest_hit(geom, o, d)
+        b0 = 1.0 - hit.b1 - hit.b2
+        margin = jnp.minimum(jnp.minimum(hit.b1, hit.b2), b0)
+        obj.append(np.asarray(hit.obj))
+        clear.append(np.asarray((hit.tri < 0) | (margin > CLEAR)))
+    shape = (crop, crop, 4, m * m)
+    return np.concatenate(obj).reshape(shape), np.concatenate(clear).reshape(shape)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--crop", type=int, default=64)
+    ap.add_argument("--points", type=int, default=16, help="points per quadrant side")
+    ap.add_argument("--scenes", nargs="*", default=list(SCENES))
+    ap.add_argument("--json", default=None)
+    ap.add_argument("--out", default=None)
+    args = ap.parse_args(argv)
+    lines = [
+        f"# Coverage tests at level 1 against {args.points}x{args.points} BVH points per quadrant, "
+        f"{args.crop}x{args.crop} windows of {args.size}x{args.size}",
+        f"# {provenance.banner()}",
+        "",
+    ]
+    rec = {"provenance": provenance.record(), "size": args.size, "crop": args.crop, "points": args.points}
+    rec["scenes"] = {}
+    cov_idx = [TESTS.index("coverage"), TESTS.index("silhouette")]
+    for name in args.scenes:
+        print(f"{name}: pass 1, tests and coverage", file=sys.stderr, flush=True)
+        prep = prepare(get_scene(name), args.size, args.size)
+        p1 = pass1(prep)
+        setting = SASSetting(variant="coverage")
+        bits = quadrant_coverage(prep, p1, setting.enabled)
+        _, tests = flag_quadrants(p1, *setting.thresholds, bits, measure=setting.measure)
+        tests = np.asarray(tests)
+        geometry = tests[TESTS.index("geometry")]
+        y0, x0 = window(geometry, args.crop)
+        sl = (slice(y0, y0 + args.crop), slice(x0, x0 + args.crop))
+        print(f"{name}: dense points in the window at ({x0}, {y0})", file=sys.stderr, flush=True)
+        obj, clear = dense_objects(prep, y0, x0, args.crop, args.points)
+        centre = np.asarray(p1.obj)[sl][:, :, None, None]
+        mixed = ((obj != centre) & clear).any(-1)
+        cover = tests[cov_idx].any(0)[sl]
+        geo = geometry[sl]
+        paper = tests[:2].any(0)[sl]  # both: geometry and colour
+
+        def share(a, b):
+            return float(a.sum() / max(int(b.sum()), 1))
+
+        r = {
+            "window": [x0, y0],
+            "quadrants": int(mixed.size),
+            "mixed": int(mixed.sum()),
+            "excused_points": int((~clear).sum()),
+            "coverage_flags": int(cover.sum()),
+            "coverage_recall": share(mixed & cover, mixed),
+            "coverage_precision": share(mixed & cover, cover),
+            "coverage_missed": int((mixed & ~cover).sum()),
+            "geometry_flags": int(geo.sum()),
+            "geometry_recall": share(mixed & geo, mixed),
+            "geometry_precision": share(mixed & geo, geo),
+            "paper_recall": share(mixed & paper, mixed),
+            "coverage_only": int((cover & ~paper).sum()),
+            "coverage_only_mixed": int((cover & ~paper & mixed).sum()),
+            "image_coverage_fraction": float(tests[cov_idx].any(0).mean()),
+        }
+        rec["scenes"][name] = r
+        lines += [
+            f"## {name}: window at ({x0}, {y0}); {r['mixed']} of {r['quadrants']} quadrants mixed "
+            f"({r['excused_points']} points on edges excused)",
+            f"coverage tests: {r['coverage_flags']} flags, recall {r['coverage_recall']:.4f} "
+            f"({r['coverage_missed']} missed), precision {r['coverage_precision']:.3f}",
+            f"paper's geometry test: {r['geometry_flags']} flags, recall {r['geometry_recall']:.4f}, "
+            f"precision {r['geometry_precision']:.3f}; geometry or colour: recall {r['paper_recall']:.4f}",
+            f"flagged by the coverage tests alone: {r['coverage_only']} quadrants, {r['coverage_only_mixed']} of them "
+            f"mixed; the coverage tests flag {100 * r['image_coverage_fraction']:.1f}% of the image's quadrants",
+            "",
+        ]
+        print("\n".join(lines[-5:]), file=sys.stderr, flush=True)
+    text = "\n".join(lines).rstrip() + "\n"
+    print(text, end="")
+    if args.out:
+        atomic.write_text(args.out, text)
+    if args.json:
+        atomic.write_json(args.json, rec)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
