@@ -4,8 +4,9 @@ Usage:  python experiments/diagnose_levels.py [--results experiments/results/bey
                                               [--json experiments/results/diagnose_levels.json]
                                               [--out experiments/results/diagnose_levels.txt]
 
-Per scene and size of the study's rows: the two-level SAS setting that `bench_levels.py` reads (the fewest-rays
-one that matches the 64-spp grid, or where none does the one of least error), its scene's two-level
+Per scene and size of the study's rows, and per family of two-level settings (the paper's tests; with the
+coverage tests): the setting that `bench_levels.py` reads (the fewest-rays one that matches the 64-spp grid, or
+where none does the one of least error), its scene's two-level
 `SampleCache` built once (pass 1, every quadrant's four level-1 rays, every sub-cell's four level-2 rays: the
 64-spp grid's rays), the level-2 rays' records traced again (`SampleCache.level2_records`: their ObjectIDs and
 shadow bits, which the cache does not keep), and that setting's error against the cache's grid image split by
@@ -24,13 +25,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from bench_levels import pick, study_groups
+from bench_levels import FAMILIES, pick, study_groups
 
 from jaxss.io import atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
 from jaxss.study import ERROR_CLASSES, ERROR_CLASSES_LEVEL2, error_classes, label, run_params
+
+
+HEADER = "| class | parts | share of the image | share of the error | 1 - SSIM with the class fixed | of today's |"
 
 
 def main(argv=None) -> int:
@@ -47,43 +51,49 @@ def main(argv=None) -> int:
     ]
     rec = {"provenance": provenance.record(), "results": str(args.results), "scenes": {}}
     for (scene, w, h), rs in groups.items():
-        _, sas, matches = pick(rs)
-        if sas is None:
-            continue
-        setting = SASSetting.parse(run_params(sas["run"]))
-        print(f"{scene} {w}x{h}: {label(sas['run'])}: building the two-level sample cache", file=sys.stderr, flush=True)
-        cfg = SASConfig(levels=2, jitter=setting.jitter, seed=setting.seed)
-        cache = SampleCache(prepare(get_scene(scene), w, h), cfg)
-        blended = cache.render(setting)
-        # jittered level-2 rays sit at a different place in each pixel: their records are not traced again
-        records = None if setting.jitter else cache.level2_records()
-        split = error_classes(cache, setting, records)
-        diff = round((blended.rays_per_pixel - sas["rays_per_pixel"]) * w * h)  # nonzero: the code changed since
-        why = "the fewest-rays setting that matches it" if matches else "none matches it: the least error"
-        lines += [
-            f"## {scene} {w}x{h}, {label(sas['run'])} ({why}); cache built in {cache.build_seconds:.1f} s",
-            f"1 - SSIM against the cache's 64-spp grid {split['one_minus_ssim']:.6f}, mean |error| "
-            f"{split['mean_abs_error']:.6f} (display values), {split['quadrants']} quadrants; camera rays per pixel "
-            f"{blended.rays_per_pixel:.4f} here, {sas['rays_per_pixel']:.4f} in the row ({diff:+d} rays)",
-            "",
-            "| class | parts | share of the image | share of the error | 1 - SSIM with the class fixed | of today's |",
-            "|---|---|---|---|---|---|",
-        ]
-        for name in ERROR_CLASSES_LEVEL2 if records is not None else ERROR_CLASSES:
-            c = split["classes"][name]
-            f = c["fixed"]["one_minus_ssim"]
-            lines.append(
-                f"| {name} | {c['parts']} | {100 * c['area']:.3f}% | {100 * c['error_share']:.1f}% "
-                f"| {f:.6f} | {f / split['one_minus_ssim']:.2f}x |"
-            )
-        lines.append("")
-        rec["scenes"][f"{scene}_{w}x{h}"] = {
-            "setting": sas["run"],
-            "matches_grid": matches,
-            "rays_per_pixel": blended.rays_per_pixel,
-            "row_rays_per_pixel": sas["rays_per_pixel"],
-            **split,
-        }
+        caches, records_of = {}, {}
+        for fam, variants in FAMILIES.items():
+            _, sas, matches = pick(rs, variants)
+            if sas is None:
+                continue
+            setting = SASSetting.parse(run_params(sas["run"]))
+            key = (setting.jitter, setting.seed if setting.jitter else 0)
+            if key not in caches:  # one cache per scene serves every unjittered setting
+                print(f"{scene} {w}x{h}: building the two-level sample cache", file=sys.stderr, flush=True)
+                cfg = SASConfig(levels=2, jitter=setting.jitter, seed=setting.seed)
+                caches[key] = SampleCache(prepare(get_scene(scene), w, h), cfg)
+                # jittered level-2 rays sit at a different place in each pixel: their records are not traced again
+                records_of[key] = None if setting.jitter else caches[key].level2_records()
+            cache, records = caches[key], records_of[key]
+            blended = cache.render(setting)
+            split = error_classes(cache, setting, records)
+            diff = round((blended.rays_per_pixel - sas["rays_per_pixel"]) * w * h)  # nonzero: the code changed since
+            why = "the fewest-rays setting that matches it" if matches else "none matches it: the least error"
+            lines += [
+                f"## {scene} {w}x{h}, {fam}: {label(sas['run'])} ({why}); cache built in {cache.build_seconds:.1f} s",
+                f"1 - SSIM against the cache's 64-spp grid {split['one_minus_ssim']:.6f}, mean |error| "
+                f"{split['mean_abs_error']:.6f} (display values), {split['quadrants']} quadrants; camera rays per "
+                f"pixel {blended.rays_per_pixel:.4f} here, {sas['rays_per_pixel']:.4f} in the row ({diff:+d} rays)",
+                "",
+                HEADER,
+                "|---|---|---|---|---|---|",
+            ]
+            for name in ERROR_CLASSES_LEVEL2 if records is not None else ERROR_CLASSES:
+                c = split["classes"][name]
+                f = c["fixed"]["one_minus_ssim"]
+                lines.append(
+                    f"| {name} | {c['parts']} | {100 * c['area']:.3f}% | {100 * c['error_share']:.1f}% "
+                    f"| {f:.6f} | {f / split['one_minus_ssim']:.2f}x |"
+                )
+            lines.append("")
+            rec["scenes"][f"{scene}_{w}x{h}_{variants[0]}"] = {
+                "family": fam,
+                "setting": sas["run"],
+                "matches_grid": matches,
+                "rays_per_pixel": blended.rays_per_pixel,
+                "row_rays_per_pixel": sas["rays_per_pixel"],
+                **split,
+            }
     text = "\n".join(lines) + "\n"
     print(text)
     if args.out:
