@@ -33,7 +33,6 @@ from jaxss.sampling.sas import SampleCache, SASConfig, SASSetting
 from jaxss.scene import get_scene
 from jaxss.study import ERROR_CLASSES, ERROR_CLASSES_LEVEL2, error_classes, label, run_params
 
-
 HEADER = "| class | parts | share of the image | share of the error | 1 - SSIM with the class fixed | of today's |"
 
 
