@@ -179,9 +179,10 @@ def camera_coverage(
         other = (code >> _OBJ_SHIFT) != obj[pb][:, None, :]
         crossing = (((code & 1) > 0) & (e[0] <= bias[0])) | (((code & 2) > 0) & (e[1] <= bias[1]))
         crossing |= ((code & 4) > 0) & (e[2] <= bias[2])
-        bit_other = jnp.any(over & other, axis=1)
-        bit_sil = jnp.any(over & ~other & crossing, axis=1)
-        return bit_other.astype(jnp.int32) * OTHER_OBJECT + bit_sil.astype(jnp.int32) * SILHOUETTE
+        # one value per pair and lane, OR-reduced over the item's triangles: one consumer, so XLA computes the
+        # edge values once (two reductions, one per bit, made it recompute them for each)
+        v = jnp.where(over, jnp.where(other, OTHER_OBJECT, jnp.where(crossing, SILHOUETTE, 0)), 0)
+        return jax.lax.reduce(v, jnp.int32(0), jax.lax.bitwise_or, (1,))
 
     acc, _, _ = pair_loop(begin, n_items, test, jnp.zeros((b, r), jnp.int32), chunk, owner=owner, bits=2)
     return acc
