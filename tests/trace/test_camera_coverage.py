@@ -22,6 +22,7 @@ from jaxss.trace import (
     edge_neighbours,
     project_points,
 )
+from jaxss.trace._bundle import pair_loop
 
 W, H = 128, 96
 CAM = Camera(position=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov_deg=50.0)
@@ -229,3 +230,30 @@ def test_edge_neighbours_pair_every_edge_of_closed_meshes_once():
     # two objects touching along an edge are not neighbours
     two = edge_neighbours(v, f[:2], np.array([0, 1]))
     assert (two == -1).all() and (edge_neighbours(v, f[:2], np.zeros(2))[:, 2] >= 0).all()
+
+
+def test_pair_loop_ors_bit_sets_per_block():
+    """`pair_loop(bits=...)` combines each block's values by OR over its groups' items, across chunk borders."""
+    rng = np.random.default_rng(2)
+    n_items, r, bits = 40, 8, 3
+    table = rng.integers(0, 1 << bits, (n_items, r)).astype(np.int32)
+    owner = np.sort(rng.integers(0, 6, 9)).astype(np.int32)  # groups of blocks 0..5 (some blocks without any)
+    begin = rng.integers(0, n_items - 8, 9).astype(np.int32)
+    count = rng.integers(0, 8, 9).astype(np.int32)
+    t = jnp.asarray(table)
+
+    def test(item, pb, valid):
+        return jnp.where(valid[:, None], t[item], 0)
+
+    init = jnp.zeros((6, r), jnp.int32)
+    got, total, _ = pair_loop(
+        jnp.asarray(begin), jnp.asarray(count), test, init, 5, owner=jnp.asarray(owner), bits=bits
+    )
+    want, by_max = np.zeros((6, r), np.int32), np.zeros((6, r), np.int32)
+    for b0, c, o in zip(begin, count, owner, strict=True):
+        for i in range(b0, b0 + c):
+            want[o] |= table[i]
+            by_max[o] = np.maximum(by_max[o], table[i])
+    np.testing.assert_array_equal(np.asarray(got), want)
+    assert int(total) == count.sum()
+    assert (want != by_max).any()  # the data tell OR from max

@@ -28,6 +28,8 @@ HIGHLIGHTS = (
     ("SAS footprint", {"variant": "footprint"}),
     ("SAS both, 2 levels", {"variant": "both", "levels": 2}),
     ("SAS footprint, 2 levels", {"variant": "footprint", "levels": 2}),
+    ("SAS coverage, 2 levels", {"variant": "coverage", "levels": 2}),
+    ("SAS features_coverage, 2 levels", {"variant": "features_coverage", "levels": 2}),
 )
 
 
