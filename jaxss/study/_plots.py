@@ -24,6 +24,8 @@ _VARIANT_COLOURS = {
     "both": "tab:green",
     "features": "tab:red",
     "footprint": "tab:brown",
+    "coverage": "tab:cyan",
+    "features_coverage": "tab:olive",
 }
 _FRONT_COLOURS = {"grid": "k", "jittered": "0.5", "filtered": "tab:purple", "sas": "tab:green"}
 

@@ -4,7 +4,8 @@ The silhouette test of SAS needs, per frame, the edges whose two triangles face 
 neighbours are found once per scene: vertices are merged by exact position (a mesh split along seams, as the
 built-in primitives are at their corners and uv seams, still joins there), and two triangles of one object that
 share an edge's two merged vertices are neighbours across it. An edge with no second triangle, or with more
-than two (not a 2-manifold there), has no neighbour: every view counts it as a silhouette, which only flags more.
+than two (not a 2-manifold there), or shared by two triangles wound in opposite senses, has no neighbour: every
+view counts it as a silhouette, which only flags more.
 """
 
 from __future__ import annotations
@@ -24,8 +25,8 @@ def edge_neighbours(vertices: np.ndarray, faces: np.ndarray, obj: np.ndarray) ->
         obj: [T] the object of each triangle.
 
     Returns:
-        int32 [T, 3]: the neighbouring triangle's index, or -1 (a boundary or non-manifold edge, or an edge whose
-        two corners merge: a degenerate triangle's).
+        int32 [T, 3]: the neighbouring triangle's index, or -1 (a boundary or non-manifold edge, an edge whose two
+        corners merge (a degenerate triangle's), or one the two triangles run in the same direction).
     """
     f = np.asarray(faces, np.int64).reshape(-1, 3)
     t = f.shape[0]
@@ -48,7 +49,9 @@ def edge_neighbours(vertices: np.ndarray, faces: np.ndarray, obj: np.ndarray) ->
     first = pair & np.concatenate([[True], g_sorted[1:] != g_sorted[:-1]])
     a = order[first]
     b = order[np.flatnonzero(first) + 1]
-    ok = a // 3 != b // 3
+    # the two triangles must run the edge in opposite directions (wound alike): across a flipped one the sign of
+    # V says nothing of facing, so it has no neighbour there and its edge always counts as a silhouette
+    ok = (a // 3 != b // 3) & (u[a] == v[b])
     flat = out.reshape(-1)
     flat[a[ok]] = b[ok] // 3
     flat[b[ok]] = a[ok] // 3

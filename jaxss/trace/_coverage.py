@@ -17,10 +17,10 @@ traces rays, and returns two bits per square (a lane): `OTHER_OBJECT`, a triangl
 lane's sample overlaps the square and can lie in front of the sample's surface there (every triangle when the
 sample missed); `SILHOUETTE`, a silhouette edge of the sample's own object (an edge whose two triangles face the
 camera differently, or a boundary edge) crosses the square and can lie in front. The sample's surface is the
-plane of its triangle, at its farthest point over the square. Squares are grown by `COVERAGE_MARGIN_PX` for the
-float32 rounding of the edge values, and depths compared with a relative slack `DEPTH_SLACK`: both only flag
-more. Known misses: a surface that curves away from its triangle's plane inside the square, with a triangle of
-another object between that plane and the surface.
+plane of its triangle, at its farthest point over the square. Squares are grown by `COVERAGE_MARGIN_PX` (scaled
+with the image above 512 pixels) for the float32 rounding of the edge values, and depths compared with a
+relative slack `DEPTH_SLACK`: both only flag more. Known misses: a surface that curves away from its triangle's
+plane inside the square, with a triangle of another object between that plane and the surface.
 """
 
 from __future__ import annotations
@@ -38,7 +38,10 @@ from jaxss.trace._camera_bins import screen_boxes
 from jaxss.trace._geometry import Geometry
 from jaxss.trace._tiles import CAMERA_CHUNK, CameraTiles
 
-COVERAGE_MARGIN_PX = 5e-5  # squares grown by this (pixels), for the float32 rounding of the edge values
+# Squares are grown by this many pixels, times max(1, image size / 512), for the float32 rounding of the edge
+# values and screen boxes, which grows with the pixel coordinates (float32 steps of 3e-5 px below 512, 6e-5 px
+# below 1024): `tests/trace/test_camera_coverage.py` places squares against edges at 1024 x 1024.
+COVERAGE_MARGIN_PX = 5e-5
 DEPTH_SLACK = 1e-4  # relative: in front when the nearest 1 / depth reaches (1 - slack) of the surface's farthest
 OTHER_OBJECT = 1  # bit: a triangle of another object overlaps the square, possibly in front
 SILHOUETTE = 2  # bit: a silhouette edge of the sample's own object crosses the square, possibly in front
@@ -147,7 +150,7 @@ def camera_coverage(
         int32 [B, R]: `OTHER_OBJECT` | `SILHOUETTE` bits.
     """
     b, r = xy.shape[0], xy.shape[1]
-    hh = half + COVERAGE_MARGIN_PX
+    hh = half + COVERAGE_MARGIN_PX * jnp.maximum(1.0, jnp.max(frame.size) / 512.0)
     d = _directions(frame, xy)  # [B, R, 3]
     own = tiles.planes[jnp.maximum(tri, 0)]
     k_own = sum(_edges(own, d))

@@ -90,6 +90,48 @@ def test_overlap_bit_is_the_exact_separating_axis_test(half):
     assert not (bits & SILHOUETTE).any()  # no lane's sample is on an object
 
 
+def test_squares_touching_an_edge_are_flagged_at_1024_px():
+    """Squares placed against triangle edges, from 4e-5 px inside to 4e-5 px outside, at 1024 x 1024 where the
+    pixel coordinates round most: every one that overlaps (exact, float64) is flagged, none beyond 2e-4 px (the
+    margin doubles above 512 px, with the float32 step of the coordinates)."""
+    rng = np.random.default_rng(3)
+    n, w, h = 64, 1024, 1024
+    verts, faces, obj = _soup(rng, n)
+    tri = verts.reshape(n, 3, 3)
+    c = tri.mean(1, keepdims=True)
+    verts = (c + (tri - c) * (8 * H / h)).reshape(-1, 3)  # 0.4 to 160 px across at 1024 x 1024
+    geom, _ = build_geometry(verts, faces, obj, np.zeros(n, np.int32))
+    frame = camera_frame(CAM, w, h)
+    tiles, _ = camera_tiles(geom, frame, w, h)
+    adj = np.full((geom.tri_verts.shape[0], 3), -1, np.int32)
+    table = coverage_table(geom, jnp.asarray(adj), tiles, frame)
+    x, y, _ = project_points(CAM, w, h, verts)
+    px, py = x.reshape(-1, 3), y.reshape(-1, 3)
+    half = 0.125
+    centres = []
+    for t in range(n):
+        for i in range(3):
+            a, b = np.array([px[t, i], py[t, i]]), np.array([px[t, (i + 1) % 3], py[t, (i + 1) % 3]])
+            o = np.array([px[t, (i + 2) % 3], py[t, (i + 2) % 3]])
+            out = np.array([b[1] - a[1], a[0] - b[0]]) / np.linalg.norm(b - a)
+            out = -out if np.dot(o - a, out) > 0 else out
+            for s in rng.uniform(0.3, 0.7, 4):  # the square's corner or side on the edge, then moved by d
+                d = rng.uniform(-4e-5, 4e-5)
+                centres.append(a + s * (b - a) + out * (half * (abs(out[0]) + abs(out[1])) + d))
+    cen = np.array([p for p in centres if half < p[0] < w - half and half < p[1] < h - half])
+    bt = (np.floor(cen[:, 1] / TILE) * (w // TILE) + np.floor(cen[:, 0] / TILE)).astype(np.int32)
+    xy = np.repeat(cen[:, None, :], 64, 1).astype(np.float32)  # one square per block
+    missed = -np.ones(xy.shape[:2], np.int32)
+    bits = np.asarray(camera_coverage(tiles, table, frame, jnp.asarray(xy), missed, missed, bt, half=half))[:, 0]
+    c64 = xy[:, 0].astype(np.float64)
+    exact = _sat(px, py, c64[:, 0], c64[:, 1], half).any(1)
+    near = _sat(px, py, c64[:, 0], c64[:, 1], half + 2e-4).any(1)
+    fired = (bits & OTHER_OBJECT) > 0
+    assert exact.sum() > 200 and (~exact).sum() > 200
+    assert not (exact & ~fired).any(), f"{int((exact & ~fired).sum())} squares touching an edge were not flagged"
+    assert not (fired & ~near).any()
+
+
 def _clip(poly, cx, cy, h):
     """Sutherland-Hodgman: polygon [N, 3] (x, y, k) clipped to the square; k interpolated linearly."""
     for axis, sign, bound in ((0, 1, cx + h), (0, -1, cx - h), (1, 1, cy + h), (1, -1, cy - h)):
@@ -227,6 +269,8 @@ def test_edge_neighbours_pair_every_edge_of_closed_meshes_once():
     f = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4]])
     np.testing.assert_array_equal(edge_neighbours(v, f[:1], np.zeros(1)), -np.ones((1, 3)))
     assert (edge_neighbours(v, f, np.zeros(3))[:, 2] == -1).all()
+    # a triangle wound against its neighbour (the edge run the same way by both) has none there
+    np.testing.assert_array_equal(edge_neighbours(v, np.array([[0, 1, 2], [0, 1, 3]]), np.zeros(2)), -np.ones((2, 3)))
     # two objects touching along an edge are not neighbours
     two = edge_neighbours(v, f[:2], np.array([0, 1]))
     assert (two == -1).all() and (edge_neighbours(v, f[:2], np.zeros(2))[:, 2] >= 0).all()

@@ -89,6 +89,14 @@ def quadrant_coverage(prep: Prepared, p1, enabled) -> jax.Array:
     return _quadrant_coverage(*args, width=w, height=h)
 
 
+def quadrant_coverage_lanes(prep: Prepared, enabled) -> int:
+    """Lanes `quadrant_coverage` computes for `prep` with `enabled`: four per pixel in whole tiles, or 0."""
+    if not bool(np.any(np.asarray(enabled)[_IDX])):
+        return 0
+    xy = _quadrant_layout(prep.width, prep.height, np.dtype(real_dtype()).name)[0]
+    return int(xy.shape[0] * xy.shape[1])
+
+
 def cell_coverage(tiles, frame, table, centres, obj, tri, groups):
     """Level 2: the coverage bits of 1/4-pixel cells [B, 64] (int32) against their level-1 samples.
 

@@ -37,7 +37,7 @@ from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import SASConfig
-from jaxss.sampling.sas._coverage import quadrant_coverage
+from jaxss.sampling.sas._coverage import quadrant_coverage, quadrant_coverage_lanes
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
 from jaxss.sampling.sas._refine import refine
@@ -61,6 +61,7 @@ class SASFrame(NamedTuple):
     dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches over pass 1's and the refinement's rays
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots, over pass 1 and the refinement
     subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells per quadrant; None at level 1
+    coverage_lanes: int = 0  # level 2: cell lanes the coverage tests computed in the refinement
 
 
 def sas_frame(
@@ -136,6 +137,7 @@ def sas_frame(
         w_drop,
         work,
         refined.subcells,
+        refined.coverage_lanes,
     )
 
 
@@ -224,6 +226,8 @@ def render_sas(
             "lanes": {
                 "pass1": pass1_lanes(prep),
                 "refinement": out.refine_lanes,
+                # squares the coverage tests tested against their tiles' items: every quadrant, then the cells
+                "coverage": quadrant_coverage_lanes(prep, setting.enabled) + out.coverage_lanes,
                 "shadow_tests": out.work[0],
                 "bvh_slots": out.work[1],
             },

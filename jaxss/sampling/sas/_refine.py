@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks, texture_tables
 from jaxss.sampling.sas._compact import Compacted
-from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, SASConfig
+from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, TESTS, SASConfig
 from jaxss.sampling.sas._coverage import cell_coverage, coverage_enabled
 from jaxss.sampling.sas._levels import (
     append_cells,
@@ -21,7 +21,7 @@ from jaxss.sampling.sas._levels import (
     subcell_ray_positions,
 )
 from jaxss.sampling.sas._quadrants import subcell_flags
-from jaxss.trace import RAYS_PER_BLOCK, coverage_table, status_or
+from jaxss.trace import RAYS_PER_BLOCK, CoverageTable, coverage_table, status_or
 
 
 class Refined(NamedTuple):
@@ -35,6 +35,7 @@ class Refined(NamedTuple):
     dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches, summed over the rays
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots computed
     subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells of each quadrant (0..4); None at level 1
+    coverage_lanes: int = 0  # level 2 with a coverage test: the cell lanes whose squares were tested
 
 
 def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
@@ -106,8 +107,16 @@ def _refine(
             return quadrant_ray_positions(q, width, jitter, seed)
         return subcell_ray_positions(parent[q // 4], q % 4, width, jitter, seed)
 
-    two = output in ("records", "subflags")  # level 1 of two levels: the cells' coverage bits too
-    table = coverage_table(dev.geom, dev.tri_adj, tiles, frame) if two else None
+    # Level 1 of two levels: the cells' coverage bits too, where a coverage test is enabled (tests[2]; the
+    # records of the sample cache enable every test). Both outputs take the same branches, so the shading before
+    # them is the same program and the cache's records are the real run's bit for bit.
+    two = output in ("records", "subflags")
+    covering = coverage_enabled(tests[2]) if two else None
+    if two:
+        n_rows = tiles.planes.shape[0]
+        none_table = CoverageTable(jnp.zeros((n_rows, 8), tiles.planes.dtype), jnp.zeros((n_rows,), jnp.int32))
+        make = lambda: coverage_table(dev.geom, dev.tri_adj, tiles, frame)  # noqa: E731
+        table = jax.lax.cond(covering, make, lambda: none_table)
 
     def blocks(dev, tiles, frame, q, t):
         """The items `q` (in tiles `t`; -1: none) of whole blocks of 16: four rays each, shaded."""
@@ -141,12 +150,11 @@ def _refine(
                 obj, tri = (x.reshape(keep.shape) for x in (f.obj, f.tri))
                 return cell_coverage(tiles, frame, table, centres, obj, tri, groups).reshape(n, 4)
 
+            cov = jax.lax.cond(covering, cover, lambda: jnp.zeros((n, 4), jnp.int32))
             if output == "records":
-                out = out + (cover(),)
+                out = out + (cov,)
             else:
                 textures = texture_tables(dev) if effects.textures else None
-                none = lambda: jnp.zeros((n, 4), jnp.int32)  # noqa: E731
-                cov = jax.lax.cond(coverage_enabled(tests[2]), cover, none)
                 flags2 = subcell_flags(*out, textures, *tests, cov, measure=measure)[0] & ok[:, None]
                 out = (out[0], flags2)
         return out, rays, status, c.dropped_weight, work
@@ -260,12 +268,14 @@ def refine(
     n_iter = sum(int(p[4]) for p in parts)
     w_drop = float(sum(float(p[5]) for p in parts))
     work = tuple(int(round(sum(float(p[6][k]) for p in parts))) for k in range(2))
-    sub = None
+    sub, cover = None, 0
     if config.levels == 2:
         n = 4 * prep.width * prep.height
         sub = sum(subcell_counts(q.reshape(-1), p[7], n=n) for (q, _), p in zip(blocks, parts, strict=True))
         sub = sub.reshape(prep.height, prep.width, 4)
-    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work, sub)
+        if bool(coverage_enabled(tests[2])):  # every level-1 lane's cell tested against its tile's items
+            cover = sum(int(p[8]) for p in parts) * kc * RAYS_PER_BLOCK
+    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work, sub, cover)
 
 
 def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None):
@@ -285,7 +295,7 @@ def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None
         dev, tiles, frame, comp2, seed, slots, None, rgb4, level=2, output="cells", **kw
     )
     rgb = quadrant_means(cells)
-    return quads, rgb, rays + rays2, status | status2, n1 + n2, wd + wd2, work + work2, flags2
+    return quads, rgb, rays + rays2, status | status2, n1 + n2, wd + wd2, work + work2, flags2, n1
 
 
 def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
@@ -306,7 +316,8 @@ def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
 def _level1(prep: Prepared, comp: Compacted, config: SASConfig):
     """The level-1 rays of `comp`'s quadrants with each ray's record, on one device (see `level1_samples`)."""
     args, kw = _first_device(prep, comp, config)
-    quads, rec, _, status, *_ = _refine(*args, output="records", **kw)
+    every = (None, None, jnp.ones(len(TESTS), bool), None)  # the records keep every test's inputs
+    quads, rec, _, status, *_ = _refine(*args, None, every, output="records", **kw)
     return quads, rec, status, args, kw
 
 
