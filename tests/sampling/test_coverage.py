@@ -41,13 +41,15 @@ def test_two_levels_with_the_coverage_tests_are_the_64_spp_grid_on_flat_colours(
 
 
 def test_the_sample_cache_blends_the_coverage_runs_images_bit_for_bit(scenes):
+    """At one and two levels, and jittered at two (the cells are tested at their centres, against the jittered
+    level-1 rays' records, in the cache as in the run)."""
     prep = scenes["confetti"]
-    for levels in (1, 2):
-        cache = SampleCache(prep, SASConfig(levels=levels))
+    for levels, jitter in ((1, False), (2, False), (2, True)):
+        cache = SampleCache(prep, SASConfig(levels=levels, jitter=jitter, seed=3))
         for variant in ("coverage", "both"):
-            setting = SASSetting(variant=variant, levels=levels)
-            run = render_method(prep, "sas", repeats=0, **{"variant": variant, "levels": levels})
-            blended = cache.render(setting)
+            params = {"variant": variant, "levels": levels, "jitter": jitter, "seed": 3}
+            run = render_method(prep, "sas", repeats=0, **params)
+            blended = cache.render(SASSetting(**params))
             np.testing.assert_array_equal(blended.image, run.image)
             assert blended.rays["primary"] == run.rays["primary"]
 
