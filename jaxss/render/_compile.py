@@ -22,6 +22,7 @@ from jaxss.trace import (
     Geometry,
     TraceConfig,
     bucket,
+    build_beam_tiles,
     build_geometry,
     build_light_tiles,
     build_sun_tiles,
@@ -64,6 +65,7 @@ class DeviceScene(NamedTuple):
     scene_scale: Float[Array, ""]  # bounding-box diagonal, for scale-aware epsilons
     tri_adj: Int[Array, "T 3"]  # the neighbour across each edge (`jaxss.trace.edge_neighbours`), -1 where none
     light_tiles: tuple = ()  # per light: its `LightTiles` or `SunTiles` as `Effects.shadow_paths` says, else None
+    beam_tiles: tuple = ()  # per shadow-casting light: its `BeamTiles` (the thin-shadow tests' cells), else None
 
 
 @dataclass(frozen=True)
@@ -238,6 +240,17 @@ def compile_scene(scene: Scene, config: TraceConfig = TraceConfig()) -> tuple[De
                 f"shadows of light {i} ({effects.shadow_paths[i]}) in float32: their records over- or underflow "
                 "(the scene is far too large or too small around the light); rescale the scene"
             )
-    dev = dev._replace(light_tiles=tiles)
+    # the same lights' cells for the thin-shadow tests of adaptive samplers: lists grown for footprint beams
+    beams = tuple(
+        None
+        if path == "none"
+        else build_beam_tiles(geom.tri_verts, dev.tri_adj, geom.tri_obj, light=lt.position, grid=config.light_grid)
+        if path == "light_tiles"
+        else build_beam_tiles(
+            geom.tri_verts, dev.tri_adj, geom.tri_obj, to_light=-dev.light_dir[i], grid=config.light_grid
+        )
+        for i, (lt, path) in enumerate(zip(lights, effects.shadow_paths, strict=True))
+    )
+    dev = dev._replace(light_tiles=tiles, beam_tiles=beams)
     host = HostScene(vertices, faces_a, int(faces_a.shape[0]), bvh.n_nodes, bvh.depth, bvh_seconds, config)
     return dev, effects, host

@@ -3,12 +3,25 @@
 Host builds, device traces: `build_bvh` and `build_geometry` run in NumPy once per scene; `closest_hit`,
 `any_hit`, `camera_closest_hit` (camera rays through screen tiles), `camera_coverage` (which tile triangles
 can show inside screen squares), `light_occluded` and `sun_occluded` (shadow
-rays towards point and directional lights, as bundles) are jitted queries over the flattened arrays. Every
+rays towards point and directional lights, as bundles), `light_beams` and `sun_beams` (which casters can shadow
+part of a surface patch) are jitted queries over the flattened arrays. Every
 query returns `Status` bits with its answer. This package knows nothing of materials, shading or sampling
 methods; it knows scenes only through `jaxss.scene.Camera` (camera rays and their screen tiles).
 """
 
 from jaxss.trace._adjacency import edge_neighbours
+from jaxss.trace._beams import (
+    BEAM_DILATE,
+    BLOCKER,
+    LIGHT_SILHOUETTE,
+    UNTESTED,
+    BeamTiles,
+    beam_bits,
+    beam_footprints,
+    build_beam_tiles,
+    light_beams,
+    sun_beams,
+)
 from jaxss.trace._bvh import BVH, build_bvh
 from jaxss.trace._camera import CameraFrame, camera_frame, project_points, ray_directions
 from jaxss.trace._camera_bins import camera_tiles, trace_camera
@@ -54,7 +67,11 @@ from jaxss.trace._traverse import LOOPS_PER_QUERY
 from jaxss.trace._wide import WideBVH, collapse_wide
 
 __all__ = [
+    "BEAM_DILATE",
+    "BLOCKER",
     "BVH",
+    "BeamTiles",
+    "LIGHT_SILHOUETTE",
     "CAMERA_CHUNK",
     "COVERAGE_MARGIN_PX",
     "DEPTH_SLACK",
@@ -79,6 +96,7 @@ __all__ = [
     "SunTiles",
     "TIE_ULPS",
     "TileStats",
+    "UNTESTED",
     "TraceConfig",
     "WideBVH",
     "any_hit",
@@ -86,6 +104,9 @@ __all__ = [
     "build_bvh",
     "build_camera_tiles",
     "build_geometry",
+    "beam_bits",
+    "beam_footprints",
+    "build_beam_tiles",
     "build_light_tiles",
     "build_sun_tiles",
     "camera_closest_hit",
@@ -98,6 +119,7 @@ __all__ = [
     "coverage_table",
     "edge_neighbours",
     "image_blocks",
+    "light_beams",
     "light_grid",
     "light_occluded",
     "mask_hits",
@@ -112,6 +134,7 @@ __all__ = [
     "slab",
     "status_names",
     "status_or",
+    "sun_beams",
     "sun_occluded",
     "trace_camera",
     "triangle",

@@ -13,9 +13,8 @@ This module owns the projection-free parts, as jitted stages with fixed shapes:
   - `bin_rays`: rays, given their cell, sorted by cell and cut into blocks of R consecutive rays.
   - `pair_loop`: the (block, item) pairs in chunks of a static size, in a `while_loop` whose trip count is the
     number of chunks the query needs, so no pair capacity has to be planned and only the last chunk is padded.
-  - `bundle_occluded`: any-hit queries of a binned bundle (shadow rays) from the three stages above.
-It knows nothing of cameras, lights or what a "hit" means: the projection-specific modules supply the cells
-and the pair test.
+  - `bundle_occluded`: any-hit queries (or bit sets) of a binned bundle from the three stages above.
+It knows nothing of cameras, lights or what a "hit" means: the projection-specific modules supply both.
 """
 
 from __future__ import annotations
@@ -334,7 +333,19 @@ def canonical_edge_normal_xyz(rel_p, rel_q, p, q):
     return tuple(jnp.where(lower, c, -c) for c in n)
 
 
-def bundle_occluded(bins: Bins, cell, active, cross, *, n_cells: int, dummy: int, rays_per_block: int, chunk: int):
+def bundle_occluded(
+    bins: Bins,
+    cell,
+    active,
+    cross,
+    *,
+    n_cells: int,
+    dummy: int,
+    rays_per_block: int,
+    chunk: int,
+    bits=0,
+    own_cell=False,
+):
     """Any-hit over a binned bundle: whether some triangle of each ray's cell crosses it (call inside `jit`).
 
     Args:
@@ -347,10 +358,13 @@ def bundle_occluded(bins: Bins, cell, active, cross, *, n_cells: int, dummy: int
         dummy: the dummy triangle row of empty slots.
         rays_per_block: static rays per block R.
         chunk: static (block, item) pairs per loop iteration.
+        bits: static; > 0: `cross` returns int32 bit sets of that many bits (0: none), OR-combined per ray.
+        own_cell: static; True tests each ray against its own cell's triangles only, not those of the other cells
+            its block holds, so a ray's answer does not depend on which rays share its block.
 
     Returns:
-        (occluded [N] bool, counters: ``pairs``, ``lanes`` (ray-triangle tests computed, padding included),
-        ``groups`` and ``iterations`` as device scalars).
+        (occluded [N] bool (with `bits`: int32 [N], the OR of the bit sets), counters: ``pairs``, ``lanes``
+        (ray-triangle tests computed, padding included), ``groups`` and ``iterations`` as device scalars).
     """
     blocks = bin_rays(cell, active, n_cells, rays_per_block)
     ray = blocks.ray
@@ -359,19 +373,26 @@ def bundle_occluded(bins: Bins, cell, active, cross, *, n_cells: int, dummy: int
     live = blocks.group_cell < n_cells
     begin = cs[gc]
     n_items = jnp.where(live, cs[gc + 1] - begin, 0)
+    lane_cell = jnp.where(ray >= 0, cell[jnp.maximum(ray, 0)], -1) if own_cell else None  # [B, R]
 
     def test(item, pb, valid):
         tris = jnp.minimum(jnp.where(valid[:, None], bins.item_tris[item], dummy), dummy)  # [P, C]
-        return jnp.any(cross(tris, ray[pb]), axis=1).astype(jnp.int32)
+        rays = ray[pb]
+        if own_cell:  # items are cell-contiguous: the item's cell from the offsets
+            rays = jnp.where(lane_cell[pb] == (jnp.searchsorted(cs, item, side="right") - 1)[:, None], rays, -1)
+        if bits:
+            return jax.lax.reduce(cross(tris, rays), jnp.int32(0), jax.lax.bitwise_or, (1,))
+        return jnp.any(cross(tris, rays), axis=1).astype(jnp.int32)
 
     init = jnp.zeros(ray.shape, jnp.int32)
-    occ_blk, n_pairs, n_iter = pair_loop(begin, n_items, test, init, chunk, owner=blocks.group_block)
+    occ_blk, n_pairs, n_iter = pair_loop(begin, n_items, test, init, chunk, owner=blocks.group_block, bits=bits)
     n = cell.shape[0]
-    occ = jnp.zeros((n + 1,), jnp.int32).at[jnp.where(ray >= 0, ray, n)].max(occ_blk)[:n] > 0
+    # every ray is in one lane at most, so the scatter's max keeps its bit set whole
+    occ = jnp.zeros((n + 1,), jnp.int32).at[jnp.where(ray >= 0, ray, n)].max(occ_blk)[:n]
     counters = {
         "pairs": n_pairs,
         "lanes": n_iter * chunk * rays_per_block * ITEM,
         "groups": jnp.sum(live, dtype=jnp.int32),
         "iterations": n_iter,
     }
-    return occ & active, counters
+    return (jnp.where(active, occ, 0) if bits else (occ > 0) & active), counters

@@ -113,8 +113,9 @@ def _records(tri_verts, light):
     return jnp.concatenate([rec, jnp.zeros((1, 13), rec.dtype)], 0), ok, lost
 
 
-@partial(jax.jit, static_argnames=("grid",))
-def _light_ranges(tri_verts, ok, light, grid):
+@partial(jax.jit, static_argnames=("grid", "margin"))
+def _light_ranges(tri_verts, ok, light, grid, margin=_MARGIN):
+    """Each triangle's cell rectangle on each cube face, grown by `margin` face units (static; `bin_ranges`' input)."""
     tri = tri_verts - light  # [T, 3, 3]
     t = tri.shape[0]
     base, x0, x1, y0, y1, keep = [], [], [], [], [], []
@@ -133,17 +134,17 @@ def _light_ranges(tri_verts, ok, light, grid):
             vmin = jnp.where(all_pos, jnp.min(v, -1), -big)
             vmax = jnp.where(all_pos, jnp.max(v, -1), big)
             cell = lambda x: jnp.clip(jnp.floor((x + 1) * 0.5 * grid), 0, grid - 1).astype(jnp.int32)  # noqa: E731
-            x0.append(cell(umin - _MARGIN))
-            x1.append(cell(umax + _MARGIN))
-            y0.append(cell(vmin - _MARGIN))
-            y1.append(cell(vmax + _MARGIN))
+            x0.append(cell(umin - margin))
+            x1.append(cell(umax + margin))
+            y0.append(cell(vmin - margin))
+            y1.append(cell(vmax + margin))
             keep.append(
                 ok
                 & any_pos
-                & (umax >= -1 - _MARGIN)
-                & (umin <= 1 + _MARGIN)
-                & (vmax >= -1 - _MARGIN)
-                & (vmin <= 1 + _MARGIN)
+                & (umax >= -1 - margin)
+                & (umin <= 1 + margin)
+                & (vmax >= -1 - margin)
+                & (vmin <= 1 + margin)
             )
             base.append(jnp.full((t,), (2 * axis + neg) * grid * grid, jnp.int32))
     # Ranges ordered by triangle, then face: triangles stay in ascending order within every cell.

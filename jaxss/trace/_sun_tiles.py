@@ -74,8 +74,9 @@ def _cell(v, lo, inv_cell, grid):
     return jnp.clip(jnp.floor((v - lo) * inv_cell), 0, grid - 1).astype(jnp.int32)
 
 
-@partial(jax.jit, static_argnames=("grid",))
-def _build(tri_verts, l_dir, grid):
+@partial(jax.jit, static_argnames=("grid", "dilate"))
+def _build(tri_verts, l_dir, grid, dilate=0.0):
+    """The light's frame, the records, the grid, and each triangle's cell range grown by `dilate` cells (static)."""
     v = tri_verts
     ok_rows = jnp.all(jnp.isfinite(v), axis=(1, 2))
     fin = jnp.where(ok_rows[:, None, None], v, 0.0)
@@ -112,7 +113,7 @@ def _build(tri_verts, l_dir, grid):
     span = jnp.maximum(jnp.max(q[1] - q[0]), jnp.float32(1e-30))
     lo = q[0] - _MARGIN * span
     inv_cell = grid / (span * (1 + 4 * _MARGIN))
-    m = _MARGIN * span
+    m = _MARGIN * span + dilate / inv_cell
     cx0 = _cell(jnp.min(x, 1) - m, lo[0], inv_cell, grid)
     cx1 = _cell(jnp.max(x, 1) + m, lo[0], inv_cell, grid)
     cy0 = _cell(jnp.min(y, 1) - m, lo[1], inv_cell, grid)
