@@ -51,3 +51,27 @@ def confetti_scene(n_objects: int = 40, per_object: int = 8, seed: int = 5):
         objects.append(Object(f"bit{i}", tri.reshape(-1, 3), faces, Material("unlit", color=colour)))
     cam = Camera(position=(0, 0, 6), look_at=(0, 0, 0), fov_deg=30)
     return Scene("confetti", cam, tuple(objects), (), background=(0.5, 0.5, 0.5))
+
+
+def sun_floor_scene(point: bool = False):
+    """A Lambert floor (no specular: N . L is constant, so the floor is two-valued) under a directional light
+    (or, with `point`, a point light far above), and unlit casters above it: two thin wires whose shadows are
+    about 0.15 px wide, and a plate cut by a slit 0.015 wide whose shadow holds a sliver of light as thin."""
+    from jaxss.scene import Light
+
+    v, f, _, _ = primitives.plane((20.0, 20.0))  # y = 0, facing +y
+    floor = Object("floor", v, f, Material("phong", color=(0.7, 0.7, 0.7)))
+    grey = Material("unlit", color=(0.3, 0.3, 0.8))
+    objects = [floor]
+    for i, (x, z) in enumerate(((-0.9, 0.0), (-0.45, 0.3))):
+        wv, wf, _, _ = primitives.box((0.012, 0.012, 2.5))
+        objects.append(Object(f"wire{i}", wv + [x, 0.6, z], wf, grey))
+    for i, x0 in enumerate((0.2, 0.2 + 0.6 + 0.015)):
+        pv, pf, _, _ = primitives.box((0.6, 0.02, 1.2))
+        objects.append(Object(f"plate{i}", pv + [x0 + 0.3, 0.7, 0.0], pf, grey))
+    if point:
+        light = Light("point", color=(40.0, 40.0, 40.0), position=(0.5, 6.0, 1.0))
+    else:
+        light = Light("directional", color=(1.0, 1.0, 1.0), direction=(-0.3, -1.0, -0.2))
+    cam = Camera(position=(0.0, 4.0, 3.5), look_at=(0.0, 0.0, 0.0), fov_deg=35)
+    return Scene("sun_floor", cam, tuple(objects), (light,), ambient=(0.1, 0.1, 0.1), background=(0.2, 0.2, 0.2))

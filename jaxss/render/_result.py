@@ -36,7 +36,7 @@ class RenderResult:
         stage_seconds: median seconds per stage (``frame`` at least, for timed results).
         status: OR of `jaxss.trace.Status` bits over every ray of the frame: camera, shadow and secondary rays,
             and for SAS pass 1 and the refinement (0 = all answered exactly).
-        maps: per-pixel maps beside the image (SAS: ``flags`` [H, W, 4], ``tests`` [10, H, W, 4], ``obj``, and
+        maps: per-pixel maps beside the image (SAS: ``flags`` [H, W, 4], ``tests`` [len(TESTS), H, W, 4], ``obj``, and
             ``level_density`` [levels + 1, H, W]: the camera rays each level traced per pixel; at level 2
             ``subcells`` [H, W, 4]: the flagged 1/4-pixel cells of each quadrant, 0..4).
         extra: method-specific numbers (flagged fraction, refinement iterations and lanes, ...).

@@ -26,6 +26,7 @@ _VARIANT_COLOURS = {
     "footprint": "tab:brown",
     "coverage": "tab:cyan",
     "features_coverage": "tab:olive",
+    "coverage_shadows": "tab:pink",
 }
 _FRONT_COLOURS = {"grid": "k", "jittered": "0.5", "filtered": "tab:purple", "sas": "tab:green"}
 

@@ -191,8 +191,9 @@ def summary_lines(by_scene: dict, ratio: float, timings: dict) -> list[str]:
         "SAS at its default setting (the paper's: both tests, the max-channel measure's default tau): the uniform "
         "spp of equal 1 - SSIM, interpolated in log spp along each uniform curve. Beside it, where the rows have "
         "them, the other settings the methods highlight: for SAS the footprint test (variant `footprint`), two "
-        "adaptive levels and the coverage tests at two levels (variants `coverage` and `features_coverage`) at their "
-        "defaults, and the grid that filters its textures at 1 spp.",
+        "adaptive levels and the coverage tests at two levels (variants `coverage` and `features_coverage`, and "
+        "`coverage_shadows` with the thin-shadow tests) at their defaults, and the grid that filters its textures "
+        "at 1 spp.",
         "",
         "| scene | size | setting | 1 - SSIM | camera rays/px |" + _eq_head(curves, "equivalent"),
         "|" + "---|" * (5 + len(curves)),

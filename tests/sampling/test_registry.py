@@ -55,7 +55,7 @@ def test_every_method_declares_its_parameters_with_defaults_that_pass_its_own_sc
             "sas",
             {"variant": "nope"},
             "variant: unknown value 'nope' (known: geometry, color, both, features, footprint, coverage, "
-            "features_coverage)",
+            "features_coverage, coverage_shadows)",
         ),
         ("sas", {"levels": 3}, "levels: unknown value 3 (known: 1, 2)"),
         ("sas", {"footprint": -1.0}, "footprint: must be >= 0"),

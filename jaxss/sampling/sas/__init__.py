@@ -1,8 +1,9 @@
 """Selective and adaptive supersampling (Jin et al., HPG 2009) as fixed-shape stages, one module per stage.
 
 pass 1 (`pass1`) -> quadrant tests (`flag_quadrants`, colour measures in `COLOR_MEASURES`; beyond the paper the
-footprint test, and the coverage tests that ask the camera tiles what no sample hit: `quadrant_coverage`,
-`cell_coverage`) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
+footprint test, the coverage tests that ask the camera tiles what no sample hit, and the thin-shadow tests that
+ask the lights' cells which casters can shadow a footprint: `quadrant_coverage`, `cell_coverage`,
+`shadow_coverage`) -> compaction (`compact`) -> refinement (`refine`; at two levels the cell tests `subcell_flags`
 and a second refinement) -> blend (`blend`); `sas_frame` runs one frame, `render_sas` is the method. Each takes
 one `SASSetting`, the parsed record of the parameters in `SAS_PARAMS`. Beside them: the budget modes
 (`budget_threshold`, `budget_threshold_time`) and the sample cache for cheap threshold sweeps (`SampleCache`).
@@ -26,7 +27,13 @@ from jaxss.sampling.sas._config import (
     SASConfig,
     enabled_mask,
 )
-from jaxss.sampling.sas._coverage import COVERAGE_TESTS, cell_coverage, quadrant_coverage
+from jaxss.sampling.sas._coverage import (
+    BEAM_UNTESTED,
+    COVERAGE_TESTS,
+    cell_coverage,
+    quadrant_coverage,
+    shadow_coverage,
+)
 from jaxss.sampling.sas._frame import SASFrame, render_sas, sas_frame, sas_frames
 from jaxss.sampling.sas._measures import (
     COLOR_MEASURES,
@@ -45,6 +52,7 @@ from jaxss.sampling.sas._refine import Refined, quadrant_ray_positions, refine, 
 from jaxss.sampling.sas._setting import SAS_PARAMS, SASSetting
 
 __all__ = [
+    "BEAM_UNTESTED",
     "REFINE_BLOCKS",
     "COLOR_MEASURES",
     "COVERAGE_TESTS",
@@ -87,6 +95,7 @@ __all__ = [
     "max_channel",
     "pass1",
     "quadrant_coverage",
+    "shadow_coverage",
     "quadrant_ray_positions",
     "refine",
     "refine_chunk",

@@ -83,7 +83,7 @@ def _counter(prep, setting: SASSetting):
     if levels == 2:
         h, w = prep.height, prep.width
         all_quads = compact(prep, jnp.ones((h, w, 4), bool))
-        quads, (rgb4, feat, cov2), st = level1_samples(prep, all_quads, config)
+        quads, (rgb4, feat, cov2), st = level1_samples(prep, all_quads, config, (cov1, p1.tri, p1.shadow_mask))
         status |= st
         q = quads.reshape(-1)
 

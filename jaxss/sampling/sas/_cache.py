@@ -80,7 +80,8 @@ class SampleCache:
             self.quads = jnp.concatenate([q for q, _ in refined.blocks])  # [K, 16] every quadrant once
             self.rgb = jnp.concatenate([c for _, c in refined.blocks])  # [K, 16, 3]
         else:  # every ray of both levels, and the level-1 records the sub-cell tests compare
-            self.quads, self.samples, self.sub_rgb, status = all_samples(prep, comp, config)
+            gate = (self.coverage, self.p1.tri, self.p1.shadow_mask)
+            self.quads, self.samples, self.sub_rgb, status = all_samples(prep, comp, config, gate)
             self.status = int(self.p1.status) | status
         n = int(np.sum(np.asarray(self.quads) >= 0))
         if n != 4 * h * w:
@@ -147,7 +148,8 @@ class SampleCache:
 
         Args:
             flags: bool [H, W, 4].
-            thresholds: level 2: (tau, normal_cos, enabled [10], footprint) of the sub-cell tests (required there).
+            thresholds: level 2: (tau, normal_cos, enabled [len(TESTS)], footprint) of the sub-cell tests
+                (required there).
             measure: level 2: the colour measure of tau (None: the cache's).
 
         Returns:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+from functools import partial
 from typing import NamedTuple
 
 import jax
@@ -61,3 +62,27 @@ def compact(prep: Prepared, flags: Bool[Array, "H W 4"]) -> Compacted:
         The `Compacted` quadrants (device arrays); every flagged quadrant is listed exactly once.
     """
     return _compact(flags, _tile_order(prep.width, prep.height))
+
+
+def pad_compacted(comp: Compacted, slots) -> Compacted:
+    """`comp`'s quadrants and tiles padded with -1 to the length of `slots` (the loop's padded list)."""
+    pad = jnp.full((slots.shape[0] - comp.quads.shape[0],), -1, jnp.int32)
+    return Compacted(slots, jnp.concatenate([comp.quad_tile, pad]), comp.n_blocks, comp.n_flagged)
+
+
+@partial(jax.jit, static_argnames=("n",))
+def split_compacted(comp: Compacted, n: int) -> list[Compacted]:
+    """`comp` in `n` shares of equal whole blocks of 16 (the last ones may hold fewer or none), in order."""
+    nq = comp.quads.shape[0]
+    cap = -(-nq // (QUADS_PER_BLOCK * n)) * QUADS_PER_BLOCK  # quadrants a share can hold: all flagged / n
+    share = -(-comp.n_blocks // n) * QUADS_PER_BLOCK  # quadrants per share (whole blocks of 16)
+    pad = jnp.full((n * cap - nq,), -1, jnp.int32)
+    quads, tiles = jnp.concatenate([comp.quads, pad]), jnp.concatenate([comp.quad_tile, pad])
+    out = []
+    for i in range(n):
+        m = jnp.clip(comp.n_flagged - i * share, 0, share)
+        keep = jnp.arange(cap) < m
+        q = jnp.where(keep, jax.lax.dynamic_slice_in_dim(quads, i * share, cap), -1)
+        t = jnp.where(keep, jax.lax.dynamic_slice_in_dim(tiles, i * share, cap), -1)
+        out.append(Compacted(q, t, (m + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK, m))
+    return out

@@ -12,7 +12,8 @@ from jaxss.trace import RAYS_PER_BLOCK, TILE
 
 # The paper's seven tests, then beyond the paper: the footprint test (a texture step larger than the texture
 # can be sampled at, where the texture varies at that scale) and the coverage tests, which ask the camera tiles'
-# triangles what no sample hit (`jaxss.sampling.sas._coverage`).
+# triangles what no sample hit, and the thin-shadow tests, which ask the lights' cells which casters can shadow a
+# quadrant's footprint (`jaxss.sampling.sas._coverage`).
 TESTS = (
     "geometry",
     "color",
@@ -24,6 +25,8 @@ TESTS = (
     "footprint",
     "coverage",
     "silhouette",
+    "shadow_beam",
+    "light_silhouette",
 )
 PAPER_TESTS = TESTS[:7]
 VARIANTS = {
@@ -34,6 +37,7 @@ VARIANTS = {
     "footprint": ("geometry", "color", "footprint"),
     "coverage": ("geometry", "color", "coverage", "silhouette"),
     "features_coverage": PAPER_TESTS + ("coverage", "silhouette"),
+    "coverage_shadows": ("geometry", "color", "coverage", "silhouette", "shadow_beam", "light_silhouette"),
 }
 DEFAULT_FOOTPRINT = 1.0  # footprint test: texture steps (checker squares or texels) between neighbours
 QUADS_PER_BLOCK = RAYS_PER_BLOCK // 4

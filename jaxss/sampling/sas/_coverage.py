@@ -15,6 +15,20 @@ a pass over every quadrant of the image); at level 2 the sample is the cell's le
 cell's (1/8 px), computed in the refinement loop for the refined quadrants (`cell_coverage`). Neither depends on
 a threshold, so the sample cache computes them once. Both only add flags: with them, the geometry of an unlit
 scene of flat colours converges to the 64-spp grid at two levels.
+
+The thin-shadow tests ask the lights' cells the same of the square's footprint on its sample's surface
+(`jaxss.trace.light_beams`, `sun_beams`), for every shadow-casting light:
+
+- `shadow_beam` when the sample is lit and a triangle can cross the beam from the footprint to the light: a
+  shadow sliver no sample caught;
+- `light_silhouette` when the sample is shadowed (or faces away) and a light-silhouette edge can cross that
+  beam: light through a gap of the shadow.
+
+A beam that leaves its light cell is flagged untested (bit `BEAM_UNTESTED` of the bits, counted by the frame).
+A smaller footprint on the same plane asking the same question can meet only what the larger one's bounds let
+through, so beams are tested from the large down: level 1 tests each pixel's footprint, then the quadrants' of
+the pixels whose beam met something; level 2 tests a cell only where its quadrant's beam met something, or its
+level-1 sample lies on another triangle or in another shadow than the pixel centre (`gate`).
 """
 
 from __future__ import annotations
@@ -28,10 +42,24 @@ import numpy as np
 
 from jaxss.render import Prepared, active, local
 from jaxss.sampling.sas._config import TESTS
-from jaxss.trace import RAYS_PER_BLOCK, camera_coverage, coverage_table, image_blocks, real_dtype
+from jaxss.scene import MaterialKind
+from jaxss.trace import (
+    COVERAGE_MARGIN_PX,
+    RAYS_PER_BLOCK,
+    UNTESTED,
+    beam_bits,
+    beam_footprints,
+    camera_coverage,
+    coverage_table,
+    image_blocks,
+    real_dtype,
+)
 
-COVERAGE_TESTS = ("coverage", "silhouette")  # the tests of `TESTS` these bits feed, bit 0 and bit 1
+# the tests of `TESTS` these bits feed, bits 0 to 3: the camera's two, then the lights' two
+COVERAGE_TESTS = ("coverage", "silhouette", "shadow_beam", "light_silhouette")
+BEAM_UNTESTED = UNTESTED << 2  # bit: a thin-shadow test's beam left its cell and was flagged untested
 _IDX = np.array([TESTS.index(t) for t in COVERAGE_TESTS])
+_CAMERA, _BEAM = _IDX[:2], _IDX[2:]
 # quadrant q = 2 * (sy > 0) + (sx > 0): the centres of the four quadrant squares in the pixel
 _QUAD_CENTRES = np.array([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]])
 
@@ -39,6 +67,50 @@ _QUAD_CENTRES = np.array([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]
 def coverage_enabled(enabled) -> jax.Array:
     """Whether any coverage test is enabled in a bool [len(TESTS)] mask (traced)."""
     return jnp.any(jnp.asarray(enabled)[_IDX])
+
+
+def _camera_enabled(enabled):
+    return jnp.any(jnp.asarray(enabled)[_CAMERA])
+
+
+def _beam_enabled(enabled):
+    return jnp.any(jnp.asarray(enabled)[_BEAM])
+
+
+def beam_lights(dev) -> int:
+    """The shadow-casting lights the thin-shadow tests ask (those with `jaxss.trace.BeamTiles`; static)."""
+    return sum(bt is not None for bt in dev.beam_tiles)
+
+
+def shadow_coverage(dev, frame, xy, half: float, tri, mask, keep) -> jax.Array:
+    """The thin-shadow bits of squares against their samples, over every shadow-casting light (call inside `jit`).
+
+    Args:
+        dev: the scene's device arrays (its `beam_tiles` and triangles).
+        frame: the camera.
+        xy: [N, 2] the squares' centres in pixels.
+        half: their half-size in pixels (static).
+        tri: [N] each sample's triangle (-1: it missed; nothing is tested there, nor on unlit materials).
+        mask: [N] its shadow mask (bit i: light i blocked or facing away).
+        keep: [N] bool; False lanes are not tested.
+
+    Returns:
+        int32 [N]: bit 2 `shadow_beam`, bit 3 `light_silhouette`, `BEAM_UNTESTED`; OR over the lights.
+    """
+    hh = half + COVERAGE_MARGIN_PX * jnp.maximum(1.0, jnp.max(frame.size) / 512.0)
+    safe = jnp.maximum(tri, 0)
+    shaded = dev.mat_kind[dev.obj_material[dev.geom.tri_obj[safe]]] != int(MaterialKind.UNLIT)  # light matters
+    act = keep & (tri >= 0) & shaded
+    corners, ok = beam_footprints(frame, xy, hh, dev.geom.tri_verts[safe])
+    bits = jnp.zeros(tri.shape, jnp.int32)
+    for i, bt in enumerate(dev.beam_tiles):
+        if bt is None:
+            continue
+        lit = ((mask >> i) & 1) == 0
+        b, _ = beam_bits(bt, jnp.where(ok[:, None, None], corners, 0.0), tri, lit, act & ok)
+        untested = jnp.where(act & ~ok, jnp.where(lit, 1, 2) | UNTESTED, 0)  # no footprint: flagged as lost
+        bits = bits | b | untested
+    return bits << 2
 
 
 def coverage_bits(bits, enabled) -> list:
@@ -58,14 +130,32 @@ def _quadrant_layout(width: int, height: int, dtype: str):
 
 
 @partial(jax.jit, static_argnames=("width", "height"))
-def _quadrant_coverage(dev, tiles, frame, xy, bt, pix, where, obj, tri, enabled, *, width, height):
-    def run():
+def _quadrant_coverage(dev, tiles, frame, xy, bt, pix, where, obj, tri, mask, enabled, *, width, height):
+    zeros = lambda: jnp.zeros((height, width, 4), jnp.int32)  # noqa: E731
+
+    def camera():
         table = coverage_table(dev.geom, dev.tri_adj, tiles, frame)
         o, t = obj.reshape(-1)[pix], tri.reshape(-1)[pix]
         bits = camera_coverage(tiles, table, frame, xy, o, t, bt, half=0.25)
         return bits.reshape(-1)[where].reshape(height, width, 4)
 
-    return jax.lax.cond(coverage_enabled(enabled), run, lambda: jnp.zeros((height, width, 4), jnp.int32))
+    def beams():  # every pixel's beam, then the quadrants' (by quadrant id pixel * 4 + q) where it fired
+        n = width * height
+        px = jnp.arange(n, dtype=jnp.int32)
+        corner = jnp.stack([px % width, px // width], axis=-1).astype(xy.dtype)
+        t, m = tri.reshape(-1), mask.reshape(-1)
+        # a quadrant's footprint lies inside its pixel's on the same plane, asking the same question, so the
+        # bounds it tests lie inside the pixel's: where the pixel's beam meets nothing, neither can its quadrants'
+        pixel = shadow_coverage(dev, frame, corner + 0.5, 0.5, t, m, jnp.ones((n,), bool))
+        centres = (corner[:, None, :] + jnp.asarray(_QUAD_CENTRES, xy.dtype)[None]).reshape(-1, 2)
+        rep = lambda a: jnp.repeat(a, 4)  # noqa: E731
+        bits = shadow_coverage(dev, frame, centres, 0.25, rep(t), rep(m), rep(pixel != 0))
+        return bits.reshape(height, width, 4)
+
+    bits = jax.lax.cond(_camera_enabled(enabled), camera, zeros)
+    if beam_lights(dev):
+        bits = bits | jax.lax.cond(_beam_enabled(enabled), beams, zeros)
+    return bits
 
 
 def quadrant_coverage(prep: Prepared, p1, enabled) -> jax.Array:
@@ -77,7 +167,8 @@ def quadrant_coverage(prep: Prepared, p1, enabled) -> jax.Array:
         enabled: bool [len(TESTS)] (traced); with no coverage test enabled nothing is computed (zeros).
 
     Returns:
-        int32 [H, W, 4]: bit 0 `coverage`, bit 1 `silhouette` (unmasked: `flag_quadrants` masks them).
+        int32 [H, W, 4]: bit 0 `coverage`, bit 1 `silhouette`, bit 2 `shadow_beam`, bit 3 `light_silhouette`
+        (unmasked: `flag_quadrants` masks them), and `BEAM_UNTESTED`.
     """
     w, h = prep.width, prep.height
     xy, bt, pix, where = _quadrant_layout(w, h, np.dtype(real_dtype()).name)
@@ -85,26 +176,59 @@ def quadrant_coverage(prep: Prepared, p1, enabled) -> jax.Array:
     mesh = active(prep.mesh)
     if mesh is not None:  # on the first device, beside pass 1's images
         scene = local(scene, 0, mesh)
-    args = scene + (xy, bt, pix, where, p1.obj, p1.tri, jnp.asarray(enabled))
+    args = scene + (xy, bt, pix, where, p1.obj, p1.tri, p1.shadow_mask, jnp.asarray(enabled))
     return _quadrant_coverage(*args, width=w, height=h)
 
 
 def quadrant_coverage_lanes(prep: Prepared, enabled) -> int:
-    """Lanes `quadrant_coverage` computes for `prep` with `enabled`: four per pixel in whole tiles, or 0."""
-    if not bool(np.any(np.asarray(enabled)[_IDX])):
+    """Lanes the camera's coverage tests compute for `prep` with `enabled`: four per pixel in whole tiles, or 0."""
+    if not bool(np.any(np.asarray(enabled)[_CAMERA])):
         return 0
     xy = _quadrant_layout(prep.width, prep.height, np.dtype(real_dtype()).name)[0]
     return int(xy.shape[0] * xy.shape[1])
 
 
-def cell_coverage(tiles, frame, table, centres, obj, tri, groups):
+def quadrant_beam_lanes(prep: Prepared, enabled) -> int:
+    """Beam lanes the thin-shadow tests compute at level 1: every pixel's and every quadrant's (in fixed shapes,
+    those of pixels whose beam met nothing inactive), for every shadow-casting light; or 0."""
+    if not bool(np.any(np.asarray(enabled)[_BEAM])):
+        return 0
+    return 5 * prep.width * prep.height * beam_lights(prep.dev)
+
+
+def cell_coverage(dev, tiles, frame, table, centres, obj, tri, mask, keep, groups, enabled, gate=None, quads=None):
     """Level 2: the coverage bits of 1/4-pixel cells [B, 64] (int32) against their level-1 samples.
 
     Args:
+        dev: the scene's device arrays (for the thin-shadow tests).
         tiles, frame: the camera.
         table: its `jaxss.trace.coverage_table`.
         centres: [B, 64, 2] the cells' centres (the level-1 rays' unjittered positions).
-        obj, tri: [B, 64] the level-1 samples' objects and triangles.
+        obj, tri, mask: [B, 64] the level-1 samples' objects, triangles and shadow masks.
+        keep: [B, 64] bool: the lanes that hold a cell.
         groups: the refinement blocks' work groups (`jaxss.trace.camera_closest_hit`'s).
+        enabled: bool [len(TESTS)] (traced): the camera's tests and the lights' run only where enabled.
+        gate: None, or (level-1 bits [H * W * 4], centre triangles [H * W], centre shadow masks [H * W]): the
+            thin-shadow tests then skip the cells whose quadrant's beam met nothing and whose sample shares the
+            centre's triangle and shadow (their answer is no).
+        quads: [B * 16] the cells' quadrant ids (with `gate`).
     """
-    return camera_coverage(tiles, table, frame, centres, obj, tri, None, groups, half=0.125)
+    zeros = lambda: jnp.zeros(obj.shape, jnp.int32)  # noqa: E731
+
+    def camera():
+        return camera_coverage(tiles, table, frame, centres, obj, tri, None, groups, half=0.125)
+
+    def beams():
+        flat = lambda a: a.reshape((-1,) + a.shape[2:])  # noqa: E731
+        t, m, k = flat(tri), flat(mask), flat(keep)
+        if gate is not None:
+            q = jnp.repeat(jnp.maximum(quads, 0), 4)
+            fired = (gate[0][q] >> 2) != 0  # the quadrant's thin-shadow bits (and BEAM_UNTESTED)
+            k = k & (fired | (t != gate[1][q // 4]) | (m != gate[2][q // 4]))
+        bits = shadow_coverage(dev, frame, flat(centres), 0.125, t, m, k)
+        return bits.reshape(obj.shape)
+
+    bits = jax.lax.cond(_camera_enabled(enabled), camera, zeros)
+    if beam_lights(dev):
+        bits = bits | jax.lax.cond(_beam_enabled(enabled), beams, zeros)
+    return bits

@@ -37,7 +37,12 @@ from jaxss.render import RAY_KINDS, Prepared, RenderResult, bin_camera
 from jaxss.sampling.sas._blend import blend
 from jaxss.sampling.sas._compact import Compacted, compact
 from jaxss.sampling.sas._config import SASConfig
-from jaxss.sampling.sas._coverage import quadrant_coverage, quadrant_coverage_lanes
+from jaxss.sampling.sas._coverage import (
+    BEAM_UNTESTED,
+    quadrant_beam_lanes,
+    quadrant_coverage,
+    quadrant_coverage_lanes,
+)
 from jaxss.sampling.sas._pass1 import Pass1, pass1, pass1_lanes
 from jaxss.sampling.sas._quadrants import flag_quadrants
 from jaxss.sampling.sas._refine import refine
@@ -62,6 +67,8 @@ class SASFrame(NamedTuple):
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots, over pass 1 and the refinement
     subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells per quadrant; None at level 1
     coverage_lanes: int = 0  # level 2: cell lanes the coverage tests computed in the refinement
+    beam_lanes: int = 0  # level 2: cell beams the thin-shadow tests computed in the refinement
+    beams_untested: int = 0  # level 1: quadrants whose beam left its light cell, flagged without a test
 
 
 def sas_frame(
@@ -99,6 +106,7 @@ def sas_frame(
     times["pass1"] = time.perf_counter() - t
     t = time.perf_counter()
     thresholds = setting.thresholds  # the traced inputs of the tests, on the device
+    coverage = None
     if flags_override is None:
         coverage = quadrant_coverage(prep, p1, thresholds[2])  # nothing computed unless a coverage test is on
         flags, tests = jax.block_until_ready(flag_quadrants(p1, *thresholds, coverage, measure=config.measure))
@@ -110,7 +118,8 @@ def sas_frame(
     comp = jax.block_until_ready(compact(prep, flags))
     times["compaction"] = time.perf_counter() - t
     t = time.perf_counter()
-    refined = refine(prep, comp, config, thresholds, sub_override)
+    gate = None if coverage is None else (coverage, p1.tri, p1.shadow_mask)
+    refined = refine(prep, comp, config, thresholds, sub_override, gate)
     jax.block_until_ready(refined.blocks)
     times["refinement"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -122,6 +131,7 @@ def sas_frame(
     w_drop = float(p1.dropped_weight) + refined.dropped_weight
     w1 = [int(round(float(x))) for x in p1.work]
     work = (w1[0] + refined.work[0], w1[1] + refined.work[1])
+    untested = 0 if coverage is None else int(jnp.sum((coverage & BEAM_UNTESTED) > 0))
     return SASFrame(
         p1,
         flags,
@@ -138,6 +148,8 @@ def sas_frame(
         work,
         refined.subcells,
         refined.coverage_lanes,
+        refined.beam_lanes,
+        untested,
     )
 
 
@@ -221,6 +233,7 @@ def render_sas(
             "flagged_subcells": n_sub,
             "levels": cfg.levels,
             "flagged_fraction": n_flag / (4 * h * w),
+            "beams_untested": out.beams_untested,
             "refine_iterations": out.refine_iterations,
             "refine_lanes": out.refine_lanes,
             "lanes": {
@@ -228,6 +241,8 @@ def render_sas(
                 "refinement": out.refine_lanes,
                 # squares the coverage tests tested against their tiles' items: every quadrant, then the cells
                 "coverage": quadrant_coverage_lanes(prep, setting.enabled) + out.coverage_lanes,
+                # footprint beams the thin-shadow tests tested against their lights' cells, per light
+                "beams": quadrant_beam_lanes(prep, setting.enabled) + out.beam_lanes,
                 "shadow_tests": out.work[0],
                 "bvh_slots": out.work[1],
             },

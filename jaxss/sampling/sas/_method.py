@@ -30,6 +30,7 @@ HIGHLIGHTS = (
     ("SAS footprint, 2 levels", {"variant": "footprint", "levels": 2}),
     ("SAS coverage, 2 levels", {"variant": "coverage", "levels": 2}),
     ("SAS features_coverage, 2 levels", {"variant": "features_coverage", "levels": 2}),
+    ("SAS coverage_shadows, 2 levels", {"variant": "coverage_shadows", "levels": 2}),
 )
 
 

@@ -105,12 +105,12 @@ def flag_quadrants(
     p1: Pass1,
     tau,
     normal_cos,
-    enabled: Bool[Array, " 10"],
+    enabled: Bool[Array, " NT"],
     footprint=DEFAULT_FOOTPRINT,
     coverage: Int[Array, "H W 4"] | None = None,
     *,
     measure: str = "max_channel",
-) -> tuple[Bool[Array, "H W 4"], Bool[Array, "10 H W 4"]]:
+) -> tuple[Bool[Array, "H W 4"], Bool[Array, "NT H W 4"]]:
     """SAS stage 2: compare each pixel quadrant with its three neighbours by every enabled test.
 
     Quadrant q = 2 * (sy > 0) + (sx > 0) of a pixel faces the neighbours (x + sx, y), (x, y + sy) and
@@ -121,14 +121,14 @@ def flag_quadrants(
         p1: the pass-1 record.
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [10] over `TESTS` (traced).
+        enabled: bool [len(TESTS)] over `TESTS` (traced).
         footprint: the footprint test's threshold (traced scalar; see `differ`).
         coverage: [H, W, 4] the quadrants' coverage bits (`quadrant_coverage`), which the coverage tests read;
             None: those tests have nothing to read and never fail.
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [H, W, 4]: any enabled test failed, per-test flags [10, H, W, 4] in `TESTS` order, masked by
+        (flags [H, W, 4]: any enabled test failed, per-test flags [len(TESTS), H, W, 4] in `TESTS` order, masked by
         `enabled`).
     """
     here = {k: getattr(p1, k) for k in _FIELDS}
@@ -152,7 +152,7 @@ def flag_quadrants(
 
 
 def _with_coverage(tests, coverage, enabled):
-    """The compared tests' flags [8, ...] and the coverage tests' [2, ...] (from `coverage` bits, or none)."""
+    """The compared tests' flags [8, ...] and the coverage tests' [4, ...] (from `coverage` bits, or none)."""
     if coverage is None:
         cov = [jnp.zeros(tests.shape[1:], bool)] * len(COVERAGE_TESTS)
     else:
@@ -182,12 +182,12 @@ def subcell_flags(
     textures: TextureTables | None,
     tau,
     normal_cos,
-    enabled: Bool[Array, " 10"],
+    enabled: Bool[Array, " NT"],
     footprint,
     coverage: Int[Array, "N 4"] | None = None,
     *,
     measure: str = "max_channel",
-) -> tuple[Bool[Array, "N 4"], Bool[Array, "10 N 4"]]:
+) -> tuple[Bool[Array, "N 4"], Bool[Array, "NT N 4"]]:
     """SAS level 2: the four samples of each refined quadrant against each other, by every enabled test.
 
     Sample k of a quadrant is its 1/4-pixel cell k (the 2 x 2 grid inside the quadrant, k = 2 j + i); within a
@@ -200,13 +200,13 @@ def subcell_flags(
         textures: the scene's `jaxss.render.TextureTables` (for the footprint test; None: it never fails).
         tau: the colour threshold of `measure` (traced scalar).
         normal_cos: the cosine of the normal-angle threshold (traced scalar).
-        enabled: bool [10] over `TESTS` (traced).
+        enabled: bool [len(TESTS)] over `TESTS` (traced).
         footprint: the footprint test's threshold (traced scalar).
         coverage: [N, 4] the cells' coverage bits (`cell_coverage`); None: the coverage tests never fail.
         measure: the colour measure's name (static).
 
     Returns:
-        (flags [N, 4], per-test flags [10, N, 4] masked by `enabled`).
+        (flags [N, 4], per-test flags [len(TESTS), N, 4] masked by `enabled`).
     """
     rec = sample_record(linear, features)
 

@@ -9,9 +9,15 @@ import jax
 import jax.numpy as jnp
 
 from jaxss.render import Features, Prepared, active, first, local, shade_camera_blocks, texture_tables
-from jaxss.sampling.sas._compact import Compacted
+from jaxss.sampling.sas._compact import Compacted, pad_compacted, split_compacted
 from jaxss.sampling.sas._config import QUADS_PER_BLOCK, QUADS_PER_TILE, TESTS, SASConfig
-from jaxss.sampling.sas._coverage import cell_coverage, coverage_enabled
+from jaxss.sampling.sas._coverage import (
+    beam_lights,
+    cell_coverage,
+    coverage_enabled,
+    quadrant_beam_lanes,
+    quadrant_coverage_lanes,
+)
 from jaxss.sampling.sas._levels import (
     append_cells,
     cell_positions,
@@ -35,7 +41,8 @@ class Refined(NamedTuple):
     dropped_weight: float = 0.0  # throughput of the ray tree's dropped branches, summed over the rays
     work: tuple = (0, 0)  # shadow-bundle ray-triangle tests, BVH query slots computed
     subcells: jax.Array | None = None  # level 2: [H, W, 4] flagged sub-cells of each quadrant (0..4); None at level 1
-    coverage_lanes: int = 0  # level 2 with a coverage test: the cell lanes whose squares were tested
+    coverage_lanes: int = 0  # level 2 with a camera coverage test: the cell lanes whose squares were tested
+    beam_lanes: int = 0  # level 2 with a thin-shadow test: the cell lanes' beams, over the shadow-casting lights
 
 
 def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
@@ -66,7 +73,8 @@ def quadrant_ray_positions(qid, width: int, jitter: bool, seed):
 # (level 1: ids pixel * 4 + q) or a sub-cell (level 2: ids slot * 4 + k, slot indexing `parent`, the level-1
 # list of quadrant ids). `output` says what the loop keeps per item: "mean" its rays' mean colour; "records"
 # each ray's colour and features (the sample cache's level-2 tests); "subflags" (level 1 of two) each ray's
-# colour, the level-2 tests' flag of its cell (`tests`: tau, normal_cos, enabled, footprint) and the flagged
+# colour, the level-2 tests' flag of its cell (`tests`: tau, normal_cos, enabled, footprint, and optionally the
+# thin-shadow tests' gate, `cell_coverage`'s) and the flagged
 # cells appended to a level-2 list, chunk by chunk; "cells" (level 2) each item's mean written over its cell
 # in `base` (the level-1 samples [P, 4, 3]). So the cost of both levels follows the flagged items, not the
 # image. Outputs keep the padded length P (a whole number of chunks).
@@ -147,15 +155,17 @@ def _refine(
 
             def cover():  # each cell's square against its level-1 ray (the cell centre, never jittered)
                 centres = quadrant_ray_positions(jnp.maximum(q, 0), width, False, seed).reshape(xy.shape)
-                obj, tri = (x.reshape(keep.shape) for x in (f.obj, f.tri))
-                return cell_coverage(tiles, frame, table, centres, obj, tri, groups).reshape(n, 4)
+                obj, tri, mask = (x.reshape(keep.shape) for x in (f.obj, f.tri, f.shadow_mask))
+                args = (dev, tiles, frame, table, centres, obj, tri, mask, keep, groups, tests[2])
+                gate = tests[4] if len(tests) > 4 else None
+                return cell_coverage(*args, gate=gate, quads=q).reshape(n, 4)
 
             cov = jax.lax.cond(covering, cover, lambda: jnp.zeros((n, 4), jnp.int32))
             if output == "records":
                 out = out + (cov,)
             else:
                 textures = texture_tables(dev) if effects.textures else None
-                flags2 = subcell_flags(*out, textures, *tests, cov, measure=measure)[0] & ok[:, None]
+                flags2 = subcell_flags(*out, textures, *tests[:4], cov, measure=measure)[0] & ok[:, None]
                 out = (out[0], flags2)
         return out, rays, status, c.dropped_weight, work
 
@@ -207,7 +217,7 @@ def refine_chunk(prep: Prepared, config: SASConfig) -> int:
 
 
 def refine(
-    prep: Prepared, comp: Compacted, config: SASConfig = SASConfig(), thresholds=None, sub_override=None
+    prep: Prepared, comp: Compacted, config: SASConfig = SASConfig(), thresholds=None, sub_override=None, gate=None
 ) -> Refined:
     """SAS stage 4: trace four rays in every flagged quadrant (and, at level 2, in every flagged sub-cell).
 
@@ -222,9 +232,13 @@ def refine(
         prep: the prepared scene.
         comp: the compacted flags.
         config: static SAS settings (levels, jitter, seed, blocks per iteration, shading).
-        thresholds: (tau, normal_cos, enabled [10], footprint) of the level-2 tests; needed when ``config.levels == 2``.
+        thresholds: (tau, normal_cos, enabled [len(TESTS)], footprint) of the level-2 tests; needed when
+            ``config.levels == 2``.
         sub_override: level 2: True refines every sub-cell of the flagged quadrants, False none (tests and
             benchmarks); None: the tests decide.
+        gate: level 2: (level-1 coverage bits [H, W, 4], pass 1's `tri` and `shadow_mask` [H, W]), which spares
+            the thin-shadow tests the cells whose answer their quadrant's already gives (`cell_coverage`); None:
+            every cell is tested.
 
     Returns:
         `Refined`: the quadrant ids and mean colours, the rays traced, the status bits and the work done.
@@ -243,6 +257,7 @@ def refine(
     if config.levels == 2:
         tau, ncos, enabled, footprint = thresholds
         tests = (jnp.float32(tau), jnp.float32(ncos), jnp.asarray(enabled), jnp.float32(footprint))
+        tests = tests + _gate(gate)
     else:
         tests = None
 
@@ -254,7 +269,7 @@ def refine(
     if mesh is None:
         parts = [run(prep.dev, prep.tiles, prep.frame, comp, seed, tests)]
     else:  # each device refines an equal share of the flagged blocks, with the one-device program
-        shares = _split(comp, n=mesh.size)
+        shares = split_compacted(comp, n=mesh.size)
         parts = [
             run(*local((prep.dev, prep.tiles, prep.frame, share, seed, tests), i, mesh))
             for i, share in enumerate(shares)
@@ -268,14 +283,15 @@ def refine(
     n_iter = sum(int(p[4]) for p in parts)
     w_drop = float(sum(float(p[5]) for p in parts))
     work = tuple(int(round(sum(float(p[6][k]) for p in parts))) for k in range(2))
-    sub, cover = None, 0
+    sub, cover, beams = None, 0, 0
     if config.levels == 2:
         n = 4 * prep.width * prep.height
         sub = sum(subcell_counts(q.reshape(-1), p[7], n=n) for (q, _), p in zip(blocks, parts, strict=True))
         sub = sub.reshape(prep.height, prep.width, 4)
-        if bool(coverage_enabled(tests[2])):  # every level-1 lane's cell tested against its tile's items
-            cover = sum(int(p[8]) for p in parts) * kc * RAYS_PER_BLOCK
-    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work, sub, cover)
+        lanes1 = sum(int(p[8]) for p in parts) * kc * RAYS_PER_BLOCK  # every level-1 lane's cell is tested
+        cover = lanes1 if quadrant_coverage_lanes(prep, enabled) else 0
+        beams = lanes1 * beam_lights(prep.dev) if quadrant_beam_lanes(prep, enabled) else 0
+    return Refined(blocks, rays, status, n_iter, n_iter * kc * RAYS_PER_BLOCK, w_drop, work, sub, cover, beams)
 
 
 def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None):
@@ -290,7 +306,7 @@ def _two_levels(dev, tiles, frame, comp, seed, tests, kw, measure, override=None
     slots = quads.reshape(-1)  # the level-1 list, padded to whole chunks
     if override is not None:  # every or no cell of the refined quadrants, listed as the loop would have
         flags2 = jnp.full(flags2.shape, bool(override)) & (slots >= 0)[:, None]
-        comp2 = compact_subcells(flags2, _padded(comp, slots))
+        comp2 = compact_subcells(flags2, pad_compacted(comp, slots))
     _, cells, rays2, status2, n2, wd2, work2 = _refine(
         dev, tiles, frame, comp2, seed, slots, None, rgb4, level=2, output="cells", **kw
     )
@@ -313,47 +329,52 @@ def _first_device(prep: Prepared, comp: Compacted, config: SASConfig):
     return (args if mesh is None else local(args, 0, mesh)), kw
 
 
-def _level1(prep: Prepared, comp: Compacted, config: SASConfig):
+def _level1(prep: Prepared, comp: Compacted, config: SASConfig, gate=None):
     """The level-1 rays of `comp`'s quadrants with each ray's record, on one device (see `level1_samples`)."""
     args, kw = _first_device(prep, comp, config)
-    every = (None, None, jnp.ones(len(TESTS), bool), None)  # the records keep every test's inputs
+    every = (None, None, jnp.ones(len(TESTS), bool), None) + _gate(gate)  # the records keep every test's inputs
+    mesh = active(prep.mesh)
+    if mesh is not None:
+        every = local(every, 0, mesh)
     quads, rec, _, status, *_ = _refine(*args, None, every, output="records", **kw)
     return quads, rec, status, args, kw
 
 
-def level1_samples(prep: Prepared, comp: Compacted, config: SASConfig):
+def level1_samples(prep: Prepared, comp: Compacted, config: SASConfig, gate=None):
     """The level-1 rays of `comp`'s quadrants, each with its record for the sub-cell tests, on one device.
 
     Args:
         prep: the prepared scene.
         comp: the quadrants.
         config: static SAS settings.
+        gate: as for `refine` (the run's, so the cells' thin-shadow bits are the run's).
 
     Returns:
         (quads [K, 16], (colours [Nq, 4, 3], `Features` [Nq, 4], the cells' coverage bits [Nq, 4]) by slot of
         `quads`, the rays' status bits).
     """
-    quads, rec, status, _, _ = _level1(prep, comp, config)
+    quads, rec, status, _, _ = _level1(prep, comp, config, gate)
     return first(quads, prep.mesh), first(rec, prep.mesh), int(status)
 
 
-def all_samples(prep: Prepared, comp: Compacted, config: SASConfig):
+def all_samples(prep: Prepared, comp: Compacted, config: SASConfig, gate=None):
     """Every ray of both levels for the quadrants of `comp` (all of them, for the sample cache), on one device.
 
     Args:
         prep: the prepared scene.
         comp: the quadrants (every one, for `SampleCache`).
         config: static SAS settings.
+        gate: as for `refine` (the run's, so the cells' thin-shadow bits are the run's).
 
     Returns:
         (quads [K, 16] (padded with -1 to whole chunks), (level-1 colours [P, 4, 3], their `Features`
         [P, 4], the cells' coverage bits [P, 4]), the mean colour of each sub-cell's four level-2 rays
         [P, 4, 3], the OR of the rays' status bits), by slot of `quads`.
     """
-    quads, rec, status, args, kw = _level1(prep, comp, config)
+    quads, rec, status, args, kw = _level1(prep, comp, config, gate)
     rgb4 = rec[0]
     slots = quads.reshape(-1)
-    comp2 = compact_subcells((slots >= 0)[:, None] & jnp.ones((1, 4), bool), _padded(args[3], slots))
+    comp2 = compact_subcells((slots >= 0)[:, None] & jnp.ones((1, 4), bool), pad_compacted(args[3], slots))
     _, cells, _, status2, *_ = _refine(*args[:3], comp2, args[4], slots, None, rgb4, level=2, output="cells", **kw)
     return (
         first(quads, prep.mesh),
@@ -363,25 +384,6 @@ def all_samples(prep: Prepared, comp: Compacted, config: SASConfig):
     )
 
 
-def _padded(comp: Compacted, slots) -> Compacted:
-    """`comp`'s quadrants and tiles padded with -1 to the length of `slots` (the loop's padded list)."""
-    pad = jnp.full((slots.shape[0] - comp.quads.shape[0],), -1, jnp.int32)
-    return Compacted(slots, jnp.concatenate([comp.quad_tile, pad]), comp.n_blocks, comp.n_flagged)
-
-
-@partial(jax.jit, static_argnames=("n",))
-def _split(comp: Compacted, n: int) -> list[Compacted]:
-    """`comp` in `n` shares of equal whole blocks of 16 (the last ones may hold fewer or none), in order."""
-    nq = comp.quads.shape[0]
-    cap = -(-nq // (QUADS_PER_BLOCK * n)) * QUADS_PER_BLOCK  # quadrants a share can hold: all flagged / n
-    share = -(-comp.n_blocks // n) * QUADS_PER_BLOCK  # quadrants per share (whole blocks of 16)
-    pad = jnp.full((n * cap - nq,), -1, jnp.int32)
-    quads, tiles = jnp.concatenate([comp.quads, pad]), jnp.concatenate([comp.quad_tile, pad])
-    out = []
-    for i in range(n):
-        m = jnp.clip(comp.n_flagged - i * share, 0, share)
-        keep = jnp.arange(cap) < m
-        q = jnp.where(keep, jax.lax.dynamic_slice_in_dim(quads, i * share, cap), -1)
-        t = jnp.where(keep, jax.lax.dynamic_slice_in_dim(tiles, i * share, cap), -1)
-        out.append(Compacted(q, t, (m + QUADS_PER_BLOCK - 1) // QUADS_PER_BLOCK, m))
-    return out
+def _gate(gate) -> tuple:
+    """The refinement's `tests` tail for a gate (level-1 bits, centre triangles, centre masks), flattened."""
+    return () if gate is None else (tuple(jnp.asarray(g).reshape(-1) for g in gate),)

@@ -126,7 +126,7 @@ class SASSetting:
 
     @property
     def enabled(self) -> np.ndarray:
-        """The enabled tests as bool [10] over `TESTS` (the variant's, or `tests` where given)."""
+        """The enabled tests as bool [len(TESTS)] over `TESTS` (the variant's, or `tests` where given)."""
         return enabled_mask(self.variant, self.tests)
 
     @property
@@ -136,7 +136,7 @@ class SASSetting:
 
     @property
     def thresholds(self) -> tuple:
-        """The traced inputs of the quadrant and sub-cell tests: (tau, normal_cos, enabled [10], footprint).
+        """The traced inputs of the quadrant and sub-cell tests: (tau, normal_cos, enabled [len(TESTS)], footprint).
 
         Scalars are float32 device values and the mask a device array, so another setting's values reuse the
         compiled tests.
