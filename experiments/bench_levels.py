@@ -4,7 +4,7 @@ Usage:  python experiments/bench_levels.py [--results experiments/results/beyond
 
 Per scene and size of the study (`experiments/configs/beyond_levels.toml`): the 64-spp grid's row, and for each
 family of two-level settings (the paper's tests, `both` and `features`; with the coverage tests, `coverage` and
-`features_coverage`) the setting that matches it (1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`)
+`features_coverage`; with the coverage and thin-shadow tests, `coverage_shadows`) the setting that matches it (1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`)
 with the fewest camera rays, or where none matches the setting of least error (the line says which). They are
 chosen by rays or error, which are exact, so no noisy time picks them. All are rendered again
 here, compiled and warmed first, then timed interleaved in one process (A B C A B C ..., `frames` frames each;
@@ -27,10 +27,12 @@ from jaxss.sampling import method_frames, render_method
 from jaxss.scene import get_scene
 from jaxss.study import MATCH_RATIO, annotate, interleaved, label, match_threshold, read_rows, run_params
 
-# the two families of two-level settings compared: the paper's tests one level down, and with the coverage tests
+# the families of two-level settings compared: the paper's tests one level down, with the coverage tests, and
+# with the thin-shadow tests besides
 FAMILIES = {
     "the paper's tests": ("both", "features"),
     "with the coverage tests": ("coverage", "features_coverage"),
+    "with the coverage and thin-shadow tests": ("coverage_shadows",),
 }
 
 

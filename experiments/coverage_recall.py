@@ -1,4 +1,4 @@
-"""Recall and precision of the coverage tests at level 1, against dense points through the BVH (`closest_hit`).
+"""Recall and precision of the coverage and thin-shadow tests at level 1, against dense points through the BVH.
 
 Usage:  python experiments/coverage_recall.py [--size 512] [--crop 64] [--points 16]
                                               [--json experiments/results/coverage_recall.json]
@@ -12,7 +12,16 @@ above 1e-5; the others are counted and excused), hits another object than its pi
 where that hit. Printed per scene: the mixed quadrants, how many of them the coverage tests and the paper's
 geometry test flag (recall), what share of each one's flags are mixed (precision), and the quadrants the
 coverage tests flag that nothing else does. The window is the one holding the most quadrants the paper's
-geometry test flags (a choice made without the coverage tests). Quality of the flags only: nothing is timed.
+geometry test flags (a choice made without the coverage tests).
+
+The thin-shadow tests the same way, in the window holding the most quadrants the paper's colour test flags: each
+dense point and each pixel centre also sends an any-hit shadow ray to every shadow-casting light
+(`jaxss.trace.any_hit`, the BVH, not the light cells). A quadrant is shadow-mixed when one of its points, clear
+of every edge, lies on the centre's object, faces the light as the centre does (geometric normals), and is
+blocked where the centre is not, or the other way; only centres on lit materials count. Printed: the
+shadow-mixed quadrants, how many the thin-shadow tests flag (recall; the misses are counted, not excused: a
+surface curving away from its triangle's plane is a known miss) and their precision. Quality of the flags
+only: nothing is timed.
 """
 
 from __future__ import annotations
@@ -27,7 +36,7 @@ from jaxss.io import atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling.sas import TESTS, SASSetting, flag_quadrants, pass1, quadrant_coverage
 from jaxss.scene import get_scene
-from jaxss.trace import closest_hit, ray_directions
+from jaxss.trace import any_hit, closest_hit, offset_magnitude, offset_origin, ray_directions
 
 SCENES = ("fence", "shadows", "bunny")
 CLEAR = 1e-5  # smallest barycentric of a dense point's hit for it to count (else excused: on an edge)
@@ -68,6 +77,59 @@ def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
     return np.concatenate(obj).reshape(shape), np.concatenate(clear).reshape(shape)
 
 
+def _visibility(prep, xy):
+    """Per point xy [N, 2] (pixels): object, clear of every edge, and per shadow-casting light whether the
+    geometric normal faces it and whether an any-hit shadow ray is blocked ([N, L] each), through the BVH."""
+    geom = prep.dev.geom
+    d = ray_directions(prep.frame, jnp.asarray(xy))
+    o = jnp.broadcast_to(prep.frame.origin, d.shape)
+    hit = closest_hit(geom, o, d)
+    tv = geom.tri_verts[jnp.maximum(hit.tri, 0)]
+    n = jnp.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    n = jnp.where(jnp.sum(n * d, -1, keepdims=True) > 0, -n, n)
+    origin = offset_origin(o + hit.t[:, None] * d, n, offset_magnitude(tv))
+    facing, blocked = [], []
+    for i, light in enumerate(prep.scene.lights):
+        if prep.dev.beam_tiles[i] is None:
+            continue
+        if light.position is not None:
+            to, t_max = jnp.asarray(light.position, jnp.float32) - origin, 1.0 - 1e-5
+        else:
+            to, t_max = jnp.broadcast_to(-jnp.asarray(light.direction, jnp.float32), origin.shape), jnp.inf
+        b, _ = any_hit(geom, origin, to, jnp.full(origin.shape[:1], t_max, jnp.float32), hit.tri >= 0)
+        facing.append(np.asarray(jnp.sum(n * to, -1) > 0))
+        blocked.append(np.asarray(b))
+    b0 = 1.0 - hit.b1 - hit.b2
+    clear = (hit.tri < 0) | (jnp.minimum(jnp.minimum(hit.b1, hit.b2), b0) > CLEAR)
+    obj = np.asarray(hit.obj)
+    mat = np.asarray(prep.dev.mat_kind[prep.dev.obj_material[jnp.maximum(hit.obj, 0)]])
+    return obj, np.asarray(clear), np.stack(facing, -1), np.stack(blocked, -1), (obj >= 0) & (mat != 0)
+
+
+def shadow_mixed(prep, y0: int, x0: int, crop: int, m: int):
+    """[crop, crop, 4] shadow-mixed quadrants (module docstring) of the window, and the points excused."""
+    u = (np.arange(m) + 0.5) / (2 * m)
+    qx = np.array([0.0, 0.5, 0.0, 0.5])[:, None, None] + u[None, None, :]
+    qy = np.array([0.0, 0.0, 0.5, 0.5])[:, None, None] + u[None, :, None]
+    ys, xs = np.mgrid[y0 : y0 + crop, x0 : x0 + crop]
+    px = xs[:, :, None, None, None] + np.broadcast_to(qx, (4, m, m))
+    py = ys[:, :, None, None, None] + np.broadcast_to(qy, (4, m, m))
+    xy = np.stack([px, py], -1).reshape(-1, 2).astype(np.float32)
+    parts = [_visibility(prep, xy[s : s + (1 << 17)]) for s in range(0, len(xy), 1 << 17)]
+    obj, clear, facing, blocked, _ = (np.concatenate([p[k] for p in parts]) for k in range(5))
+    centre = np.stack([xs + 0.5, ys + 0.5], -1).reshape(-1, 2).astype(np.float32)
+    c_obj, _, c_face, c_block, c_lit = _visibility(prep, centre)
+    shape = (crop, crop, 4, m * m)
+    obj, clear = obj.reshape(shape), clear.reshape(shape)
+    facing, blocked = facing.reshape(shape + (-1,)), blocked.reshape(shape + (-1,))
+    cs = (crop, crop, 1, 1)
+    c_obj, c_lit = c_obj.reshape(cs), c_lit.reshape(cs)
+    c_face, c_block = c_face.reshape(cs + (-1,)), c_block.reshape(cs + (-1,))
+    same = (obj == c_obj) & clear & c_lit
+    differs = (facing & c_face & (blocked != c_block)).any(-1)
+    return (same & differs).any(-1), int((~clear).sum())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=512)
@@ -86,11 +148,12 @@ def main(argv=None) -> int:
     rec = {"provenance": provenance.record(), "size": args.size, "crop": args.crop, "points": args.points}
     rec["scenes"] = {}
     cov_idx = [TESTS.index("coverage"), TESTS.index("silhouette")]
+    sh_idx = [TESTS.index("shadow_beam"), TESTS.index("light_silhouette")]
     for name in args.scenes:
         print(f"{name}: pass 1, tests and coverage", file=sys.stderr, flush=True)
         prep = prepare(get_scene(name), args.size, args.size)
         p1 = pass1(prep)
-        setting = SASSetting(variant="coverage")
+        setting = SASSetting(variant="coverage_shadows")
         bits = quadrant_coverage(prep, p1, setting.enabled)
         _, tests = flag_quadrants(p1, *setting.thresholds, bits, measure=setting.measure)
         tests = np.asarray(tests)
@@ -137,7 +200,32 @@ def main(argv=None) -> int:
             f"mixed; the coverage tests flag {100 * r['image_coverage_fraction']:.1f}% of the image's quadrants",
             "",
         ]
-        print("\n".join(lines[-5:]), file=sys.stderr, flush=True)
+        if any(bt is not None for bt in prep.dev.beam_tiles):
+            sy0, sx0 = window(tests[TESTS.index("color")], args.crop)
+            ssl = (slice(sy0, sy0 + args.crop), slice(sx0, sx0 + args.crop))
+            print(f"{name}: dense shadow rays in the window at ({sx0}, {sy0})", file=sys.stderr, flush=True)
+            smixed, s_excused = shadow_mixed(prep, sy0, sx0, args.crop, args.points)
+            sflag = tests[sh_idx].any(0)[ssl]
+            s = {
+                "window": [sx0, sy0],
+                "mixed": int(smixed.sum()),
+                "excused_points": s_excused,
+                "flags": int(sflag.sum()),
+                "recall": share(smixed & sflag, smixed),
+                "precision": share(smixed & sflag, sflag),
+                "missed": int((smixed & ~sflag).sum()),
+                "colour_recall": share(smixed & tests[TESTS.index("color")][ssl], smixed),
+                "image_fraction": float(tests[sh_idx].any(0).mean()),
+            }
+            r["shadow"] = s
+            lines += [
+                f"thin-shadow tests, window at ({sx0}, {sy0}): {s['mixed']} of {smixed.size} quadrants shadow-mixed; "
+                f"{s['flags']} flags, recall {s['recall']:.4f} ({s['missed']} missed), precision "
+                f"{s['precision']:.3f}; the paper's colour test: recall {s['colour_recall']:.4f}; the thin-shadow "
+                f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants",
+                "",
+            ]
+        print("\n".join(lines[-7:]), file=sys.stderr, flush=True)
     text = "\n".join(lines).rstrip() + "\n"
     print(text, end="")
     if args.out:
