@@ -15,17 +15,19 @@ the light's cells, as the shadow rays ask it of a point, with the same records:
   lies above the receiver by more than eps (the ray test's tie, `TIE_ULPS` ulps).
 
 eps is the shadow rays' own (EPS_SURFACE, the tie) for triangles of other objects; for the footprint's own
-object it is at least the footprint's width (`NEAR_FOOTPRINTS`): over a footprint the planes of a curved
-surface's neighbouring triangles rise a little above the footprint's plane, and would flag every crease of a
-smooth mesh. Known misses: a caster of the footprint's own object within that distance of it, and a receiver
-that curves away from its triangle's plane inside the footprint.
+object it is at least the width of a reference footprint (`NEAR_FOOTPRINTS`; the caller passes the pixel's, so
+that nested footprints get the same slack): over a footprint the planes of a curved surface's neighbouring
+triangles rise a little above the footprint's plane, and would flag every crease of a smooth mesh. Known misses:
+a caster of the footprint's own object within that distance of it, a receiver that curves away from its
+triangle's plane inside the footprint, and light that the shading normal turns away inside it (a terminator).
 
 Both are necessary conditions, so the test never misses a caster (it may pass one whose vertex only comes
 near the beam). A lane asks one of two questions (the `lit` flag of its sample): a lit sample's patch may be
 partly shadowed by any triangle (`BLOCKER`); a shadowed one may see light through a gap only where a
 light-silhouette edge crosses the beam (`LIGHT_SILHOUETTE`): a boundary edge, or one whose two triangles face
 the light differently. Edge i can cross the beam only if, besides, some corner lies on its far side (its edge
-value <= 0), the same edge values read the other way.
+value <= 0), the same edge values read the other way; and light can also pass where an occluder's crossing
+leaves the beam's span inside the footprint (it passes through the receiver), so such a triangle counts too.
 
 A beam is binned into the cell of its centre and tested against that cell's list only (so its answer does
 not depend on the beams binned with it), in cells whose triangle lists were grown by `BEAM_DILATE` cells
@@ -167,20 +169,21 @@ def beam_footprints(
     return jnp.stack(corners, axis=1), ok
 
 
-def _near(corners):
-    """[N] the footprints' widths: the longer diagonal."""
-    a = jnp.sum((corners[:, 0] - corners[:, 2]) ** 2, axis=-1)
-    b = jnp.sum((corners[:, 1] - corners[:, 3]) ** 2, axis=-1)
+def _near(ref):
+    """[N] `NEAR_FOOTPRINTS` widths (the longer diagonal) of the reference footprints `ref` [N, 4, 3]."""
+    a = jnp.sum((ref[:, 0] - ref[:, 2]) ** 2, axis=-1)
+    b = jnp.sum((ref[:, 1] - ref[:, 3]) ** 2, axis=-1)
     return NEAR_FOOTPRINTS * jnp.sqrt(jnp.maximum(a, b))
 
 
-def _bits(hit, lit, sil, cut):
+def _bits(hit, lit, sil, cut, ends):
     """The lane's bit for crossings `hit` [P, C, R]: BLOCKER for a lit lane; for a shadowed one LIGHT_SILHOUETTE
-    where a silhouette edge i (bit i of `sil` [P, C, 1]) can cross the beam (`cut[i]`: some corner on its far side)."""
-    crossing = None
+    where a silhouette edge i (bit i of `sil` [P, C, 1]) can cross the beam (`cut[i]`: some corner on its far side)
+    or the triangle's crossing can leave the beam's span inside the footprint (`ends`: it passes through the
+    receiver, or behind the light)."""
+    crossing = ends
     for i in range(3):
-        c = ((sil >> i) & 1).astype(bool) & cut[i]
-        crossing = c if crossing is None else crossing | c
+        crossing = crossing | (((sil >> i) & 1).astype(bool) & cut[i])
     return jnp.where(hit, jnp.where(lit, BLOCKER, jnp.where(crossing, LIGHT_SILHOUETTE, 0)), 0)
 
 
@@ -198,6 +201,7 @@ def light_beams(
     own_tri: Int[Array, " N"],
     lit: Bool[Array, " N"],
     active: Bool[Array, " N"],
+    ref: Float[Array, "N 4 3"] | None = None,
     rays_per_block: int = 32,
     chunk: int = 512,
 ) -> tuple[Int[Array, " N"], dict]:
@@ -209,6 +213,9 @@ def light_beams(
         own_tri: [N] the triangle each footprint lies on (skipped), or -1.
         lit: [N] bool: the lane's sample is lit (BLOCKER asked), else shadowed (LIGHT_SILHOUETTE asked).
         active: [N] bool; inactive lanes are not tested and get 0.
+        ref: [N, 4, 3] the reference footprints whose width and distance set the own-object slack (None: the
+            footprints themselves). Footprints nested on one plane that share a reference get the same slack, so a
+            larger one's "no" answers for the smaller ones inside it.
         rays_per_block, chunk: static, as for `light_occluded`.
 
     Returns:
@@ -219,8 +226,10 @@ def light_beams(
     g = lt.grid
     d = corners - lt.light  # [N, 4, 3]
     dc = jnp.mean(d, axis=1)
+    ref = corners if ref is None else ref
     # own object: crossings nearer the footprint than its width (as a share of the way to the light) are its own
-    near = jnp.maximum(EPS_SURFACE, _near(corners) / jnp.maximum(jnp.sqrt(jnp.sum(dc * dc, axis=-1)), 1e-30))
+    rc = jnp.mean(ref, axis=1) - lt.light
+    near = jnp.maximum(EPS_SURFACE, _near(ref) / jnp.maximum(jnp.sqrt(jnp.sum(rc * rc, axis=-1)), 1e-30))
     own_obj = bt.obj[jnp.where(own_tri >= 0, own_tri, bt.obj.shape[0] - 1)]
     face, cx, cy = _face_cells(dc, g)
     axis, s = face // 2, jnp.where(face % 2 == 1, -1.0, 1.0)
@@ -260,8 +269,9 @@ def light_beams(
         same = (bt.obj[tris][:, :, None] == own_obj[j][:, None, :]) & ok[:, None, :]
         eps = jnp.where(same, near[j][:, None, :], EPS_SURFACE)
         hit = inside & (qmax * (1.0 - eps) > w) & (EPS_LIGHT * qmin < w)
+        ends = (qmin * (1.0 - eps) <= w) | (EPS_LIGHT * qmax >= w)
         hit &= tris[:, :, None] != jnp.where(ok, own_tri[j], -2)[:, None, :]
-        return _bits(hit, (lit[j] & ok)[:, None, :], bt.silhouette[tris][:, :, None], cut)
+        return _bits(hit, (lit[j] & ok)[:, None, :], bt.silhouette[tris][:, :, None], cut, ends)
 
     cell = face * g * g + morton(cx, cy)
     bits, counters = bundle_occluded(
@@ -286,6 +296,7 @@ def sun_beams(
     own_tri: Int[Array, " N"],
     lit: Bool[Array, " N"],
     active: Bool[Array, " N"],
+    ref: Float[Array, "N 4 3"] | None = None,
     rays_per_block: int = 32,
     chunk: int = 512,
 ) -> tuple[Int[Array, " N"], dict]:
@@ -293,7 +304,8 @@ def sun_beams(
 
     Args:
         bt: the light's `BeamTiles` (a directional light's).
-        corners, own_tri, lit, active, rays_per_block, chunk: as for `light_beams`.
+        corners, own_tri, lit, active, ref, rays_per_block, chunk: as for `light_beams` (the reference also sets
+            the tie's magnitude).
 
     Returns:
         (int32 [N] bits, counters), as `light_beams`.
@@ -301,8 +313,10 @@ def sun_beams(
     st = bt.tiles
     g = st.grid
     x, y, z = _project(st.frame, st.centre, corners)  # [N, 4] each
-    mag = jnp.max(jnp.maximum(jnp.maximum(jnp.abs(x), jnp.abs(y)), jnp.abs(z)), axis=1)
-    near = _near(corners)  # own object: heights above the footprint below its width are its own curvature
+    ref = corners if ref is None else ref
+    rx, ry, rz = _project(st.frame, st.centre, ref)
+    mag = jnp.max(jnp.maximum(jnp.maximum(jnp.abs(rx), jnp.abs(ry)), jnp.abs(rz)), axis=1)
+    near = _near(ref)  # own object: heights above the footprint below its width are its own curvature
     own_obj = bt.obj[jnp.where(own_tri >= 0, own_tri, bt.obj.shape[0] - 1)]
     cx = _cell(jnp.mean(x, axis=1), st.lo[0], st.inv_cell, g)
     cy = _cell(jnp.mean(y, axis=1), st.lo[1], st.inv_cell, g)
@@ -329,12 +343,13 @@ def sun_beams(
             inside = best if inside is None else inside & best
         t = col(14) + col(15) * (xs - col(12)) + col(16) * (ys - col(13)) - zs
         tmax = jnp.maximum(jnp.maximum(t[..., 0], t[..., 1]), jnp.maximum(t[..., 2], t[..., 3]))
+        tmin = jnp.minimum(jnp.minimum(t[..., 0], t[..., 1]), jnp.minimum(t[..., 2], t[..., 3]))
         tie = TIE_ULPS * jnp.finfo(jnp.float32).eps * jnp.maximum(rec[..., 17], mag[j][:, None, :])
         same = (bt.obj[tris][:, :, None] == own_obj[j][:, None, :]) & ok[:, None, :]
         tie = jnp.where(same, jnp.maximum(tie, near[j][:, None, :]), tie)
         hit = inside & (tmax > tie) & (rec[..., 17] > 0)
         hit &= tris[:, :, None] != jnp.where(ok, own_tri[j], -2)[:, None, :]
-        return _bits(hit, (lit[j] & ok)[:, None, :], bt.silhouette[tris][:, :, None], cut)
+        return _bits(hit, (lit[j] & ok)[:, None, :], bt.silhouette[tris][:, :, None], cut, tmin <= tie)
 
     bits, counters = bundle_occluded(
         st.bins,
@@ -351,16 +366,16 @@ def sun_beams(
     return _finish(bits, counters, active, fits, lit)
 
 
-def beam_bits(bt: BeamTiles, corners, own_tri, lit, active, rays_per_block: int = 32, chunk: int = 512):
+def beam_bits(bt: BeamTiles, corners, own_tri, lit, active, ref=None, rays_per_block: int = 32, chunk: int = 512):
     """`light_beams` or `sun_beams`, as `bt`'s light is a point or a directional light (static: its type).
 
     Args:
         bt: the light's `BeamTiles`.
-        corners, own_tri, lit, active: [N, 4, 3], [N], [N], [N], as for `light_beams`.
+        corners, own_tri, lit, active, ref: [N, 4, 3], [N], [N], [N], [N, 4, 3] or None, as for `light_beams`.
         rays_per_block, chunk: static, as for `light_beams`.
 
     Returns:
         (int32 [N] bits, counters), as `light_beams`.
     """
     query = light_beams if isinstance(bt.tiles, LightTiles) else sun_beams
-    return query(bt, corners, own_tri, lit, active, rays_per_block=rays_per_block, chunk=chunk)
+    return query(bt, corners, own_tri, lit, active, ref, rays_per_block=rays_per_block, chunk=chunk)

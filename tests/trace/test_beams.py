@@ -179,3 +179,21 @@ def test_beam_footprints_lie_on_the_plane_under_the_square_corners():
         camera_frame(Camera((0, 0.5, 3.0), (0, 0.5, 0.0), fov_deg=40.0), 64, 48), xy * 0 + 2, 0.25, plane
     )
     assert not bool(ok[0])
+
+
+@pytest.mark.parametrize("kind", ["point", "sun"])
+def test_a_shadowed_beam_is_flagged_where_its_occluder_passes_through_the_receiver(kind):
+    """A wall sunk into the floor through the footprint: the footprint's half beyond it is lit, though no edge of
+    the wall crosses the beam (its boundary lies far off): the occluder's crossing leaves the beam inside it."""
+    wall = np.array([[0, -0.1, -1], [0, 1, -1], [0, 1, 1], [0, -0.1, 1]], np.float64)
+    faces = np.array([[0, 1, 2], [0, 2, 3]])
+    adj = edge_neighbours(wall, faces, np.zeros(2, np.int32))
+    foot = np.array([[[-0.01, 0, -0.01], [0.01, 0, -0.01], [0.01, 0, 0.01], [-0.01, 0, 0.01]]])
+    where = dict(light=np.array([5.0, 5.0, 0.0])) if kind == "point" else dict(to_light=np.array([1.0, 1.0, 0.0]))
+    bt = build_beam_tiles(jnp.asarray(wall[faces], jnp.float32), jnp.asarray(adj), jnp.zeros(2, jnp.int32), **where)
+    bits, _ = beam_bits(bt, jnp.asarray(foot, jnp.float32), jnp.full(1, -1), jnp.asarray([False]), jnp.ones(1, bool))
+    assert int(bits[0]) == LIGHT_SILHOUETTE
+    # moved off the wall (all of it in the wall's shadow), nothing to flag
+    off = foot - np.array([0.05, 0.0, 0.0])
+    bits, _ = beam_bits(bt, jnp.asarray(off, jnp.float32), jnp.full(1, -1), jnp.asarray([False]), jnp.ones(1, bool))
+    assert int(bits[0]) == 0

@@ -47,6 +47,7 @@ from jaxss.trace import (
     COVERAGE_MARGIN_PX,
     RAYS_PER_BLOCK,
     UNTESTED,
+    LightTiles,
     beam_bits,
     beam_footprints,
     camera_coverage,
@@ -82,14 +83,29 @@ def beam_lights(dev) -> int:
     return sum(bt is not None for bt in dev.beam_tiles)
 
 
+def coverage_bits(bits, enabled) -> list:
+    """The per-test flags of coverage bits [...] (int), in `COVERAGE_TESTS` order, masked by `enabled`."""
+    en = jnp.asarray(enabled)
+    return [((bits >> i) & 1).astype(bool) & en[j] for i, j in enumerate(_IDX)]
+
+
+# the beams' squares are grown more at each larger level (quadrant 2x, pixel 3x the cells' margin), so that a
+# smaller square's footprint lies strictly inside its parent's whatever the rounding of their corners
+_BEAM_MARGINS = {0.5: 3.0, 0.25: 2.0, 0.125: 1.0}
+
+
 def shadow_coverage(dev, frame, xy, half: float, tri, mask, keep) -> jax.Array:
     """The thin-shadow bits of squares against their samples, over every shadow-casting light (call inside `jit`).
+
+    A shadowed sample whose triangle's plane faces away from a light cannot gain its light anywhere in the
+    footprint and is not tested for it. The own-object slack of every beam is that of its pixel's footprint on
+    the same plane (`jaxss.trace.light_beams`' ``ref``), so pixel, quadrant and cell beams nest.
 
     Args:
         dev: the scene's device arrays (its `beam_tiles` and triangles).
         frame: the camera.
         xy: [N, 2] the squares' centres in pixels.
-        half: their half-size in pixels (static).
+        half: their half-size in pixels (static: 0.5, 0.25 or 0.125).
         tri: [N] each sample's triangle (-1: it missed; nothing is tested there, nor on unlit materials).
         mask: [N] its shadow mask (bit i: light i blocked or facing away).
         keep: [N] bool; False lanes are not tested.
@@ -97,26 +113,28 @@ def shadow_coverage(dev, frame, xy, half: float, tri, mask, keep) -> jax.Array:
     Returns:
         int32 [N]: bit 2 `shadow_beam`, bit 3 `light_silhouette`, `BEAM_UNTESTED`; OR over the lights.
     """
-    hh = half + COVERAGE_MARGIN_PX * jnp.maximum(1.0, jnp.max(frame.size) / 512.0)
+    m = COVERAGE_MARGIN_PX * jnp.maximum(1.0, jnp.max(frame.size) / 512.0)
     safe = jnp.maximum(tri, 0)
     shaded = dev.mat_kind[dev.obj_material[dev.geom.tri_obj[safe]]] != int(MaterialKind.UNLIT)  # light matters
     act = keep & (tri >= 0) & shaded
-    corners, ok = beam_footprints(frame, xy, hh, dev.geom.tri_verts[safe])
+    tv = dev.geom.tri_verts[safe]
+    corners, ok = beam_footprints(frame, xy, half + _BEAM_MARGINS[half] * m, tv)
+    ref, ref_ok = beam_footprints(frame, jnp.floor(xy) + 0.5, 0.5 + _BEAM_MARGINS[0.5] * m, tv)
+    ref = jnp.where(ref_ok[:, None, None], ref, corners)  # the pixel's footprint, else the lane's own
+    n = jnp.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+    n = jnp.where(jnp.sum(n * (frame.origin - tv[:, 0]), -1, keepdims=True) < 0, -n, n)  # towards the camera
+    centre = jnp.mean(ref, axis=1)  # the plane faces a point light alike everywhere: the pixel's, for nesting
     bits = jnp.zeros(tri.shape, jnp.int32)
     for i, bt in enumerate(dev.beam_tiles):
         if bt is None:
             continue
         lit = ((mask >> i) & 1) == 0
-        b, _ = beam_bits(bt, jnp.where(ok[:, None, None], corners, 0.0), tri, lit, act & ok)
-        untested = jnp.where(act & ~ok, jnp.where(lit, 1, 2) | UNTESTED, 0)  # no footprint: flagged as lost
+        to_light = bt.tiles.light - centre if isinstance(bt.tiles, LightTiles) else bt.tiles.frame[2][None, :]
+        need = act & (lit | (jnp.sum(n * to_light, axis=-1) > 0))  # shadowed and facing away: no light to gain
+        b, _ = beam_bits(bt, jnp.where(ok[:, None, None], corners, 0.0), tri, lit, need & ok, ref)
+        untested = jnp.where(need & ~ok, jnp.where(lit, 1, 2) | UNTESTED, 0)  # no footprint: flagged as lost
         bits = bits | b | untested
     return bits << 2
-
-
-def coverage_bits(bits, enabled) -> list:
-    """The per-test flags of coverage bits [...] (int), in `COVERAGE_TESTS` order, masked by `enabled`."""
-    en = jnp.asarray(enabled)
-    return [((bits >> i) & 1).astype(bool) & en[j] for i, j in enumerate(_IDX)]
 
 
 @functools.lru_cache(maxsize=8)
