@@ -4,9 +4,10 @@ Usage:  python experiments/bench_levels.py [--results experiments/results/beyond
 
 Per scene and size of the study (`experiments/configs/beyond_levels.toml`): the 64-spp grid's row, and for each
 family of two-level settings (the paper's tests, `both` and `features`; with the coverage tests, `coverage` and
-`features_coverage`; with the coverage and thin-shadow tests, `coverage_shadows`) the setting that matches it (1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`)
-with the fewest camera rays, or where none matches the setting of least error (the line says which). They are
-chosen by rays or error, which are exact, so no noisy time picks them. All are rendered again
+`features_coverage`; with the coverage and thin-shadow tests, `coverage_shadows`) the setting that matches it
+(1 - SSIM at most 1.1x the grid's, `jaxss.study.MATCH_RATIO`) with the fewest camera rays, or where none matches
+the setting of least error (the line says which). They are chosen by rays or error, which are exact, so no noisy
+time picks them. All are rendered again
 here, compiled and warmed first, then timed interleaved in one process (A B C A B C ..., `frames` frames each;
 `jaxss.study.interleaved`). Printed: each one's 1 - SSIM and its ratio to the grid's, camera rays per pixel and
 their share of the grid's, grid- and jittered-equivalent spp (from the rows, against the study's curves), the

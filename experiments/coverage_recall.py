@@ -53,8 +53,9 @@ def window(flags: np.ndarray, crop: int) -> tuple[int, int]:
     return int(y0), int(x0)
 
 
-def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
-    """ObjectIDs [crop, crop, 4, m * m] of m x m stratified points per quadrant (BVH), and whether each is clear."""
+def dense_points(y0: int, x0: int, crop: int, m: int):
+    """m x m stratified points per quadrant of the window, [crop * crop * 4 * m * m, 2] float32 (pixel, quadrant,
+    row, column order), and the window's pixel coordinates (ys, xs) [crop, crop]."""
     u = (np.arange(m) + 0.5) / (2 * m)
     qx = np.array([0.0, 0.5, 0.0, 0.5])[:, None, None] + u[None, None, :]
     qy = np.array([0.0, 0.0, 0.5, 0.5])[:, None, None] + u[None, :, None]
@@ -62,6 +63,12 @@ def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
     px = xs[:, :, None, None, None] + np.broadcast_to(qx, (4, m, m))
     py = ys[:, :, None, None, None] + np.broadcast_to(qy, (4, m, m))
     xy = np.stack([px, py], -1).reshape(-1, 2).astype(np.float32)
+    return xy, ys, xs
+
+
+def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
+    """ObjectIDs [crop, crop, 4, m * m] of m x m stratified points per quadrant (BVH), and whether each is clear."""
+    xy, _, _ = dense_points(y0, x0, crop, m)
     obj, clear = [], []
     step = 1 << 18
     geom = prep.dev.geom
@@ -108,13 +115,7 @@ def _visibility(prep, xy):
 
 def shadow_mixed(prep, y0: int, x0: int, crop: int, m: int):
     """[crop, crop, 4] shadow-mixed quadrants (module docstring) of the window, and the points excused."""
-    u = (np.arange(m) + 0.5) / (2 * m)
-    qx = np.array([0.0, 0.5, 0.0, 0.5])[:, None, None] + u[None, None, :]
-    qy = np.array([0.0, 0.0, 0.5, 0.5])[:, None, None] + u[None, :, None]
-    ys, xs = np.mgrid[y0 : y0 + crop, x0 : x0 + crop]
-    px = xs[:, :, None, None, None] + np.broadcast_to(qx, (4, m, m))
-    py = ys[:, :, None, None, None] + np.broadcast_to(qy, (4, m, m))
-    xy = np.stack([px, py], -1).reshape(-1, 2).astype(np.float32)
+    xy, ys, xs = dense_points(y0, x0, crop, m)
     parts = [_visibility(prep, xy[s : s + (1 << 17)]) for s in range(0, len(xy), 1 << 17)]
     obj, clear, facing, blocked, _ = (np.concatenate([p[k] for p in parts]) for k in range(5))
     centre = np.stack([xs + 0.5, ys + 0.5], -1).reshape(-1, 2).astype(np.float32)
