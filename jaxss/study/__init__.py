@@ -41,6 +41,9 @@ from jaxss.study._equal import (
 from jaxss.study._execute import CacheMismatch, execute, scene_state
 from jaxss.study._jsonl import FAILED, STALE, count_stale, move_stale, read_failures
 from jaxss.study._maps import write_maps
+from jaxss.study._motion import MOTION_SOURCES, motion_config, motion_digest, motion_sweep
+from jaxss.study._motion_report import write_motion_report
+from jaxss.study._paths import CameraPath, Motion, MotionConfigError, parse_motion
 from jaxss.study._plots import error_map, plot_error_time, plot_maps, plot_tradeoff
 from jaxss.study._readme import render_readme_maps, update_readme
 from jaxss.study._report import headline_pairs, write_report
@@ -67,9 +70,34 @@ from jaxss.study._single import (
     write_render_report,
 )
 from jaxss.study._sweep import read_rows, sweep
+from jaxss.study._temporal import (
+    DEPTH_TOLERANCE,
+    Surface,
+    centre_surface,
+    flag_churn,
+    image_motion,
+    reprojection,
+    temporal_equivalent_spp,
+)
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
+    "CameraPath",
+    "DEPTH_TOLERANCE",
+    "MOTION_SOURCES",
+    "Motion",
+    "MotionConfigError",
+    "Surface",
+    "centre_surface",
+    "flag_churn",
+    "image_motion",
+    "motion_config",
+    "motion_digest",
+    "motion_sweep",
+    "parse_motion",
+    "reprojection",
+    "temporal_equivalent_spp",
+    "write_motion_report",
     "CacheMismatch",
     "DemoRival",
     "DemoRun",

@@ -21,7 +21,8 @@ from jaxss.io import InputError, provenance
 from jaxss.sampling import METHODS, Param, ParamError, check_jittered_spp
 from jaxss.scene import BUILTIN_SCENES, scene_digest
 
-_TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke"}
+# ``motion``: a camera path per scene, for a motion study (`jaxss.study.motion_sweep`, validated there)
+_TOP_KEYS = {"name", "description", "command", "expected_minutes", "under_study", "fixed", "study", "smoke", "motion"}
 
 
 def _ssim_size(n: int) -> str | None:

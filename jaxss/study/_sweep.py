@@ -20,7 +20,7 @@ from jaxss.io import Progress, atomic, checkpoint, provenance
 from jaxss.metrics import NonFiniteError
 from jaxss.sampling import BUILTIN_METHODS, loaded_methods
 from jaxss.study._cluster import ClusterError, RayOptions, ray_session
-from jaxss.study._config import check_scenes, expand, load_config, run_hash
+from jaxss.study._config import ConfigError, check_scenes, expand, load_config, run_hash
 from jaxss.study._equal import annotate
 from jaxss.study._execute import execute, scene_state
 from jaxss.study._jsonl import (
@@ -111,6 +111,14 @@ def sweep(
             study was registered in this process and not by a module of ``JAXSS_METHODS`` (Ray workers lack it).
     """
     cfg = load_config(config_path)
+    if "motion" in cfg:  # a camera path per scene: every frame of it, scored for flicker
+        if ray is not None or scenes:
+            raise ConfigError(
+                f"{config_path}: motion: a motion study runs whole, in this process (no --ray, no scenes)"
+            )
+        from jaxss.study._motion import motion_sweep
+
+        return motion_sweep(config_path, out_dir, smoke=smoke, progress=progress)
     if scenes:
         check_scenes(scenes, "scenes")
     runs = expand(cfg, smoke, scenes)
