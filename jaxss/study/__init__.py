@@ -71,19 +71,20 @@ from jaxss.study._single import (
 )
 from jaxss.study._sweep import read_rows, sweep
 from jaxss.study._temporal import (
-    DEPTH_TOLERANCE,
+    VISIBILITY_EPS,
     Surface,
     centre_surface,
     flag_churn,
     image_motion,
     reprojection,
     temporal_equivalent_spp,
+    visible_from,
 )
 from jaxss.study._timing import FRAMES, Timing, interleaved, timing
 
 __all__ = [
     "CameraPath",
-    "DEPTH_TOLERANCE",
+    "VISIBILITY_EPS",
     "MOTION_SOURCES",
     "Motion",
     "MotionConfigError",
@@ -97,6 +98,7 @@ __all__ = [
     "parse_motion",
     "reprojection",
     "temporal_equivalent_spp",
+    "visible_from",
     "write_motion_report",
     "CacheMismatch",
     "DemoRival",

@@ -21,13 +21,12 @@ from pathlib import Path
 import numpy as np
 
 from jaxss import metrics
-from jaxss.io import atomic, checkpoint, provenance
-from jaxss.io._progress import Progress
+from jaxss.io import Progress, atomic, checkpoint, provenance
 from jaxss.render import bin_camera, prepare
 from jaxss.sampling import REFERENCE_SEED, reference, render_method
 from jaxss.scene import get_scene
 from jaxss.study._config import expand, load_config
-from jaxss.study._jsonl import read_rows
+from jaxss.study._jsonl import STALE, move_stale, read_rows
 from jaxss.study._paths import MotionConfigError, parse_motion, path_cameras
 from jaxss.study._retime import run_params
 from jaxss.study._rows import label, scene_stem
@@ -38,11 +37,20 @@ from jaxss.study._temporal import (
     image_motion,
     reprojection,
     temporal_equivalent_spp,
+    visible_from,
 )
 from jaxss.trace import status_names
 
 # The modules whose code decides a motion row, beside the run code (`jaxss.io.provenance.run_digest`).
-MOTION_SOURCES = ("study/_motion.py", "study/_temporal.py", "study/_paths.py")
+MOTION_SOURCES = (
+    "study/_motion.py",
+    "study/_temporal.py",
+    "study/_paths.py",
+    "study/_equal.py",
+    "study/_retime.py",
+    "study/_rows.py",
+    "study/_roles.py",
+)
 
 
 def motion_digest() -> str:
@@ -101,7 +109,7 @@ def _render_scene(scene, runs, cams, fixed, progress):
     prep0 = prepare(get_scene(scene), w, h)
     refs = np.zeros((2, n, h, w, 3), np.float32)
     ref_status = 0
-    surfaces, images, flags, records = [], {}, {}, {}
+    surfaces, visible, images, flags, records = [], [], {}, {}, {}
     for k in range(len(runs)):
         images[k] = np.zeros((n, h, w, 3), np.float32)
         records[k] = []
@@ -114,6 +122,8 @@ def _render_scene(scene, runs, cams, fixed, progress):
             refs[i, t] = ref.image
             ref_status |= int(ref.status or 0)
         surfaces.append(centre_surface(prep))
+        # whether each surface was seen from the previous camera (disocclusions): of the reprojection
+        visible.append(visible_from(prep, cams[t - 1], surfaces[-1]) if t else None)
         order = [(t + j) % len(runs) for j in range(len(runs))]  # no setting is always first
         for k in order:
             run = runs[k]
@@ -127,7 +137,7 @@ def _render_scene(scene, runs, cams, fixed, progress):
                 flags.setdefault(k, np.zeros((n, h, w, 4), bool))[t] = res.flags
             records[k].append(_frame_record(res))
         progress.step(1, f"{scene} frame {t + 1}/{n}")
-    return refs, ref_status, surfaces, images, flags, records
+    return refs, ref_status, surfaces, visible, images, flags, records
 
 
 def _quartiles(values) -> list[float]:
@@ -135,12 +145,12 @@ def _quartiles(values) -> list[float]:
 
 
 def _scene_rows(scene, runs, cams, fixed, motion_frames, path, progress):
-    refs, ref_status, surfaces, images, flags, records = _render_scene(scene, runs, cams, fixed, progress)
+    refs, ref_status, surfaces, visible, images, flags, records = _render_scene(scene, runs, cams, fixed, progress)
     n, h, w = refs.shape[1:4]
     motions, valids = np.zeros((n, h, w, 2)), np.zeros((n, h, w), bool)
     for t in range(1, n):
-        motions[t], valids[t] = reprojection(surfaces[t - 1], surfaces[t])
-    moved = [image_motion(motions[t], valids[t]) for t in range(1, n)]
+        motions[t], valids[t] = reprojection(surfaces[t - 1], surfaces[t], visible[t])
+    moved = [image_motion(motions[t], valids[t] & (surfaces[t].obj >= 0)) for t in range(1, n)]
     floor = metrics.temporal_error(refs[1], refs[0])
     floor_mc = metrics.temporal_error(refs[1], refs[0], motions, valids)
     scene_info = {
@@ -218,11 +228,29 @@ def _annotate(rows: list[dict], scene_info: dict) -> None:
             r[f"{key}_equivalent_spp"], r[f"{key}_equivalent_text"] = spp, text
 
 
+def _kept(s: str, want: set[str], old: list[dict], infos: dict, out: Path) -> list[dict] | None:
+    """The current rows of scene `s` when they, its record and its profiles are all of this study's runs."""
+    have = [r for r in old if r["run"]["scene"] == s and r.get("hash") in want]
+    info = infos.get(s) or {}
+    if {r["hash"] for r in have} != want or len(have) != len(want) or sorted(want) != info.get("hashes"):
+        return None
+    npz = out / "profiles" / f"{scene_stem(s)}.npz"
+    try:
+        with np.load(npz) as z:
+            complete = want <= set(z.files) and "reference" in z.files
+    except (OSError, ValueError):
+        complete = False
+    return have if complete else None
+
+
 def motion_sweep(config_path, out_dir=None, smoke: bool = False, progress: bool = True) -> Path:
     """Run a motion study: rows per scene and setting in ``results.jsonl``, ``scenes.json`` and the report.
 
-    Scenes whose rows are all current (same runs, path, frames, scene content and code) are kept, not rendered
-    again; rows of other code or settings are dropped (their scene is rendered anew) and said so on stderr.
+    A scene whose rows, record (``scenes.json``) and profiles (``profiles/``) are all of the current runs (same
+    settings, path, frames, scene content and code) is kept, not rendered again; any other scene is rendered whole.
+    Rows that are no current run's are moved to ``results.stale.jsonl`` (kept, never read) and said so on stderr.
+    A scene's files are written profiles first, rows last, each whole or not at all, so a killed study keeps no row
+    without its record.
 
     Args:
         config_path: a study config with a ``[motion]`` table.
@@ -250,33 +278,37 @@ def motion_sweep(config_path, out_dir=None, smoke: bool = False, progress: bool 
     old, problems = read_rows(results) if results.exists() else ([], [])
     for p in problems:
         print(p, file=sys.stderr)
-    infos = json.loads(info_path.read_text()) if info_path.exists() else {}
+    try:
+        infos = json.loads(info_path.read_text()) if info_path.exists() else {}
+    except (OSError, ValueError) as exc:
+        print(f"{info_path}: unreadable ({exc}); its scenes are rendered anew", file=sys.stderr)
+        infos = {}
     scenes = list(dict.fromkeys(r["scene"] for r in runs))
-    by_scene, stale = {}, 0
+    want = {s: {motion_hash(r, n, motion.paths[s]) for r in runs if r["scene"] == s} for s in scenes}
+    current = set().union(*want.values())
+    old, moved = move_stale(results, old, current) if results.exists() else (old, 0)
+    if moved:
+        print(f"{results}: moved {moved} row(s) of other code, scenes or settings to {STALE}", file=sys.stderr)
+    by_scene = {}
     for s in scenes:
-        want = {motion_hash(r, n, motion.paths[s]) for r in runs if r["scene"] == s}
-        have = [r for r in old if r["run"]["scene"] == s and r.get("hash") in want]
-        if {r["hash"] for r in have} == want and s in infos:
-            by_scene[s] = have
-    stale = sum(1 for r in old if r["run"]["scene"] not in by_scene)
-    if stale:
-        print(
-            f"{results}: {stale} row(s) of other code, scenes or settings are dropped and rendered anew",
-            file=sys.stderr,
-        )
+        kept = _kept(s, want[s], old, infos, out)
+        if kept is not None:
+            by_scene[s] = kept
+        elif any(r["run"]["scene"] == s for r in old):
+            print(f"{out}: {s}: its rows, record or profiles are incomplete; rendering it anew", file=sys.stderr)
     todo = [s for s in scenes if s not in by_scene]
     with Progress(f"motion {cfg['name']}", total=n * len(todo), unit="frame", enabled=progress) as bar:
         for s in todo:
             scene_runs = [r for r in runs if r["scene"] == s]
             cams = path_cameras(motion, s, get_scene(s).camera, n, str(config_path))
             rows, info, profiles = _scene_rows(s, scene_runs, cams, fixed, n, motion.paths[s], bar)
+            record = {**provenance.record(), "motion_digest": motion_digest()}
+            by_scene[s] = [{**r, **record} for r in rows]
+            infos[s] = {**info, **record, "hashes": sorted(want[s])}
             atomic.write_npz(out / "profiles" / f"{scene_stem(s)}.npz", **profiles)
-            record = provenance.record()
-            by_scene[s] = [{**r, **record, "motion_digest": motion_digest()} for r in rows]
-            infos[s] = {**info, **record, "motion_digest": motion_digest()}
-            all_rows = [r for sc in scenes if sc in by_scene for r in by_scene[sc]]
-            atomic.write_text(results, "".join(json.dumps(r) + "\n" for r in all_rows))
-            atomic.write_text(info_path, json.dumps({k: infos[k] for k in scenes if k in infos}, indent=1) + "\n")
+            atomic.write_text(info_path, atomic.dumps({k: infos[k] for k in scenes if k in infos}, indent=1) + "\n")
+            done = [r for sc in scenes if sc in by_scene for r in by_scene[sc]]
+            atomic.write_text(results, "".join(atomic.dumps(r) + "\n" for r in done))
     all_rows = [r for s in scenes for r in by_scene[s]]
     write_motion_report(out, all_rows, {s: infos[s] for s in scenes}, motion, cfg["name"])
     return results

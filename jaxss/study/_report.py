@@ -26,6 +26,7 @@ from jaxss.study._retime import TIMINGS
 from jaxss.study._roles import cost_value, methods_in, of_role
 from jaxss.study._rows import (
     MATCH_RATIO,
+    ReportError,
     _rows,
     cheapest_matches,
     default_rows,
@@ -256,10 +257,15 @@ def write_report(results, out_dir=None, ratio: float = MATCH_RATIO) -> Path:
         ``<scene>_<W>x<H>_fronts.png`` and ``<scene>_<W>x<H>_maps.png`` (when there is a panel) lie beside it.
 
     Raises:
-        ReportError: the results file does not exist, or it holds no usable rows.
+        ReportError: the results file does not exist, or it holds no usable rows, or they are a motion study's.
     """
     results = Path(results)
     base = results if results.is_dir() else results.parent
+    if (base / "scenes.json").exists():
+        raise ReportError(
+            f"{base}: a motion study's rows (scenes.json beside them): its sweep writes its report; `jaxss sweep` "
+            "on its config again rewrites it from the rows without rendering"
+        )
     every, problems = _rows(results)
     rows, bad = split_status(every)  # rows with a status bit set stay out of curves, fronts, matches and ratios
     annotate(rows)

@@ -1,8 +1,9 @@
 """What a motion study measures between frames: where each pixel was, what changed, and the grid's TE curve.
 
-`centre_surface` traces the pixel centres of a frame (the surfaces a camera sees); `reprojection` carries them into
-the previous frame's camera, giving the motion and the pixels that were hidden there (disocclusions), the inputs of
-the motion-compensated `jaxss.metrics.temporal_error`. `flag_churn` says how much of SAS's refinement moves between
+`centre_surface` traces the pixel centres of a frame (the surfaces a camera sees), `visible_from` whether each of
+them could be seen from another camera, and `reprojection` carries them into the previous frame's camera, giving the
+motion and the pixels hidden or off screen there (disocclusions), the inputs of the motion-compensated
+`jaxss.metrics.temporal_error`. `flag_churn` says how much of SAS's refinement moves between
 frames; `temporal_equivalent_spp` reads a temporal error off the uniform grid's curve.
 """
 
@@ -16,11 +17,11 @@ import numpy as np
 from jaxss.render import Prepared
 from jaxss.scene import Camera
 from jaxss.study._equal import equivalent_spp
-from jaxss.trace import camera_closest_hit, image_blocks, project_points, ray_directions, status_names
+from jaxss.trace import any_hit, camera_closest_hit, image_blocks, project_points, ray_directions, status_names
 
-# Taps of the previous frame whose depth differs from the reprojected point's by more than this share are another
-# surface (a disocclusion): the pixel is left out of the compensated error.
-DEPTH_TOLERANCE = 0.01
+# A surface point is visible from a camera when nothing lies on the segment between them short of this share of
+# its length (the point's own surface ends the segment).
+VISIBILITY_EPS = 1e-4
 GRID_TOP = 64  # temporal errors are given as ratios to this grid's
 
 
@@ -70,16 +71,54 @@ def centre_surface(prep: Prepared) -> Surface:
     return Surface(obj.reshape(h, w), point.reshape(h, w, 3), direction.reshape(h, w, 3), prep.scene.camera)
 
 
-def reprojection(prev: Surface, cur: Surface) -> tuple[np.ndarray, np.ndarray]:
-    """Where each pixel of frame `cur` was in frame `prev`, and whether the same surface was seen there.
+def visible_from(prep: Prepared, camera: Camera, surface: Surface) -> np.ndarray:
+    """Whether each pixel's surface point could be seen from `camera`'s position: an any-hit ray through the BVH
+    from there to the point, short of it by `VISIBILITY_EPS` of the way (background pixels: along their direction,
+    to infinity).
+
+    Args:
+        prep: the prepared scene (its geometry; any camera).
+        camera: the other camera (the previous frame's).
+        surface: the pixel-centre surfaces of this frame.
+
+    Returns:
+        [H, W] bool.
+
+    Raises:
+        RuntimeError: a ray reports a status bit (a traversal that could not finish exactly).
+    """
+    h, w = surface.obj.shape
+    hit = (surface.obj >= 0).ravel()
+    o = np.asarray(camera.position, np.float64)
+    pts = np.nan_to_num(surface.point.reshape(-1, 3))
+    d = np.where(hit[:, None], pts - o, surface.direction.reshape(-1, 3))
+    t_max = np.where(hit, 1.0 - VISIBILITY_EPS, np.inf)
+    dt = prep.dev.geom.tris.dtype  # the working precision
+    blocked, status = any_hit(
+        prep.dev.geom,
+        jnp.asarray(np.broadcast_to(o, d.shape), dt),
+        jnp.asarray(d, dt),
+        jnp.asarray(t_max, dt),
+        config=prep.host.trace,
+    )
+    bits = int(np.bitwise_or.reduce(np.asarray(status)))
+    if bits:
+        raise RuntimeError(f"visibility rays of {prep.scene.name}: status {status_names(bits)}")
+    return ~np.asarray(blocked).reshape(h, w)
+
+
+def reprojection(prev: Surface, cur: Surface, visible: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where each pixel of frame `cur` was in frame `prev`, and whether its surface was on screen and seen there.
 
     A hit point is projected through the previous camera; a background pixel by its direction alone (it lies at
-    infinity). A pixel is valid when its previous position lies between four pixel centres that all saw its object
-    (background: all background) at its depth within `DEPTH_TOLERANCE` (their depths read bilinearly): otherwise it
-    was hidden or off screen there (a disocclusion).
+    infinity). A pixel is valid when its previous position lies between four pixel centres and its surface was
+    `visible` from the previous camera: otherwise it was off screen or hidden there (a disocclusion). What the four
+    centres around the previous position saw does not matter: the images are read there as they are, so a pixel
+    beside a wire keeps the wire's flicker in the compensated error.
 
     Args:
         prev, cur: the surfaces of consecutive frames (same size).
+        visible: [H, W] bool, `visible_from(prep, prev.camera, cur)`.
 
     Returns:
         (motion [H, W, 2] previous positions in pixels, pixel centres at +0.5; valid [H, W] bool).
@@ -90,22 +129,9 @@ def reprojection(prev: Surface, cur: Surface) -> tuple[np.ndarray, np.ndarray]:
     pts = np.where(hit[..., None], cur.point, np.asarray(cam.position) + cur.direction).reshape(-1, 3)
     x, y, depth = project_points(cam, w, h, np.nan_to_num(pts))
     x, y, depth = x.reshape(h, w), y.reshape(h, w), depth.reshape(h, w)
-    motion = np.stack([x, y], -1)
     u, v = x - 0.5, y - 0.5
     inside = (depth > 0) & (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
-    x0 = np.clip(np.floor(u), 0, w - 2).astype(np.int64)
-    y0 = np.clip(np.floor(v), 0, h - 2).astype(np.int64)
-    fx, fy = np.clip(u - x0, 0, 1), np.clip(v - y0, 0, 1)
-    _, _, fwd = cam.basis()
-    prev_depth = np.where(prev.obj >= 0, (np.nan_to_num(prev.point) - np.asarray(cam.position)) @ fwd, np.inf)
-    same = np.ones((h, w), bool)
-    tap_depth = np.zeros((h, w))
-    for dy, dx, wt in ((0, 0, (1 - fx) * (1 - fy)), (0, 1, fx * (1 - fy)), (1, 0, (1 - fx) * fy), (1, 1, fx * fy)):
-        same &= prev.obj[y0 + dy, x0 + dx] == cur.obj
-        tap_depth = tap_depth + wt * np.where(hit, prev_depth[y0 + dy, x0 + dx], 0.0)
-    with np.errstate(invalid="ignore"):
-        close = ~hit | (np.abs(tap_depth - depth) <= DEPTH_TOLERANCE * np.abs(depth))
-    return motion, inside & same & close
+    return np.stack([x, y], -1), inside & np.asarray(visible, bool)
 
 
 def image_motion(motion: np.ndarray, valid: np.ndarray) -> float:
@@ -113,7 +139,7 @@ def image_motion(motion: np.ndarray, valid: np.ndarray) -> float:
 
     Args:
         motion: [H, W, 2] previous positions, as `reprojection` gives.
-        valid: [H, W] bool, the pixels to read.
+        valid: [H, W] bool, the pixels to read (the hits among them: background moves only when the camera turns).
     """
     h, w = valid.shape
     ys, xs = np.mgrid[0:h, 0:w]

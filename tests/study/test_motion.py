@@ -4,17 +4,22 @@ grid-equivalent spp of a temporal error, and a whole study in smoke mode (resume
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import jaxss.study._motion as motion_module
-from jaxss.scene import Camera
+from jaxss.render import prepare
+from jaxss.scene import Camera, get_scene
 from jaxss.study import (
+    VISIBILITY_EPS,
     CameraPath,
     MotionConfigError,
     Surface,
+    centre_surface,
     flag_churn,
     image_motion,
     motion_config,
@@ -22,12 +27,17 @@ from jaxss.study import (
     parse_motion,
     reprojection,
     temporal_equivalent_spp,
+    visible_from,
+    write_report,
 )
 from jaxss.study._config import expand
 from jaxss.study._motion import motion_hash
+from jaxss.study._rows import ReportError
+from jaxss.trace import closest_hit_bruteforce
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "experiments" / "configs" / "beyond_motion.toml"
+F = {"frames": 4, "smoke_frames": 2}
 
 
 def test_a_path_runs_from_the_scene_camera_to_its_end_linearly():
@@ -47,8 +57,8 @@ def test_a_path_runs_from_the_scene_camera_to_its_end_linearly():
         ({"frames": 1, "smoke_frames": 2, "paths": {}}, "motion.frames: expected an integer >= 2"),
         ({"frames": 4, "paths": {}}, "motion.smoke_frames: missing"),
         ({"frames": 4, "smoke_frames": 2, "paths": {}}, "motion.paths.fence: missing"),
-        ({"frames": 4, "smoke_frames": 2, "paths": {"fence": {"position": [0, 1]}}}, "motion.paths.fence.position: expected"),
-        ({"frames": 4, "smoke_frames": 2, "paths": {"fence": {"position": [0, 0, 1]}}}, "motion.paths.fence.look_at: missing"),
+        ({**F, "paths": {"fence": {"position": [0, 1]}}}, "motion.paths.fence.position: expected"),
+        ({**F, "paths": {"fence": {"position": [0, 0, 1]}}}, "motion.paths.fence.look_at: missing"),
         (
             {
                 "frames": 4,
@@ -83,7 +93,7 @@ def _plane_surface(cam: Camera, w: int, h: int, planes) -> Surface:
     return Surface(obj, point, d, cam)
 
 
-def test_the_reprojection_of_a_sideways_camera_is_the_exact_shift_and_masks_what_was_hidden():
+def test_the_reprojection_of_a_sideways_camera_is_the_exact_shift_and_leaves_out_what_was_hidden():
     w = h = 48
     a = Camera((0.0, 0.0, 5.0), (0.0, 0.0, 0.0), fov_deg=40.0)
     step = 0.05
@@ -91,24 +101,23 @@ def test_the_reprojection_of_a_sideways_camera_is_the_exact_shift_and_masks_what
     wall = (0.0, -100.0, 100.0)  # a wall at z = 0 filling the view
     plank = (2.0, -0.3, 0.3)  # a plank in front of it, at z = 2
     prev, cur = _plane_surface(a, w, h, [wall, plank]), _plane_surface(b, w, h, [wall, plank])
-    motion, valid = reprojection(prev, cur)
+    # seen from the previous camera at z = 5, a wall point x is behind the plank where 0.6 x lies in [-0.3, 0.3]
+    hidden = (cur.obj == 0) & (np.abs(0.6 * cur.point[..., 0]) <= 0.3)
+    motion, valid = reprojection(prev, cur, ~hidden)
     tan = np.tan(np.radians(20.0))
     ys, xs = np.mgrid[0:h, 0:w] + 0.5
     for obj, depth in ((0, 5.0), (1, 3.0)):  # the camera moves right: each surface was further right before
         shift = step * w / (2 * depth * tan)
-        sel = valid & (cur.obj == obj)
-        assert sel.sum() > 20
+        sel = cur.obj == obj
         np.testing.assert_allclose(motion[..., 0][sel], xs[sel] + shift, atol=1e-9)
         np.testing.assert_allclose(motion[..., 1][sel], ys[sel], atol=1e-9)
-    # the wall that was behind the plank: its previous position saw the plank, so it is left out, and nothing else
-    prev_x = np.clip(np.floor(motion[..., 0] - 0.5), 0, w - 2).astype(int)
-    taps = [prev.obj[ys.astype(int), np.clip(prev_x + k, 0, w - 1)] for k in (0, 1)]
-    hidden = (cur.obj == 0) & ((taps[0] == 1) | (taps[1] == 1))
-    assert hidden.sum() > 10 and not valid[hidden].any()
     u, v = motion[..., 0] - 0.5, motion[..., 1] - 0.5
     inside = (u >= 0) & (u <= w - 1) & (v >= 0) & (v <= h - 1)
-    assert np.array_equal(valid, inside & ~hidden & ~((cur.obj == 1) & ((taps[0] != 1) | (taps[1] != 1))))
-    assert image_motion(motion, valid) == pytest.approx(step * w / (2 * 5.0 * tan), rel=1e-6)
+    assert hidden.sum() > 10 and (~inside).sum() > 10  # both kinds of disocclusion occur
+    assert np.array_equal(valid, inside & ~hidden)
+    # the plank's edges stay: a pixel beside it keeps the plank's flicker in the compensated error
+    assert valid[(cur.obj == 0) & ~hidden & inside].size > 0
+    assert image_motion(motion, valid & (cur.obj == 0)) == pytest.approx(step * w / (2 * 5.0 * tan), rel=1e-6)
 
 
 def test_flag_churn_is_zero_for_flags_carried_by_the_motion_and_counts_every_change():
@@ -145,7 +154,8 @@ def test_a_motion_study_in_smoke_mode_scores_every_setting_and_resumes_without_r
     runs = expand(cfg, smoke=True)
     assert [r["hash"] for r in rows] == [motion_hash(r, 4, motion.paths["fence"]) for r in runs]
     assert info["frames"] == 4 and info["floor_te"] > 0 and 0.5 < info["valid_share"] <= 1
-    assert 0.02 < info["image_motion_px"] < 0.2  # the path's 0.35 px per frame at 256 px, here at 32
+    # the path's 0.35 px per frame over 47 steps at 256 px: here 3 steps at 32 px
+    assert 0.3 < info["image_motion_px"] < 1.2
     for r in rows:
         assert np.isfinite([r["te"], r["te_mc"], r["ssim_error_mean"], *r["frame_seconds_all"]]).all()
         assert len(r["frame_seconds_all"]) == 4 and r["binning_seconds_median"] > 0 and r["status"] == []
@@ -158,6 +168,23 @@ def test_a_motion_study_in_smoke_mode_scores_every_setting_and_resumes_without_r
         assert z["reference"].shape == (4, 32, 3) and set(z.files) == {"reference"} | {r["hash"] for r in rows}
     report = (out / "report" / "report.md").read_text()
     assert "grid 16 spp" in report and (out / "report" / "fence_32x32_profile.png").exists()
+    # the visibility rays (BVH any-hit) against brute-force closest hits from the previous camera, frame 1
+    scene = get_scene("fence")
+    cams = motion.paths["fence"].cameras(scene.camera, 4)
+    prep = prepare(replace(scene, camera=cams[1]), 32, 32)
+    surf = centre_surface(prep)
+    vis = visible_from(prep, cams[0], surf)
+    o = np.asarray(cams[0].position)
+    hit = (surf.obj >= 0).ravel()
+    d = np.where(hit[:, None], np.nan_to_num(surf.point.reshape(-1, 3)) - o, surf.direction.reshape(-1, 3))
+    f32 = lambda x: jnp.asarray(x, jnp.float32)  # noqa: E731
+    t = np.asarray(closest_hit_bruteforce(prep.dev.geom, f32(np.broadcast_to(o, d.shape)), f32(d)).t)
+    seen = np.where(hit, t >= 1 - VISIBILITY_EPS, np.isinf(t))
+    tie = hit & (np.abs(t - (1 - VISIBILITY_EPS)) < 1e-5)
+    assert hit.sum() > 300 and (~vis).sum() > 0  # the fence's posts hide some of what frame 1 sees
+    assert (vis.ravel() == seen)[~tie].all() and tie.sum() <= 2
+    with pytest.raises(ReportError, match="a motion study's rows"):
+        write_report(out)  # the sweep's own report, not the equal-quality one
     before = (out / "results.jsonl").read_bytes()
 
     def no_render(*a, **k):
@@ -166,4 +193,3 @@ def test_a_motion_study_in_smoke_mode_scores_every_setting_and_resumes_without_r
     monkeypatch.setattr(motion_module, "render_method", no_render)
     motion_sweep(CONFIG, out, smoke=True, progress=False)  # every row current: nothing rendered, rows kept
     assert (out / "results.jsonl").read_bytes() == before
-

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import tomllib
 import warnings
 from pathlib import Path
 
@@ -29,7 +30,12 @@ from jaxss.study import (
 
 BASE = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "grid"\nspp = [1]\n'
 SAS = 'name = "x"\n[fixed]\n[study]\nscenes = ["fence"]\n[[study.methods]]\nname = "sas"\n'
-CONFIGS = sorted((Path(__file__).resolve().parents[2] / "experiments" / "configs").glob("*.toml"))
+# the sweep configs (a config with a [motion] table is a motion study's: tests/study/test_motion.py runs it)
+CONFIGS = [
+    p
+    for p in sorted((Path(__file__).resolve().parents[2] / "experiments" / "configs").glob("*.toml"))
+    if "motion" not in tomllib.loads(p.read_text())
+]
 
 
 def test_there_are_configs_and_paper_covers_the_study():
