@@ -193,3 +193,12 @@ def test_a_motion_study_in_smoke_mode_scores_every_setting_and_resumes_without_r
     monkeypatch.setattr(motion_module, "render_method", no_render)
     motion_sweep(CONFIG, out, smoke=True, progress=False)  # every row current: nothing rendered, rows kept
     assert (out / "results.jsonl").read_bytes() == before
+
+
+def test_the_committed_motion_rows_are_current():
+    """The committed beyond_motion rows are of this code, this config and these scenes (no stale row)."""
+    res = ROOT / "experiments" / "results" / "beyond_motion" / "results.jsonl"
+    rows = [json.loads(x) for x in res.read_text().splitlines()]
+    cfg, motion = motion_config(CONFIG)
+    want = [motion_hash(r, motion.frames, motion.paths[r["scene"]]) for r in expand(cfg)]
+    assert [r["hash"] for r in rows] == want, "stale beyond_motion rows: rerun `jaxss sweep` on its config"
