@@ -31,7 +31,7 @@ def _row_line(r: dict) -> str:
     return (
         f"| {r['label']} | {r['rays_per_pixel']:.2f} | {r['all_rays_per_pixel']:.2f} | "
         f"{1e3 * q[1]:.0f} [{1e3 * q[0]:.0f}-{1e3 * q[2]:.0f}] | "
-        f"{r['ssim_error_mean']:.4f} ({r['ssim_error_max']:.4f}) | {1e3 * r['te']:.3f} | "
+        f"{r['ssim_error_mean']:.2e} ({r['ssim_error_max']:.2e}) | {1e3 * r['te']:.3f} | "
         f"{_ratio(r[f'te_ratio_grid{GRID_TOP}'])} | {r['te_equivalent_text']} | {1e3 * r['te_mc']:.3f} | "
         f"{_ratio(r[f'te_mc_ratio_grid{GRID_TOP}'])} | {r['te_mc_equivalent_text']} | {churn} |"
     )
@@ -48,7 +48,7 @@ def scene_table(rows: list[dict], info: dict) -> list[str]:
         f"pixels the reprojection keeps: {100 * info['valid_share']:.1f}% of them; the rest were hidden or off "
         f"screen in the previous frame). References: jittered {run['ref_spp']} spp, two seeds; the floor (one "
         f"reference against the other) is TE {1e3 * info['floor_te']:.3f}e-3, "
-        f"TE_mc {1e3 * info['floor_te_mc']:.3f}e-3, 1 - SSIM {info['floor_ssim_error_mean']:.5f}; "
+        f"TE_mc {1e3 * info['floor_te_mc']:.3f}e-3, 1 - SSIM {info['floor_ssim_error_mean']:.2e}; "
         f"reference status: {', '.join(info['reference_status']) or 'none'}.",
         "",
         _HEAD,
