@@ -15,11 +15,12 @@ coverage tests flag that nothing else does. The window is the one holding the mo
 geometry test flags (a choice made without the coverage tests).
 
 The thin-shadow tests the same way, in the window holding the most quadrants the paper's colour test flags: each
-dense point and each pixel centre also sends an any-hit shadow ray to every shadow-casting light
-(`jaxss.trace.any_hit`, the BVH, not the light cells). A quadrant is shadow-mixed when one of its points, clear
-of every edge, lies on the centre's object, faces the light as the centre does (geometric normals), and is
-blocked where the centre is not, or the other way; only centres on lit materials count. Printed: the
-shadow-mixed quadrants, how many the thin-shadow tests flag (recall; the misses are counted, not excused: a
+dense point and each pixel centre also sends a shadow ray to every shadow-casting light through the BVH
+(`jaxss.trace.closest_hit` and `any_hit`, not the light cells); a hit on the ray's own triangle, which a ray
+leaving the lit side of a plane cannot make, is stepped over and counted. A quadrant is shadow-mixed when one of
+its points, clear of every edge, lies on the centre's object, faces the light as the centre does (geometric
+normals), and is blocked where the centre is not, or the other way; only centres on lit materials count. Printed:
+the shadow-mixed quadrants, how many the thin-shadow tests flag (recall; the misses are counted, not excused: a
 surface curving away from its triangle's plane is a known miss) and their precision. Quality of the flags
 only: nothing is timed.
 """
@@ -85,8 +86,9 @@ def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
 
 
 def _visibility(prep, xy):
-    """Per point xy [N, 2] (pixels): object, clear of every edge, and per shadow-casting light whether the
-    geometric normal faces it and whether an any-hit shadow ray is blocked ([N, L] each), through the BVH."""
+    """Per point xy [N, 2] (pixels): object, clear of every edge, per shadow-casting light whether the geometric
+    normal faces it and whether a shadow ray is blocked ([N, L] each), through the BVH, whether its material is
+    lit, and per light whether a hit on its own triangle was stepped over ([N, L])."""
     geom = prep.dev.geom
     d = ray_directions(prep.frame, jnp.asarray(xy))
     o = jnp.broadcast_to(prep.frame.origin, d.shape)
@@ -95,7 +97,7 @@ def _visibility(prep, xy):
     n = jnp.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
     n = jnp.where(jnp.sum(n * d, -1, keepdims=True) > 0, -n, n)
     origin = offset_origin(o + hit.t[:, None] * d, n, offset_magnitude(tv))
-    facing, blocked = [], []
+    facing, blocked, self_hits = [], [], []
     for i, light in enumerate(prep.scene.lights):
         if prep.dev.beam_tiles[i] is None:
             continue
@@ -103,23 +105,35 @@ def _visibility(prep, xy):
             to, t_max = jnp.asarray(light.position, jnp.float32) - origin, 1.0 - 1e-5
         else:
             to, t_max = jnp.broadcast_to(-jnp.asarray(light.direction, jnp.float32), origin.shape), jnp.inf
-        b, _ = any_hit(geom, origin, to, jnp.full(origin.shape[:1], t_max, jnp.float32), hit.tri >= 0)
-        facing.append(np.asarray(jnp.sum(n * to, -1) > 0))
+        tm = jnp.full(origin.shape[:1], t_max, jnp.float32)
+        first = closest_hit(geom, origin, to, tm, hit.tri >= 0)
+        # A ray that starts on the lit side of its own (planar) triangle cannot meet it; on long, thin triangles
+        # the watertight test still reports it at t ~ 1e-6 (the offset is ulps of the triangle's extent). Such a
+        # self-hit is stepped over and the rest of the segment asked again, so that only other triangles shadow.
+        faces = jnp.sum(n * to, -1) > 0
+        own = (first.tri >= 0) & (first.tri == hit.tri) & faces
+        step = jnp.where(own, first.t * (1.0 + 1e-3) + 1e-7, 0.0)
+        again, _ = any_hit(geom, origin + step[:, None] * to, to, tm - step, own & (tm - step > 0))
+        b = jnp.where(own, again, first.tri >= 0)
+        self_hits.append(np.asarray(own))
+        facing.append(np.asarray(faces))
         blocked.append(np.asarray(b))
     b0 = 1.0 - hit.b1 - hit.b2
     clear = (hit.tri < 0) | (jnp.minimum(jnp.minimum(hit.b1, hit.b2), b0) > CLEAR)
     obj = np.asarray(hit.obj)
     mat = np.asarray(prep.dev.mat_kind[prep.dev.obj_material[jnp.maximum(hit.obj, 0)]])
-    return obj, np.asarray(clear), np.stack(facing, -1), np.stack(blocked, -1), (obj >= 0) & (mat != 0)
+    lit = (obj >= 0) & (mat != 0)
+    return obj, np.asarray(clear), np.stack(facing, -1), np.stack(blocked, -1), lit, np.stack(self_hits, -1)
 
 
 def shadow_mixed(prep, y0: int, x0: int, crop: int, m: int):
-    """[crop, crop, 4] shadow-mixed quadrants (module docstring) of the window, and the points excused."""
+    """[crop, crop, 4] shadow-mixed quadrants (module docstring) of the window, the points excused, and the shadow
+    rays whose hit on their own triangle was stepped over."""
     xy, ys, xs = dense_points(y0, x0, crop, m)
     parts = [_visibility(prep, xy[s : s + (1 << 17)]) for s in range(0, len(xy), 1 << 17)]
-    obj, clear, facing, blocked, _ = (np.concatenate([p[k] for p in parts]) for k in range(5))
+    obj, clear, facing, blocked, _, stepped = (np.concatenate([p[k] for p in parts]) for k in range(6))
     centre = np.stack([xs + 0.5, ys + 0.5], -1).reshape(-1, 2).astype(np.float32)
-    c_obj, _, c_face, c_block, c_lit = _visibility(prep, centre)
+    c_obj, _, c_face, c_block, c_lit, c_stepped = _visibility(prep, centre)
     shape = (crop, crop, 4, m * m)
     obj, clear = obj.reshape(shape), clear.reshape(shape)
     facing, blocked = facing.reshape(shape + (-1,)), blocked.reshape(shape + (-1,))
@@ -128,7 +142,7 @@ def shadow_mixed(prep, y0: int, x0: int, crop: int, m: int):
     c_face, c_block = c_face.reshape(cs + (-1,)), c_block.reshape(cs + (-1,))
     same = (obj == c_obj) & clear & c_lit
     differs = (facing & c_face & (blocked != c_block)).any(-1)
-    return (same & differs).any(-1), int((~clear).sum())
+    return (same & differs).any(-1), int((~clear).sum()), int(stepped.sum() + c_stepped.sum())
 
 
 def main(argv=None) -> int:
@@ -205,12 +219,13 @@ def main(argv=None) -> int:
             sy0, sx0 = window(tests[TESTS.index("color")], args.crop)
             ssl = (slice(sy0, sy0 + args.crop), slice(sx0, sx0 + args.crop))
             print(f"{name}: dense shadow rays in the window at ({sx0}, {sy0})", file=sys.stderr, flush=True)
-            smixed, s_excused = shadow_mixed(prep, sy0, sx0, args.crop, args.points)
+            smixed, s_excused, s_stepped = shadow_mixed(prep, sy0, sx0, args.crop, args.points)
             sflag = tests[sh_idx].any(0)[ssl]
             s = {
                 "window": [sx0, sy0],
                 "mixed": int(smixed.sum()),
                 "excused_points": s_excused,
+                "own_triangle_hits_stepped_over": s_stepped,
                 "flags": int(sflag.sum()),
                 "recall": share(smixed & sflag, smixed),
                 "precision": share(smixed & sflag, sflag),
@@ -223,7 +238,8 @@ def main(argv=None) -> int:
                 f"thin-shadow tests, window at ({sx0}, {sy0}): {s['mixed']} of {smixed.size} quadrants shadow-mixed; "
                 f"{s['flags']} flags, recall {s['recall']:.4f} ({s['missed']} missed), precision "
                 f"{s['precision']:.3f}; the paper's colour test: recall {s['colour_recall']:.4f}; the thin-shadow "
-                f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants",
+                f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants; {s_stepped} shadow rays' "
+                "hits on their own triangle stepped over",
                 "",
             ]
         print("\n".join(lines[-7:]), file=sys.stderr, flush=True)
