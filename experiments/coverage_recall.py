@@ -16,13 +16,13 @@ geometry test flags (a choice made without the coverage tests).
 
 The thin-shadow tests the same way, in the window holding the most quadrants the paper's colour test flags: each
 dense point and each pixel centre also sends a shadow ray to every shadow-casting light through the BVH
-(`jaxss.trace.closest_hit` and `any_hit`, not the light cells); a hit on the ray's own triangle, which a ray
-leaving the lit side of a plane cannot make, is stepped over and counted. A quadrant is shadow-mixed when one of
-its points, clear of every edge, lies on the centre's object, faces the light as the centre does (geometric
-normals), and is blocked where the centre is not, or the other way; only centres on lit materials count. Printed:
-the shadow-mixed quadrants, how many the thin-shadow tests flag (recall; the misses are counted, not excused: a
-surface curving away from its triangle's plane is a known miss) and their precision. Quality of the flags
-only: nothing is timed.
+(`jaxss.trace.closest_hit` and `any_hit`, not the light cells); a hit on the point's own object closer than
+1e-4 of its scale, which a ray leaving the lit side of a plane cannot make, is stepped over and counted. A
+quadrant is shadow-mixed when one of its points, clear of every edge, lies on the centre's object, faces the
+light as the centre does (geometric normals), and is blocked where the centre is not, or the other way; only
+centres on lit materials count. Printed: the shadow-mixed quadrants, how many the thin-shadow tests flag
+(recall; the misses are counted, not excused: a surface curving away from its triangle's plane is a known miss)
+and their precision. Quality of the flags only: nothing is timed.
 """
 
 from __future__ import annotations
@@ -107,11 +107,14 @@ def _visibility(prep, xy):
             to, t_max = jnp.broadcast_to(-jnp.asarray(light.direction, jnp.float32), origin.shape), jnp.inf
         tm = jnp.full(origin.shape[:1], t_max, jnp.float32)
         first = closest_hit(geom, origin, to, tm, hit.tri >= 0)
-        # A ray that starts on the lit side of its own (planar) triangle cannot meet it; on long, thin triangles
-        # the watertight test still reports it at t ~ 1e-6 (the offset is ulps of the triangle's extent). Such a
-        # self-hit is stepped over and the rest of the segment asked again, so that only other triangles shadow.
+        # A ray that starts on the lit side of its own (planar) triangle cannot meet it, nor its coplanar sibling;
+        # on long, thin triangles the watertight test still reports one at t ~ 1e-6 (the offset is ulps of the
+        # triangle's extent). A hit on the receiving object closer than 1e-4 of the point's scale is stepped over
+        # and the rest of the segment asked again, so that only what lies beyond it shadows.
         faces = jnp.sum(n * to, -1) > 0
-        own = (first.tri >= 0) & (first.tri == hit.tri) & faces
+        dist = first.t * jnp.linalg.norm(to, axis=-1)
+        near = dist < 1e-4 * (1.0 + jnp.max(jnp.abs(origin), axis=-1))
+        own = (first.tri >= 0) & (first.obj == hit.obj) & near & faces
         step = jnp.where(own, first.t * (1.0 + 1e-3) + 1e-7, 0.0)
         again, _ = any_hit(geom, origin + step[:, None] * to, to, tm - step, own & (tm - step > 0))
         b = jnp.where(own, again, first.tri >= 0)
@@ -239,7 +242,7 @@ def main(argv=None) -> int:
                 f"{s['flags']} flags, recall {s['recall']:.4f} ({s['missed']} missed), precision "
                 f"{s['precision']:.3f}; the paper's colour test: recall {s['colour_recall']:.4f}; the thin-shadow "
                 f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants; {s_stepped} shadow rays' "
-                "hits on their own triangle stepped over",
+                "hits on their own object at t ~ 0 stepped over",
                 "",
             ]
         print("\n".join(lines[-7:]), file=sys.stderr, flush=True)
