@@ -16,11 +16,12 @@ geometry test flags (a choice made without the coverage tests).
 
 The thin-shadow tests the same way, in the window holding the most quadrants the paper's colour test flags: each
 dense point and each pixel centre also sends a shadow ray to every shadow-casting light through the BVH
-(`jaxss.trace.closest_hit` and `any_hit`, not the light cells); a hit on the point's own object closer than
-1e-4 of its scale, which a ray leaving the lit side of a plane cannot make, is stepped over and counted. A
-quadrant is shadow-mixed when one of its points, clear of every edge, lies on the centre's object, faces the
-light as the centre does (geometric normals), and is blocked where the centre is not, or the other way; only
-centres on lit materials count. Printed: the shadow-mixed quadrants, how many the thin-shadow tests flag
+(`jaxss.trace.closest_hit`, not the light cells) from the point offset off its triangle as the renderer's
+shadow rays start (the point from barycentrics, `offset_origin`). A ray that leaves the lit side of its triangle and
+first hits it (the renderer's shadow rays skip it; the BVH query cannot) is answered again exactly, by float64 ray-triangle
+tests against every triangle of the scene (`exact_blocked`), and counted. A quadrant is shadow-mixed when one
+of its points, clear of every edge, lies on the centre's object, faces the light as the centre does (geometric
+normals), and is blocked where the centre is not, or the other way; only centres on lit materials count. Printed: the shadow-mixed quadrants, how many the thin-shadow tests flag
 (recall; the misses are counted, not excused: a surface curving away from its triangle's plane is a known miss)
 and their precision. Quality of the flags only: nothing is timed.
 """
@@ -37,7 +38,7 @@ from jaxss.io import atomic, provenance
 from jaxss.render import prepare
 from jaxss.sampling.sas import TESTS, SASSetting, flag_quadrants, pass1, quadrant_coverage
 from jaxss.scene import get_scene
-from jaxss.trace import any_hit, closest_hit, offset_magnitude, offset_origin, ray_directions
+from jaxss.trace import closest_hit, offset_magnitude, offset_origin, ray_directions
 
 SCENES = ("fence", "shadows", "bunny")
 CLEAR = 1e-5  # smallest barycentric of a dense point's hit for it to count (else excused: on an edge)
@@ -85,18 +86,44 @@ def dense_objects(prep, y0: int, x0: int, crop: int, m: int):
     return np.concatenate(obj).reshape(shape), np.concatenate(clear).reshape(shape)
 
 
+def exact_blocked(tv: np.ndarray, o: np.ndarray, d: np.ndarray, t_max: np.ndarray, chunk: int = 128) -> np.ndarray:
+    """[R] bool: ray o + t d [R, 3] meets some triangle of tv [T, 3, 3] at t in (0, t_max) [R], by the
+    Moller-Trumbore test in float64 (edges and corners count; a triangle parallel to the ray or degenerate never)."""
+    a, e1, e2 = tv[:, 0], tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]  # [T, 3]
+    out = np.zeros(len(o), bool)
+    for s in range(0, len(o), chunk):
+        oo, dd, tm = (np.asarray(x[s : s + chunk], np.float64) for x in (o, d, t_max))
+        p = np.cross(dd[:, None, :], e2[None])  # [R, T, 3]
+        det = np.sum(p * e1[None], -1)
+        ok = det != 0
+        inv = 1.0 / np.where(ok, det, 1.0)
+        w = oo[:, None, :] - a[None]
+        u = np.sum(w * p, -1) * inv
+        q = np.cross(w, e1[None])
+        v = np.sum(dd[:, None, :] * q, -1) * inv
+        t = np.sum(e2[None] * q, -1) * inv
+        hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0) & (t < tm[:, None])
+        out[s : s + chunk] = hit.any(-1)
+    return out
+
+
 def _visibility(prep, xy):
     """Per point xy [N, 2] (pixels): object, clear of every edge, per shadow-casting light whether the geometric
     normal faces it and whether a shadow ray is blocked ([N, L] each), through the BVH, whether its material is
-    lit, and per light whether a hit on its own triangle was stepped over ([N, L])."""
+    lit, and per light whether the ray's first hit was its own triangle and answered again in float64 ([N, L])."""
     geom = prep.dev.geom
+    tv64 = np.asarray(geom.tri_verts, np.float64)
     d = ray_directions(prep.frame, jnp.asarray(xy))
     o = jnp.broadcast_to(prep.frame.origin, d.shape)
     hit = closest_hit(geom, o, d)
     tv = geom.tri_verts[jnp.maximum(hit.tri, 0)]
     n = jnp.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
     n = jnp.where(jnp.sum(n * d, -1, keepdims=True) > 0, -n, n)
-    origin = offset_origin(o + hit.t[:, None] * d, n, offset_magnitude(tv))
+    # the point from barycentrics, as the renderer's (`o + t d` errs by ulps of the camera distance, enough to put
+    # a point behind a long, thin triangle's plane that the offset then does not clear)
+    b0 = 1.0 - hit.b1 - hit.b2
+    p = tv[:, 0] * b0[:, None] + tv[:, 1] * hit.b1[:, None] + tv[:, 2] * hit.b2[:, None]
+    origin = offset_origin(p, n, offset_magnitude(tv))
     facing, blocked, self_hits = [], [], []
     for i, light in enumerate(prep.scene.lights):
         if prep.dev.beam_tiles[i] is None:
@@ -107,21 +134,15 @@ def _visibility(prep, xy):
             to, t_max = jnp.broadcast_to(-jnp.asarray(light.direction, jnp.float32), origin.shape), jnp.inf
         tm = jnp.full(origin.shape[:1], t_max, jnp.float32)
         first = closest_hit(geom, origin, to, tm, hit.tri >= 0)
-        # A ray that starts on the lit side of its own (planar) triangle cannot meet it, nor its coplanar sibling;
-        # on long, thin triangles the watertight test still reports one at t ~ 1e-6 (the offset is ulps of the
-        # triangle's extent). A hit on the receiving object closer than 1e-4 of the point's scale is stepped over
-        # and the rest of the segment asked again, so that only what lies beyond it shadows.
         faces = jnp.sum(n * to, -1) > 0
-        dist = first.t * jnp.linalg.norm(to, axis=-1)
-        near = dist < 1e-4 * (1.0 + jnp.max(jnp.abs(origin), axis=-1))
-        own = (first.tri >= 0) & (first.obj == hit.obj) & near & faces
-        step = jnp.where(own, first.t * (1.0 + 1e-3) + 1e-7, 0.0)
-        again, _ = any_hit(geom, origin + step[:, None] * to, to, tm - step, own & (tm - step > 0))
-        b = jnp.where(own, again, first.tri >= 0)
+        own = np.asarray((first.tri >= 0) & (first.tri == hit.tri) & faces)
+        b = np.array(first.tri >= 0)
+        k = np.nonzero(own)[0]
+        if len(k):
+            b[k] = exact_blocked(tv64, np.asarray(origin)[k], np.asarray(to)[k], np.asarray(tm)[k])
         self_hits.append(np.asarray(own))
         facing.append(np.asarray(faces))
-        blocked.append(np.asarray(b))
-    b0 = 1.0 - hit.b1 - hit.b2
+        blocked.append(b)
     clear = (hit.tri < 0) | (jnp.minimum(jnp.minimum(hit.b1, hit.b2), b0) > CLEAR)
     obj = np.asarray(hit.obj)
     mat = np.asarray(prep.dev.mat_kind[prep.dev.obj_material[jnp.maximum(hit.obj, 0)]])
@@ -131,7 +152,7 @@ def _visibility(prep, xy):
 
 def shadow_mixed(prep, y0: int, x0: int, crop: int, m: int):
     """[crop, crop, 4] shadow-mixed quadrants (module docstring) of the window, the points excused, and the shadow
-    rays whose hit on their own triangle was stepped over."""
+    rays whose first hit was their own triangle, answered again in float64."""
     xy, ys, xs = dense_points(y0, x0, crop, m)
     parts = [_visibility(prep, xy[s : s + (1 << 17)]) for s in range(0, len(xy), 1 << 17)]
     obj, clear, facing, blocked, _, stepped = (np.concatenate([p[k] for p in parts]) for k in range(6))
@@ -228,7 +249,7 @@ def main(argv=None) -> int:
                 "window": [sx0, sy0],
                 "mixed": int(smixed.sum()),
                 "excused_points": s_excused,
-                "own_triangle_hits_stepped_over": s_stepped,
+                "own_triangle_hits_rechecked_float64": s_stepped,
                 "flags": int(sflag.sum()),
                 "recall": share(smixed & sflag, smixed),
                 "precision": share(smixed & sflag, sflag),
@@ -241,8 +262,8 @@ def main(argv=None) -> int:
                 f"thin-shadow tests, window at ({sx0}, {sy0}): {s['mixed']} of {smixed.size} quadrants shadow-mixed; "
                 f"{s['flags']} flags, recall {s['recall']:.4f} ({s['missed']} missed), precision "
                 f"{s['precision']:.3f}; the paper's colour test: recall {s['colour_recall']:.4f}; the thin-shadow "
-                f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants; {s_stepped} shadow rays' "
-                "hits on their own object at t ~ 0 stepped over",
+                f"tests flag {100 * s['image_fraction']:.1f}% of the image's quadrants; {s_stepped} shadow rays that "
+                "first met their own triangle answered again in float64",
                 "",
             ]
         print("\n".join(lines[-7:]), file=sys.stderr, flush=True)
