@@ -16,14 +16,15 @@ geometry test flags (a choice made without the coverage tests).
 
 The thin-shadow tests the same way, in the window holding the most quadrants the paper's colour test flags: each
 dense point and each pixel centre also sends a shadow ray to every shadow-casting light through the BVH
-(`jaxss.trace.closest_hit`, not the light cells) from the point offset off its triangle as the renderer's
-shadow rays start (the point from barycentrics, `offset_origin`). A ray that leaves the lit side of its triangle and
-first hits it (the renderer's shadow rays skip it; the BVH query cannot) is answered again exactly, by float64 ray-triangle
-tests against every triangle of the scene (`exact_blocked`), and counted. A quadrant is shadow-mixed when one
-of its points, clear of every edge, lies on the centre's object, faces the light as the centre does (geometric
-normals), and is blocked where the centre is not, or the other way; only centres on lit materials count. Printed: the shadow-mixed quadrants, how many the thin-shadow tests flag
-(recall; the misses are counted, not excused: a surface curving away from its triangle's plane is a known miss)
-and their precision. Quality of the flags only: nothing is timed.
+(`jaxss.trace.closest_hit`, not the light cells) from the point offset off its triangle as the renderer's shadow
+rays start (the point from barycentrics, `offset_origin`). A ray that leaves the lit side of its triangle and first
+hits it (the renderer's shadow rays skip it; the BVH query cannot) is answered again exactly, by float64
+ray-triangle tests against every triangle of the scene (`exact_blocked`), and counted. A quadrant is shadow-mixed
+when one of its points, clear of every edge, lies on the centre's object, faces the light as the centre does
+(geometric normals), and is blocked where the centre is not, or the other way; only centres on lit materials count.
+Printed: the shadow-mixed quadrants, how many the thin-shadow tests flag (recall; the misses are counted, not
+excused: a surface curving away from its triangle's plane is a known miss) and their precision. Quality of the flags
+only: nothing is timed.
 """
 
 from __future__ import annotations
