@@ -26,11 +26,15 @@ from jaxss.io import atomic, provenance
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = (ROOT / "notebooks" / "tour.ipynb", ROOT / "notebooks" / "analysis.ipynb")
 PAPER_ROWS = ROOT / "experiments" / "results" / "paper" / "results.jsonl"
+MOTION = ROOT / "experiments" / "results" / "beyond_motion"
 
 
 def inputs(path: Path) -> tuple[Path, ...]:
-    """The data files a notebook reads (the committed paper rows for the analysis; none for the tour)."""
-    return (PAPER_ROWS,) if path.stem == "analysis" else ()
+    """The data files a notebook reads (for the analysis the committed paper rows, and the motion study's rows,
+    scene records and report figures; none for the tour)."""
+    if path.stem != "analysis":
+        return ()
+    return (PAPER_ROWS, MOTION / "results.jsonl", MOTION / "scenes.json", *sorted((MOTION / "report").glob("*.png")))
 
 
 def code_cells(nb) -> list[str]:
@@ -44,6 +48,7 @@ def execute(path: Path, timeout: int) -> float:
     env = {"JAXSS_SMOKE": "0"}
     if path.stem == "analysis":
         env["JAXSS_RESULTS"] = str(PAPER_ROWS)
+        env["JAXSS_MOTION"] = str(MOTION)
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)  # the kernel inherits this process's environment
     t = time.perf_counter()

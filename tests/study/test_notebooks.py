@@ -82,6 +82,12 @@ def check_analysis(ns: dict, results: Path):
     assert [r["hash"] for r in ns["rows"]] == [r["hash"] for r in expected]
     assert ns["scenes"] == sorted({r["run"]["scene"] for r in expected})
     assert all("equal_quality" in r for r in ns["rows"])
+    # the motion study's committed rows, every one, each scene's settings with their TE ratios
+    motion = ROOT / "experiments" / "results" / "beyond_motion"
+    assert [r["hash"] for r in ns["m_rows"]] == [r["hash"] for r in file_rows(motion / "results.jsonl")]
+    assert not ns["m_problems"] and set(ns["m_scenes"]) == {r["run"]["scene"] for r in ns["m_rows"]}
+    assert all(np.isfinite(r["te_ratio_grid64"]) and r["te_ratio_grid64"] > 0 for r in ns["m_rows"])
+    assert {f.name for f in ns["figures"]} == {p.name for p in (motion / "report").glob("*.png")} != set()
 
 
 def check_tour(ns: dict):
@@ -140,9 +146,9 @@ def test_the_analysis_notebook_reads_the_committed_paper_results(tmp_path, monke
     assert len(ns["rows"]) == sum(1 for line in results.read_text().splitlines() if line.strip())
     # re-executed on the committed rows, it prints what the committed notebook shows, to the character (every
     # number there comes from the committed rows and timings); outside a kernel `display` prints each figure's
-    # repr, which a kernel shows as the image instead
+    # repr (and each image's, the motion report's figures), which a kernel shows as the image instead
     committed = [stream_text(c) for c in committed_cells(ROOT / "notebooks" / "analysis.ipynb")]
-    figure = re.compile(r"^Figure\(\d+x\d+\)\n", re.MULTILINE)
+    figure = re.compile(r"^(Figure\(\d+x\d+\)|<IPython\.core\.display\.Image object>)\n", re.MULTILINE)
     assert [figure.sub("", out) for out in ns["__stdout__"]] == committed
 
 
@@ -176,9 +182,14 @@ def test_the_committed_notebooks_hold_their_outputs_made_by_the_committed_code(p
     assert stamp, f"{path.name} is not executed: run `make notebooks`"
     assert stamp["mode"] == "full"
     inputs = tuple(ROOT / p for p in stamp["inputs"])
-    assert inputs == (
-        (ROOT / "experiments" / "results" / "paper" / "results.jsonl",) if path.stem == "analysis" else ()
+    motion = ROOT / "experiments" / "results" / "beyond_motion"
+    analysis = (
+        ROOT / "experiments" / "results" / "paper" / "results.jsonl",
+        motion / "results.jsonl",
+        motion / "scenes.json",
+        *sorted((motion / "report").glob("*.png")),
     )
+    assert inputs == (analysis if path.stem == "analysis" else ())
     digest = provenance.notebook_digest(["".join(c["source"]) for c in cells], inputs)
     assert stamp["digest"] == digest, (
         f"{path.name} was executed by other code or on other inputs than these: run `make notebooks`"
