@@ -28,6 +28,7 @@ from jaxss.trace._camera_bins import camera_tiles, trace_camera
 from jaxss.trace._coverage import (
     COVERAGE_MARGIN_PX,
     DEPTH_SLACK,
+    LIGHT_CREASE,
     OTHER_OBJECT,
     SILHOUETTE,
     CoverageTable,
@@ -71,6 +72,7 @@ __all__ = [
     "BLOCKER",
     "BVH",
     "BeamTiles",
+    "LIGHT_CREASE",
     "LIGHT_SILHOUETTE",
     "CAMERA_CHUNK",
     "COVERAGE_MARGIN_PX",

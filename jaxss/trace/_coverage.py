@@ -16,7 +16,10 @@ half-size h around c, e_i is largest at e_i(c) + h g_i, g_i = |d e_i / dx| + |d 
 traces rays, and returns two bits per square (a lane): `OTHER_OBJECT`, a triangle of another object than the
 lane's sample overlaps the square and can lie in front of the sample's surface there (every triangle when the
 sample missed); `SILHOUETTE`, a silhouette edge of the sample's own object (an edge whose two triangles face the
-camera differently, or a boundary edge) crosses the square and can lie in front. The sample's surface is the
+camera differently, or a boundary edge) crosses the square and can lie in front; `LIGHT_CREASE`, an edge of the
+sample's own object whose two triangles both face the camera but face a light differently (the plane of one turned
+to it, the other's away: a point light's side of a plane is the same all over it) crosses the square and can lie
+in front, so that part of the square's surface may face that light and part not. The sample's surface is the
 plane of its triangle, at its farthest point over the square. Squares are grown by `COVERAGE_MARGIN_PX` (scaled
 with the image above 512 pixels) for the float32 rounding of the edge values, and depths compared with a
 relative slack `DEPTH_SLACK`: both only flag more. Known misses: a surface that curves away from its triangle's
@@ -45,25 +48,34 @@ COVERAGE_MARGIN_PX = 5e-5
 DEPTH_SLACK = 1e-4  # relative: in front when the nearest 1 / depth reaches (1 - slack) of the surface's farthest
 OTHER_OBJECT = 1  # bit: a triangle of another object overlaps the square, possibly in front
 SILHOUETTE = 2  # bit: a silhouette edge of the sample's own object crosses the square, possibly in front
-_OBJ_SHIFT = 3  # CoverageTable.code: object << 3 | silhouette edge bits
+LIGHT_CREASE = 4  # bit: an edge of the sample's own object where its faces turn to a light differently crosses it
+_OBJ_SHIFT = 6  # CoverageTable.code: object << 6 | light-crease edge bits << 3 | silhouette edge bits
 
 
 class CoverageTable(NamedTuple):
     """Per triangle, for one camera: what `camera_coverage` adds to the tile planes. T1 = the planes' rows."""
 
     slopes: Float[Array, "T1 8"]  # g_0, g_1, g_2, g_k (per pixel), then the screen box xmin, xmax, ymin, ymax
-    code: Int[Array, " T1"]  # object << 3 | bit i: edge i is a silhouette edge for this camera
+    code: Int[Array, " T1"]  # object << 6 | bit 3 + i: edge i is a light crease | bit i: a silhouette edge
 
 
 @jax.jit
-def coverage_table(geom: Geometry, tri_adj: Int[Array, "T 3"], tiles: CameraTiles, frame: CameraFrame) -> CoverageTable:
-    """The per-triangle slopes, screen boxes and silhouette edges of one camera (a jitted pass over triangles).
+def coverage_table(
+    geom: Geometry,
+    tri_adj: Int[Array, "T 3"],
+    tiles: CameraTiles,
+    frame: CameraFrame,
+    lights: tuple[Float[Array, "L 3"], Float[Array, "L 3"], Array] | None = None,
+) -> CoverageTable:
+    """The per-triangle slopes, screen boxes, silhouette and light-crease edges of one camera (a jitted pass).
 
     Args:
         geom: the scene geometry (its corners and objects in triangle order).
         tri_adj: [T, 3] the neighbour across each edge (`edge_neighbours`; edge i opposite corner i), -1: none.
         tiles: the camera's tiles (their edge planes).
         frame: the camera.
+        lights: optional (positions [L, 3], directions [L, 3] (the light travels along), is_point [L] bool), as
+            `DeviceScene` holds them: the lights whose creases are marked; None: none.
 
     Returns:
         `CoverageTable` over the planes' rows; rows that cannot be hit (zero planes, the dummy row) get an empty
@@ -96,8 +108,22 @@ def coverage_table(geom: Geometry, tri_adj: Int[Array, "T 3"], tiles: CameraTile
     # silhouette edges: no neighbour, or a neighbour facing the camera the other way (the sign of V)
     adj = jnp.full((n, 3), -1, jnp.int32).at[:m].set(tri_adj[:m])
     side = jnp.sign(inv)
-    sil = (adj < 0) | (side[jnp.maximum(adj, 0)] != side[:, None])
+    nb = side[jnp.maximum(adj, 0)]
+    sil = (adj < 0) | (nb != side[:, None])
     bits = jnp.sum(sil.astype(jnp.int32) << jnp.arange(3, dtype=jnp.int32), axis=1)
+    if lights is not None and lights[0].shape[0] > 0:
+        # light creases: both triangles face the camera alike and some light lies on the camera's side of one
+        # plane only (the sign of n . (L - v0), or n . -direction, against n . (o - v0): uniform over a plane)
+        tv = geom.tri_verts[:m]
+        nrm = jnp.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])  # [m, 3]
+        cam = jnp.sum(nrm * (o - tv[:, 0]), axis=-1) > 0
+        pos, direction, is_point = lights
+        to = jnp.where(is_point[None, :, None], pos[None] - tv[:, None, 0], -direction[None])  # [m, L, 3]
+        faces = (jnp.sum(nrm[:, None] * to, axis=-1) > 0) == cam[:, None]  # [m, L]
+        faces = jnp.concatenate([faces, jnp.zeros((n - m, faces.shape[1]), bool)])
+        other = faces[jnp.maximum(adj, 0)]  # [n, 3, L]
+        crease = (adj >= 0) & ~sil & jnp.any(other != faces[:, None, :], axis=-1)
+        bits = bits | jnp.sum(crease.astype(jnp.int32) << jnp.arange(3, 6, dtype=jnp.int32), axis=1)
     obj = jnp.full((n,), -1, jnp.int32).at[:m].set(geom.tri_obj[:m])
     slopes = jnp.stack(g + [gk, xmin, xmax, ymin, ymax], axis=1)
     return CoverageTable(slopes, (obj << _OBJ_SHIFT) | bits)
@@ -147,7 +173,7 @@ def camera_coverage(
         chunk: static (block, item) pairs per loop iteration.
 
     Returns:
-        int32 [B, R]: `OTHER_OBJECT` | `SILHOUETTE` bits.
+        int32 [B, R]: `OTHER_OBJECT` | `SILHOUETTE` | `LIGHT_CREASE` bits.
     """
     b, r = xy.shape[0], xy.shape[1]
     hh = half + COVERAGE_MARGIN_PX * jnp.maximum(1.0, jnp.max(frame.size) / 512.0)
@@ -182,10 +208,13 @@ def camera_coverage(
         other = (code >> _OBJ_SHIFT) != obj[pb][:, None, :]
         crossing = (((code & 1) > 0) & (e[0] <= bias[0])) | (((code & 2) > 0) & (e[1] <= bias[1]))
         crossing |= ((code & 4) > 0) & (e[2] <= bias[2])
+        crease = (((code & 8) > 0) & (e[0] <= bias[0])) | (((code & 16) > 0) & (e[1] <= bias[1]))
+        crease |= ((code & 32) > 0) & (e[2] <= bias[2])
         # one value per pair and lane, OR-reduced over the item's triangles: one consumer, so XLA computes the
         # edge values once (two reductions, one per bit, made it recompute them for each)
-        v = jnp.where(over, jnp.where(other, OTHER_OBJECT, jnp.where(crossing, SILHOUETTE, 0)), 0)
+        mine = jnp.where(crossing, SILHOUETTE, 0) | jnp.where(crease, LIGHT_CREASE, 0)
+        v = jnp.where(over, jnp.where(other, OTHER_OBJECT, mine), 0)
         return jax.lax.reduce(v, jnp.int32(0), jax.lax.bitwise_or, (1,))
 
-    acc, _, _ = pair_loop(begin, n_items, test, jnp.zeros((b, r), jnp.int32), chunk, owner=owner, bits=2)
+    acc, _, _ = pair_loop(begin, n_items, test, jnp.zeros((b, r), jnp.int32), chunk, owner=owner, bits=3)
     return acc

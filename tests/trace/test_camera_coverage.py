@@ -11,6 +11,7 @@ import pytest
 from jaxss import scene as primitives
 from jaxss.scene import Camera
 from jaxss.trace import (
+    LIGHT_CREASE,
     OTHER_OBJECT,
     SILHOUETTE,
     TILE,
@@ -28,13 +29,13 @@ W, H = 128, 96
 CAM = Camera(position=(0.0, 0.0, 0.0), look_at=(0.0, 0.0, -1.0), up=(0.0, 1.0, 0.0), fov_deg=50.0)
 
 
-def _setup(verts, faces, obj):
+def _setup(verts, faces, obj, lights=None):
     geom, _ = build_geometry(verts, faces, obj, np.zeros(len(faces), np.int32))
     frame = camera_frame(CAM, W, H)
     tiles, _ = camera_tiles(geom, frame, W, H)
     adj = np.full((geom.tri_verts.shape[0], 3), -1, np.int32)
     adj[: len(faces)] = edge_neighbours(verts, faces, obj)
-    return tiles, coverage_table(geom, jnp.asarray(adj), tiles, frame), frame
+    return tiles, coverage_table(geom, jnp.asarray(adj), tiles, frame, lights), frame
 
 
 def _squares(rng, half, blocks):
@@ -249,6 +250,76 @@ def test_silhouette_bit_catches_every_silhouette_edge_crossing_the_square():
     centre = np.array(project_points(CAM, W, H, np.array([[0.2, -0.1, -4.0]]))[:2])[:, 0]
     deep = np.linalg.norm(c - centre, axis=1) < 0.5 * np.abs(x[f].max() - x[f].min()) / 2
     assert deep.sum() > 10 and not fired[deep].any()  # the sphere's inside holds no silhouette
+
+
+def _segment_distance(p, a, b):
+    """Distance of points p [N, 2] from segment a -> b (float64)."""
+    d = b - a
+    t = np.clip(((p - a) @ d) / max(float(d @ d), 1e-300), 0.0, 1.0)
+    return np.linalg.norm(p - (a + t[:, None] * d), axis=1)
+
+
+@pytest.mark.parametrize("light", ["point", "sun"])
+def test_light_crease_bit_catches_every_edge_where_the_faces_turn_to_a_light_differently(light):
+    """A turned box, three faces towards the camera, lit so that some turn to the light and some away: every
+    square that such an edge crosses (both triangles facing the camera, their planes on different sides of the
+    light, by float64) is flagged `LIGHT_CREASE` on the box's own object; squares 2 px or more from every edge are
+    not, and without lights nothing is."""
+    rng = np.random.default_rng(11)
+    v, f, _, _ = primitives.box((1.0, 1.0, 1.0))
+    m = primitives.transform_matrix(translate=(0.1, -0.1, -3.2), rotate_deg=(25.0, 35.0, 0.0))
+    v = np.asarray(primitives.apply_transform(m, np.asarray(v, np.float64))[0], np.float64)
+    f = np.asarray(f)
+    obj = np.zeros(len(f), np.int32)
+    if light == "point":  # beside the camera, on the side of one visible face only
+        lights = (np.array([[3.0, 0.5, -1.5]]), np.zeros((1, 3)), np.array([True]))
+    else:  # travelling along -x, slightly down: the +x faces lit
+        lights = (
+            np.zeros((1, 3)),
+            np.array([[-1.0, -0.2, 0.1]]) / np.linalg.norm([-1.0, -0.2, 0.1]),
+            np.array([False]),
+        )
+    jl = tuple(jnp.asarray(a, jnp.float32 if a.dtype != bool else bool) for a in lights)
+    tiles, table, frame = _setup(v.astype(np.float32), f, obj, jl)
+    # light creases in float64
+    adj = edge_neighbours(v, f, obj)
+    tri = v[f]
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    cam = np.einsum("ij,ij->i", n, -tri[:, 0]) > 0  # the camera at the origin
+    to = lights[0][0] - tri[:, 0] if light == "point" else np.broadcast_to(-lights[1][0], tri[:, 0].shape)
+    lit = (np.einsum("ij,ij->i", n, to) > 0) == cam
+    edges = [
+        (f[t, (i + 1) % 3], f[t, (i + 2) % 3])
+        for t in range(len(f))
+        for i in range(3)
+        if adj[t, i] >= 0 and cam[t] and cam[adj[t, i]] and lit[t] != lit[adj[t, i]]
+    ]
+    assert len(edges) >= 2, "the light turns no visible crease"
+    x, y, _ = project_points(CAM, W, H, v)
+    scr = np.c_[x, y]
+    # half the blocks in tiles the creases pass through, half anywhere
+    along = np.concatenate([scr[a] + np.linspace(0, 1, 50)[:, None] * (scr[b] - scr[a]) for a, b in edges])
+    on = np.unique((along[:, 1] // TILE).astype(int) * (W // TILE) + (along[:, 0] // TILE).astype(int))
+    half = 0.125
+    xy, bt = _squares(rng, half, 96)
+    pick = rng.choice(on, 48)
+    xy[:48] += ((pick - bt[:48]) % (W // TILE) * TILE)[:, None, None] * [1, 0]
+    xy[:48] += ((pick // (W // TILE) - bt[:48] // (W // TILE)) * TILE)[:, None, None] * [0, 1]
+    bt[:48] = pick
+    none = -np.ones(xy.shape[:2], np.int32)
+    bits = np.asarray(camera_coverage(tiles, table, frame, jnp.asarray(xy), np.zeros_like(none), none, bt, half=half))
+    fired = (bits.reshape(-1) & LIGHT_CREASE) > 0
+    c = xy.reshape(-1, 2).astype(np.float64)
+    exact = np.array([any(_crosses(scr[a], scr[b], cx, cy, half) for a, b in edges) for cx, cy in c])
+    assert exact.sum() > 30, "too few squares on the creases to test"
+    assert not (exact & ~fired).any(), "a square that a light crease crosses was not flagged"
+    every = {(f[t, (i + 1) % 3], f[t, (i + 2) % 3]) for t in range(len(f)) for i in range(3)}
+    far = np.min([_segment_distance(c, scr[a], scr[b]) for a, b in every], axis=0) >= 2.0
+    assert far.sum() > 100 and not fired[far].any()
+    # without lights the table marks no crease, and the bit never fires
+    tiles, table, frame = _setup(v.astype(np.float32), f, obj)
+    bits = np.asarray(camera_coverage(tiles, table, frame, jnp.asarray(xy), np.zeros_like(none), none, bt, half=half))
+    assert not (bits & LIGHT_CREASE).any() and ((np.asarray(table.code) >> 3) & 7).sum() == 0
 
 
 def test_edge_neighbours_pair_every_edge_of_closed_meshes_once():

@@ -22,7 +22,9 @@ The thin-shadow tests ask the lights' cells the same of the square's footprint o
 - `shadow_beam` when the sample is lit and a triangle can cross the beam from the footprint to the light: a
   shadow sliver no sample caught;
 - `light_silhouette` when the sample is shadowed (or faces away) and a light-silhouette edge can cross that
-  beam: light through a gap of the shadow.
+  beam: light through a gap of the shadow; and, from the camera's tiles, when a light-silhouette edge of the
+  sample's own object crosses the square in front of its surface (`jaxss.trace.LIGHT_CREASE`: a crease between a
+  face turned to a light and one turned away, e.g. a box's edge), for every light.
 
 A beam that leaves its light cell is flagged untested (bit `BEAM_UNTESTED` of the bits, counted by the frame).
 A smaller footprint on the same plane asking the same question can meet only what the larger one's bounds let
@@ -45,6 +47,7 @@ from jaxss.sampling.sas._config import TESTS
 from jaxss.scene import MaterialKind
 from jaxss.trace import (
     COVERAGE_MARGIN_PX,
+    LIGHT_CREASE,
     RAYS_PER_BLOCK,
     UNTESTED,
     LightTiles,
@@ -60,7 +63,7 @@ from jaxss.trace import (
 COVERAGE_TESTS = ("coverage", "silhouette", "shadow_beam", "light_silhouette")
 BEAM_UNTESTED = UNTESTED << 2  # bit: a thin-shadow test's beam left its cell and was flagged untested
 _IDX = np.array([TESTS.index(t) for t in COVERAGE_TESTS])
-_CAMERA, _BEAM = _IDX[:2], _IDX[2:]
+_CAMERA, _BEAM = _IDX[[0, 1, 3]], _IDX[2:]  # the camera's pass also feeds light_silhouette (light creases)
 # quadrant q = 2 * (sy > 0) + (sx > 0): the centres of the four quadrant squares in the pixel
 _QUAD_CENTRES = np.array([[0.25, 0.25], [0.75, 0.25], [0.25, 0.75], [0.75, 0.75]])
 
@@ -76,6 +79,17 @@ def _camera_enabled(enabled):
 
 def _beam_enabled(enabled):
     return jnp.any(jnp.asarray(enabled)[_BEAM])
+
+
+def scene_lights(dev):
+    """Every light's (position, direction, is_point) for `jaxss.trace.coverage_table`'s light creases."""
+    return dev.light_pos, dev.light_dir, dev.light_is_point
+
+
+def camera_bits(bits):
+    """`jaxss.trace.camera_coverage` bits [...] as coverage bits: `OTHER_OBJECT` and `SILHOUETTE` are bits 0 and
+    1, a `LIGHT_CREASE` crossing is bit 3 (`light_silhouette`)."""
+    return (bits & 3) | jnp.where((bits & LIGHT_CREASE) != 0, 8, 0)
 
 
 def beam_lights(dev) -> int:
@@ -152,9 +166,9 @@ def _quadrant_coverage(dev, tiles, frame, xy, bt, pix, where, obj, tri, mask, en
     zeros = lambda: jnp.zeros((height, width, 4), jnp.int32)  # noqa: E731
 
     def camera():
-        table = coverage_table(dev.geom, dev.tri_adj, tiles, frame)
+        table = coverage_table(dev.geom, dev.tri_adj, tiles, frame, scene_lights(dev))
         o, t = obj.reshape(-1)[pix], tri.reshape(-1)[pix]
-        bits = camera_coverage(tiles, table, frame, xy, o, t, bt, half=0.25)
+        bits = camera_bits(camera_coverage(tiles, table, frame, xy, o, t, bt, half=0.25))
         return bits.reshape(-1)[where].reshape(height, width, 4)
 
     def beams():  # every pixel's beam, then the quadrants' (by quadrant id pixel * 4 + q) where it fired
@@ -234,7 +248,7 @@ def cell_coverage(dev, tiles, frame, table, centres, obj, tri, mask, keep, group
     zeros = lambda: jnp.zeros(obj.shape, jnp.int32)  # noqa: E731
 
     def camera():
-        return camera_coverage(tiles, table, frame, centres, obj, tri, None, groups, half=0.125)
+        return camera_bits(camera_coverage(tiles, table, frame, centres, obj, tri, None, groups, half=0.125))
 
     def beams():
         flat = lambda a: a.reshape((-1,) + a.shape[2:])  # noqa: E731

@@ -17,6 +17,7 @@ from jaxss.sampling.sas._coverage import (
     coverage_enabled,
     quadrant_beam_lanes,
     quadrant_coverage_lanes,
+    scene_lights,
 )
 from jaxss.sampling.sas._levels import (
     append_cells,
@@ -123,7 +124,7 @@ def _refine(
     if two:
         n_rows = tiles.planes.shape[0]
         none_table = CoverageTable(jnp.zeros((n_rows, 8), tiles.planes.dtype), jnp.zeros((n_rows,), jnp.int32))
-        make = lambda: coverage_table(dev.geom, dev.tri_adj, tiles, frame)  # noqa: E731
+        make = lambda: coverage_table(dev.geom, dev.tri_adj, tiles, frame, scene_lights(dev))  # noqa: E731
         table = jax.lax.cond(covering, make, lambda: none_table)
 
     def blocks(dev, tiles, frame, q, t):
