@@ -3,8 +3,8 @@
 The CPU offers several host devices when asked before JAX starts (``XLA_FLAGS``), so the two-device renders (and
 `jaxss render --devices`) run in a child process; the parent checks what it prints and the files it writes. Small
 work units make every pass several units per device; the one-device frames keep the default units (one per pass),
-so the image is also the same whatever the units, and their programs are those of the other tests of this size
-(the paper smoke study's scene and size), read from the suite's compilation cache.
+so the image is also the same whatever the units. The child compiles nearly all of its programs itself (on an empty
+compile cache 46 s of its 57 s, as much after the paper smoke study's fence at the same size as without it).
 """
 
 from __future__ import annotations
